@@ -1,0 +1,45 @@
+# The workspace's two commands: `make test` and `make demo` (see README.md).
+# Everything runs through tools/ros_env: DDS on loopback, a private domain id, a temporary ROS_HOME.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := test
+
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.installed-$(shell sha256sum env/requirements.lock | cut -c1-16)
+RUN := tools/ros_env
+COLCON_FLAGS := --base-paths src --event-handlers console_cohesion- summary+
+PYTEST_FLAGS ?=
+
+.PHONY: test build unit graph-tests env lock clean bags
+
+# Environment: rebuilt only when the lock file changes (the stamp carries the lock's hash).
+env: $(STAMP)
+$(STAMP): env/requirements.lock
+	@echo "== creating the Python environment in $(VENV) from env/requirements.lock"
+	@rm -rf $(VENV)
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --disable-pip-version-check -q --require-hashes --no-deps -r env/requirements.lock
+	@touch $@
+
+# Regenerate the hashed lock from env/requirements.in (needs network to the package index).
+lock:
+	$(VENV)/bin/uv pip compile --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+	  --generate-hashes --no-emit-index-url --no-emit-find-links --no-header \
+	  env/requirements.in -o env/requirements.lock
+
+build: env
+	$(RUN) colcon build $(COLCON_FLAGS)
+
+unit: build
+	$(RUN) colcon test $(COLCON_FLAGS) --executor sequential --return-code-on-test-failure \
+	  --pytest-args -q -p no:cacheprovider $(PYTEST_FLAGS)
+	$(RUN) colcon test-result --all
+
+graph-tests: build
+	$(RUN) python -m pytest test -q -p no:cacheprovider $(PYTEST_FLAGS)
+
+test: unit graph-tests
+
+clean:
+	rm -rf build install log

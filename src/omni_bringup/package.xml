@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>omni_bringup</name>
+  <version>0.1.0</version>
+  <description>Graph-wide launch and parameters, MCAP bag replay and record tools for the omni-vision AGV graph.</description>
+  <maintainer email="robotics@example.com">Omni-vision AGV team</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>omni_calib</exec_depend>
+  <exec_depend>omni_tracker</exec_depend>
+  <exec_depend>omni_localizer</exec_depend>
+  <exec_depend>agv_base_driver</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

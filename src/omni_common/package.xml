@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>omni_common</name>
+  <version>0.1.0</version>
+  <description>Shared plumbing for the omni-vision AGV nodes: parameter declaration with ranges, image conversion, diagnostics, QoS and MCAP bag IO.</description>
+  <maintainer email="robotics@example.com">Omni-vision AGV team</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,1 @@
+"""Two-landmark omni-vision pose solving, the localizer node and bag evaluation."""

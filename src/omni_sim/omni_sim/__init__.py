@@ -1,0 +1,1 @@
+"""Fisheye scene simulator of the paper's room and the bag library generator."""

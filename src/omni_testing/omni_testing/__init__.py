@@ -1,0 +1,1 @@
+"""Test helpers: DDS isolation pytest plugin and node process runners for the omni-vision AGV graph."""

@@ -1,0 +1,122 @@
+"""Start workspace executables as separate processes, the way ``ros2 run`` does."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import yaml
+
+
+def find_executable(package, executable):
+    """Resolve ``<prefix>/lib/<package>/<executable>`` over AMENT_PREFIX_PATH, like ros2 run."""
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = os.path.join(prefix, 'lib', package, executable)
+        if prefix and os.access(candidate, os.X_OK):
+            return candidate
+    raise FileNotFoundError(
+        "executable '%s' of package '%s' not found on AMENT_PREFIX_PATH (is the workspace built "
+        'and install/local_setup.bash sourced?)' % (executable, package))
+
+
+def write_params_file(path, node_name, params):
+    """Write a ``--params-file`` YAML for one node."""
+    with open(path, 'w') as f:
+        yaml.safe_dump({node_name: {'ros__parameters': params}}, f)
+    return path
+
+
+class NodeProcess:
+    def __init__(self, name, popen, log_path):
+        self.name = name
+        self.popen = popen
+        self.log_path = log_path
+
+    @property
+    def pid(self):
+        return self.popen.pid
+
+    def alive(self):
+        return self.popen.poll() is None
+
+    def log(self):
+        try:
+            with open(self.log_path, errors='replace') as f:
+                return f.read()
+        except OSError:
+            return ''
+
+    def stop(self, sig=signal.SIGINT, timeout=10.0):
+        """Signal the process and wait; escalate to SIGKILL. Returns the exit code."""
+        if self.alive():
+            try:
+                self.popen.send_signal(sig)
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(5)
+        return self.popen.returncode
+
+    def kill(self):
+        return self.stop(signal.SIGKILL, 5.0)
+
+
+class NodeProcesses:
+    """A set of started processes, each logging to its own file."""
+
+    def __init__(self, log_dir):
+        self.log_dir = str(log_dir)
+        self.processes = []
+
+    def start(self, package, executable, args=(), params=None, node_name=None, ros_args=(),
+              name=None, env=None):
+        """Run an executable; ``params`` (a dict) goes in through a generated --params-file."""
+        path = find_executable(package, executable)
+        name = name or node_name or executable
+        cmd = [path] + [str(a) for a in args]
+        extra_ros = [str(a) for a in ros_args]
+        if params:
+            params_path = os.path.join(self.log_dir, '%s-%d.params.yaml' % (name, len(self.processes)))
+            write_params_file(params_path, '/**', params)
+            extra_ros += ['--params-file', params_path]
+        if node_name:
+            extra_ros += ['-r', '__node:=%s' % node_name]
+        if extra_ros:
+            cmd += ['--ros-args'] + extra_ros
+        return self.start_command(cmd, name=name, env=env)
+
+    def start_command(self, cmd, name, env=None):
+        log_path = os.path.join(self.log_dir, '%s-%d.log' % (name, len(self.processes)))
+        child_env = dict(os.environ if env is None else env)
+        child_env.setdefault('PYTHONUNBUFFERED', '1')
+        child_env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+        log_file = open(log_path, 'w')
+        popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=child_env,
+                                 stdin=subprocess.DEVNULL, start_new_session=True)
+        log_file.close()
+        proc = NodeProcess(name, popen, log_path)
+        self.processes.append(proc)
+        return proc
+
+    def python_module(self, module, args=(), name=None, env=None):
+        """Run ``python -m module`` with this interpreter (for tools without an executable)."""
+        return self.start_command([sys.executable, '-m', module] + [str(a) for a in args],
+                                  name=name or module, env=env)
+
+    def stop_all(self):
+        for proc in reversed(self.processes):
+            proc.stop()
+
+    def dump_logs(self):
+        return '\n'.join('===== %s (pid %d, rc %s)\n%s' % (p.name, p.pid, p.popen.returncode, p.log())
+                         for p in self.processes)
+
+
+def wait_until(predicate, timeout, period=0.05):
+    """Poll ``predicate`` until it is truthy or ``timeout`` seconds pass; return its last value."""
+    deadline = time.monotonic() + timeout
+    value = predicate()
+    while not value and time.monotonic() < deadline:
+        time.sleep(period)
+        value = predicate()
+    return value

@@ -1,0 +1,1 @@
+"""Circular Hough beacon detection and colour-histogram particle-filter beacon tracking."""
