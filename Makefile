@@ -28,8 +28,9 @@ lock:
 	  --generate-hashes --no-emit-index-url --no-emit-find-links --no-header \
 	  env/requirements.in -o env/requirements.lock
 
+# flock: several shells building one workspace at once would corrupt build/ and install/.
 build: env
-	$(RUN) colcon build $(COLCON_FLAGS)
+	flock .colcon.lock $(RUN) colcon build $(COLCON_FLAGS)
 
 unit: build
 	$(RUN) colcon test $(COLCON_FLAGS) --executor sequential --return-code-on-test-failure \

@@ -1,0 +1,331 @@
+"""rosbag2 bags (MCAP storage, metadata version 9) read and written through rosbags and mcap.
+
+Writing goes through rosbags' rosbag2 Writer, which produces the metadata.yaml that Jazzy's
+rosbag2 reads, with its MCAP storage replaced by the ``mcap`` library's writer so that chunks are
+zstd-compressed and carry CRCs (rosbags writes CRC 0). Message payloads are plain CDR bytes:
+either given raw, or serialised from rclpy message objects.
+"""
+import importlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.writer import CompressionType, IndexType
+from mcap.writer import Writer as McapFileWriter
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.typesys import Stores, get_typestore
+
+MCAP_LIBRARY = 'omni_common.bag_io'
+CHUNK_SIZE = 4 * 1024 * 1024
+
+
+class BagError(Exception):
+    """A bag that cannot be read or written; the message is one line for the user."""
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    msgtype: str
+    count: int
+    qos: tuple  # rosbags Qos profiles offered by the recorded publishers
+
+
+def _typestore():
+    if not hasattr(_typestore, 'cache'):
+        _typestore.cache = get_typestore(Stores.ROS2_JAZZY)
+    return _typestore.cache
+
+
+def message_class(msgtype):
+    """'sensor_msgs/msg/Image' -> the rclpy message class."""
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module('%s.%s' % (package, kind)), name)
+
+
+def msgtype_of(msg_class_or_instance):
+    """The rclpy message class (or instance) -> 'pkg/msg/Name'."""
+    cls = msg_class_or_instance if isinstance(msg_class_or_instance, type) else type(msg_class_or_instance)
+    package = cls.__module__.split('.')[0]
+    return '%s/msg/%s' % (package, cls.__name__)
+
+
+# -- QoS conversion between rclpy and the bag's metadata ------------------------------------------
+
+def _duration_to_time(duration):
+    nanoseconds = duration.nanoseconds
+    return QosTime(sec=int(nanoseconds // 10**9), nsec=int(nanoseconds % 10**9))
+
+
+def qos_to_bag(profile):
+    """rclpy QoSProfile -> rosbags Qos (for metadata.yaml / MCAP channel metadata)."""
+    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
+               reliability=QosReliability(int(profile.reliability)),
+               durability=QosDurability(int(profile.durability)),
+               deadline=_duration_to_time(profile.deadline),
+               lifespan=_duration_to_time(profile.lifespan),
+               liveliness=QosLiveliness(int(profile.liveliness)),
+               liveliness_lease_duration=_duration_to_time(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def qos_from_bag(bag_qos, depth=None):
+    """rosbags Qos -> rclpy QoSProfile (unknown/system-default policies keep rclpy defaults)."""
+    from rclpy.duration import Duration
+    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                           ReliabilityPolicy)
+
+    def policy(enum, value, fallback):
+        try:
+            return enum(value)
+        except ValueError:
+            return fallback
+    profile = QoSProfile(depth=depth or max(1, int(bag_qos.depth) or 10))
+    profile.history = policy(HistoryPolicy, bag_qos.history.value, HistoryPolicy.KEEP_LAST)
+    if profile.history not in (HistoryPolicy.KEEP_LAST, HistoryPolicy.KEEP_ALL):
+        profile.history = HistoryPolicy.KEEP_LAST
+    profile.reliability = policy(ReliabilityPolicy, bag_qos.reliability.value, ReliabilityPolicy.RELIABLE)
+    profile.durability = policy(DurabilityPolicy, bag_qos.durability.value, DurabilityPolicy.VOLATILE)
+    if profile.reliability not in (ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT):
+        profile.reliability = ReliabilityPolicy.RELIABLE
+    if profile.durability not in (DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL):
+        profile.durability = DurabilityPolicy.VOLATILE
+    profile.liveliness = policy(LivelinessPolicy, bag_qos.liveliness.value, LivelinessPolicy.AUTOMATIC)
+    if profile.liveliness not in (LivelinessPolicy.AUTOMATIC, LivelinessPolicy.MANUAL_BY_TOPIC):
+        profile.liveliness = LivelinessPolicy.AUTOMATIC
+    for field in ('deadline', 'lifespan', 'liveliness_lease_duration'):
+        value = getattr(bag_qos, field)
+        nanoseconds = int(value.sec) * 10**9 + int(value.nsec)
+        # 0 and the rmw "infinite" sentinel both mean "not set" for replay purposes.
+        if 0 < nanoseconds < 10**18:
+            setattr(profile, field, Duration(nanoseconds=nanoseconds))
+    return profile
+
+
+# -- writing --------------------------------------------------------------------------------------
+
+def serialize_canonical(msg):
+    """CDR bytes of an rclpy message with zeroed alignment padding.
+
+    rclpy's serializer leaves padding bytes uninitialised, so the same message can serialise to
+    different bytes; re-encoding through rosbags' serializer makes bag generation reproducible.
+    """
+    from rclpy.serialization import serialize_message
+    msgtype = msgtype_of(msg)
+    store = _typestore()
+    return bytes(store.serialize_cdr(store.deserialize_cdr(serialize_message(msg), msgtype), msgtype))
+
+
+class _CrcZstdMcapStorage:
+    """rosbags storage plugin: MCAP through the ``mcap`` writer (zstd chunks with CRCs)."""
+
+    def __init__(self, path, compression):
+        del compression  # chunk compression is always zstd here
+        self.path = path / ('%s_0.mcap' % path.name)
+        self._file = self.path.open('xb')
+        self._writer = McapFileWriter(self._file, chunk_size=CHUNK_SIZE,
+                                      compression=CompressionType.ZSTD, index_types=IndexType.ALL,
+                                      enable_crcs=True, enable_data_crcs=True)
+        self._writer.start(profile='ros2', library=MCAP_LIBRARY)
+        self._schema_ids = {}
+        self._channel_ids = {}
+        self._sequence = {}
+
+    def add_msgtype(self, connection):
+        encoding = 'ros2msg' if connection.msgdef.format.name == 'MSG' else 'ros2idl'
+        self._schema_ids[connection.msgtype] = self._writer.register_schema(
+            name=connection.msgtype, encoding=encoding, data=connection.msgdef.data.encode())
+
+    def add_connection(self, connection, offered_qos_profiles):
+        self._channel_ids[connection.id] = self._writer.register_channel(
+            topic=connection.topic, message_encoding=connection.ext.serialization_format,
+            schema_id=self._schema_ids[connection.msgtype],
+            metadata={'offered_qos_profiles': offered_qos_profiles})
+        self._sequence[connection.id] = 0
+
+    def write(self, connection, timestamp, data):
+        self._sequence[connection.id] += 1
+        self._writer.add_message(channel_id=self._channel_ids[connection.id], log_time=timestamp,
+                                 data=bytes(data), publish_time=timestamp,
+                                 sequence=self._sequence[connection.id])
+
+    def close(self, version, metadata):
+        del version
+        self._writer.add_metadata('rosbag2', {'serialized_metadata': metadata})
+        self._writer.finish()
+        self._file.close()
+
+
+class _Rosbag2Writer(Writer):
+    STORAGE_PLUGINS = {StoragePlugin.MCAP: _CrcZstdMcapStorage}
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP bag directory. Refuses an existing path unless ``overwrite``.
+
+    Use as a context manager; ``add_topic`` once per topic, then ``write`` in time order.
+    """
+
+    def __init__(self, path, overwrite=False):
+        self.path = Path(path)
+        if self.path.exists():
+            if not overwrite:
+                raise BagError('%s already exists; not overwriting it (choose another path or '
+                               'pass the overwrite option)' % self.path)
+            _remove_bag_dir(self.path)
+        if not self.path.parent.is_dir():
+            raise BagError('cannot write %s: folder %s does not exist' % (self.path, self.path.parent))
+        self._writer = _Rosbag2Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._connections = {}
+        self._open = False
+
+    def __enter__(self):
+        self.open()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def open(self):
+        if not self._open:
+            self._writer.open()
+            self._open = True
+
+    def add_topic(self, name, msgtype, qos=None):
+        """Register a topic. ``msgtype``: 'pkg/msg/Name' or an rclpy message class.
+
+        ``qos``: an rclpy QoSProfile, a rosbags Qos, or a list of either (one per publisher).
+        """
+        self.open()
+        if not isinstance(msgtype, str):
+            msgtype = msgtype_of(msgtype)
+        profiles = [] if qos is None else (list(qos) if isinstance(qos, (list, tuple)) and
+                                           not isinstance(qos, Qos) else [qos])
+        profiles = [p if isinstance(p, Qos) else qos_to_bag(p) for p in profiles]
+        try:
+            self._connections[name] = self._writer.add_connection(
+                name, msgtype, typestore=_typestore(), offered_qos_profiles=profiles)
+        except KeyError:
+            raise BagError("message type '%s' is unknown to the Jazzy type store" % msgtype) from None
+        return self._connections[name]
+
+    def write(self, topic, timestamp_ns, msg):
+        """Append one message: raw CDR bytes, or an rclpy message object (serialised here)."""
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            data = bytes(msg)  # recorded bytes stay byte-identical
+        else:
+            data = serialize_canonical(msg)
+        if topic not in self._connections:
+            if isinstance(msg, (bytes, bytearray, memoryview)):
+                raise BagError("topic '%s' was not added before writing raw bytes" % topic)
+            self.add_topic(topic, msgtype_of(msg))
+        self._writer.write(self._connections[topic], int(timestamp_ns), data)
+
+    def close(self):
+        if self._open:
+            self._writer.close()
+            self._open = False
+
+
+def _remove_bag_dir(path):
+    """Delete a previous bag directory, but only if it really is one (never an arbitrary folder)."""
+    if not (path / 'metadata.yaml').is_file():
+        raise BagError('%s exists and is not a rosbag2 bag; refusing to delete it' % path)
+    for entry in path.iterdir():
+        if entry.is_dir():
+            raise BagError('%s contains a folder; refusing to delete it' % path)
+    for entry in path.iterdir():
+        entry.unlink()
+    path.rmdir()
+
+
+# -- reading --------------------------------------------------------------------------------------
+
+class BagReader:
+    """Read a rosbag2 bag directory (or its .mcap file, when metadata.yaml sits beside it).
+
+    Every failure (missing path, not a bag, truncated or corrupt data) becomes a one-line BagError.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise BagError('%s: no such file or folder' % self.path)
+        bag_dir = self.path if self.path.is_dir() else self.path.parent
+        if not (bag_dir / 'metadata.yaml').is_file():
+            raise BagError('%s is not a rosbag2 bag (no metadata.yaml)' % self.path)
+        self.bag_dir = bag_dir
+        try:
+            self._reader = Reader(bag_dir)
+            self._reader.open()
+        except Exception as exc:  # rosbags raises several types for corrupt input
+            raise BagError('%s: cannot open bag: %s' % (self.path, _one_line(exc))) from None
+        self.topics = {}
+        for name, info in self._reader.topics.items():
+            qos = ()
+            for connection in info.connections:
+                qos += tuple(getattr(connection.ext, 'offered_qos_profiles', ()) or ())
+            self.topics[name] = TopicInfo(info.msgtype, info.msgcount, qos)
+
+    @property
+    def message_count(self):
+        return self._reader.message_count
+
+    @property
+    def start_time_ns(self):
+        return self._reader.start_time
+
+    @property
+    def end_time_ns(self):
+        return self._reader.end_time
+
+    @property
+    def duration_ns(self):
+        return self._reader.duration
+
+    def close(self):
+        self._reader.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def messages(self, topics=None):
+        """Yield (topic, timestamp_ns, raw_cdr_bytes, msgtype) in time order."""
+        connections = [c for c in self._reader.connections if topics is None or c.topic in topics]
+        try:
+            for connection, timestamp, data in self._reader.messages(connections=connections):
+                yield connection.topic, timestamp, bytes(data), connection.msgtype
+        except BagError:
+            raise
+        except Exception as exc:
+            raise BagError('%s: corrupt or truncated bag data: %s' % (self.path, _one_line(exc))) from None
+
+    def decoded(self, topics=None):
+        """Yield (topic, timestamp_ns, rclpy message) in time order."""
+        from rclpy.serialization import deserialize_message
+        classes = {}
+        for topic, timestamp, data, msgtype in self.messages(topics):
+            if msgtype not in classes:
+                classes[msgtype] = message_class(msgtype)
+            try:
+                msg = deserialize_message(data, classes[msgtype])
+            except Exception as exc:
+                raise BagError('%s: undecodable %s message on %s: %s'
+                               % (self.path, msgtype, topic, _one_line(exc))) from None
+            yield topic, timestamp, msg
+
+
+def _one_line(exc):
+    text = ' '.join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def bag_size_bytes(path):
+    path = Path(path)
+    return sum(f.stat().st_size for f in path.iterdir()) if path.is_dir() else os.path.getsize(path)

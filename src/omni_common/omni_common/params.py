@@ -1,0 +1,133 @@
+"""Declare node parameters from a table of specs: each with a description and a range.
+
+Ranges go on the ParameterDescriptor, so ``ros2 param describe`` shows them and rclpy rejects
+out-of-range updates; values from ``--params-file`` are checked here at start-up, including list
+elements and NaN, and reported as one clear ParameterError instead of a traceback.
+"""
+import math
+import signal
+import sys
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+
+class ParameterError(ValueError):
+    """A parameter value the node cannot run with; the message says which and why."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: object
+    description: str
+    min: float = None
+    max: float = None
+    read_only: bool = True
+    # Read-only by default: a parameter the node only reads at start must not pretend to be live.
+
+    def descriptor(self):
+        descriptor = ParameterDescriptor(name=self.name, description=self._full_description(),
+                                         read_only=self.read_only)
+        scalar = self.default if not isinstance(self.default, (list, tuple)) else None
+        if self.min is not None and self.max is not None and scalar is not None \
+                and not isinstance(scalar, bool):
+            if isinstance(scalar, int):
+                descriptor.integer_range = [IntegerRange(from_value=int(self.min),
+                                                         to_value=int(self.max), step=0)]
+            elif isinstance(scalar, float):
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(self.min), to_value=float(self.max), step=0.0)]
+        return descriptor
+
+    def _full_description(self):
+        if self.min is None and self.max is None:
+            return self.description
+        return '%s [range %s .. %s]' % (self.description,
+                                       '-inf' if self.min is None else self.min,
+                                       'inf' if self.max is None else self.max)
+
+    def check(self, value):
+        """Raise ParameterError unless ``value`` is finite and within [min, max] (elementwise)."""
+        values = value if isinstance(value, (list, tuple)) else [value]
+        for element in values:
+            if isinstance(element, bool) or not isinstance(element, (int, float)):
+                continue
+            if isinstance(element, float) and not math.isfinite(element):
+                raise ParameterError("parameter '%s' must be finite, got %r" % (self.name, element))
+            if self.min is not None and element < self.min:
+                raise ParameterError("parameter '%s' = %r is below its minimum %r (%s)"
+                                     % (self.name, element, self.min, self.description))
+            if self.max is not None and element > self.max:
+                raise ParameterError("parameter '%s' = %r is above its maximum %r (%s)"
+                                     % (self.name, element, self.max, self.description))
+
+
+def _coerce_integer_overrides(node, spec):
+    # YAML `lens_height: 1` is an integer; a float parameter should still accept it.
+    overrides = getattr(node, '_parameter_overrides', None)
+    if not overrides or spec.name not in overrides:
+        return
+    from rclpy.parameter import Parameter
+    override = overrides[spec.name]
+    if isinstance(spec.default, float) and override.type_ == Parameter.Type.INTEGER:
+        overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE, float(override.value))
+    elif isinstance(spec.default, (list, tuple)) and spec.default \
+            and isinstance(spec.default[0], float) and override.type_ == Parameter.Type.INTEGER_ARRAY:
+        overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
+                                         [float(v) for v in override.value])
+
+
+def declare_parameters(node, specs):
+    """Declare every spec on ``node``; return a namespace of the values (names with '.' -> '_')."""
+    from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                                  ParameterException)
+    values = {}
+    for spec in specs:
+        _coerce_integer_overrides(node, spec)
+        try:
+            value = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
+        except InvalidParameterValueException as exc:
+            raise ParameterError("parameter '%s' rejected: %s" % (spec.name, _one_line(exc))) from None
+        except (InvalidParameterTypeException, ParameterException, TypeError) as exc:
+            raise ParameterError("parameter '%s' has the wrong type (default %r): %s"
+                                 % (spec.name, spec.default, _one_line(exc))) from None
+        spec.check(value)
+        values[spec.name.replace('.', '_')] = value
+    return SimpleNamespace(**values)
+
+
+def _one_line(exc):
+    return ' '.join(str(exc).split())
+
+
+def run_node(node_factory, args=None):
+    """Standard main(): init, build the node, spin until Ctrl-C/SIGTERM, shut down cleanly.
+
+    Returns the process exit code: 0 on a normal stop, 2 when a parameter is refused. A node's
+    ``close()`` (if it has one) runs before the context goes down, e.g. to stop the motors.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+    except ParameterError as exc:
+        print('[ERROR] %s' % exc, file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut close() short
+        close = getattr(node, 'close', None)
+        if callable(close):
+            close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
