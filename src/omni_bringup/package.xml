@@ -7,7 +7,9 @@
   <maintainer email="robotics@example.com">Omni-vision AGV team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>omni_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
@@ -19,6 +21,9 @@
   <exec_depend>agv_base_driver</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>omni_testing</test_depend>
+  <test_depend>sensor_msgs</test_depend>
+  <test_depend>geometry_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

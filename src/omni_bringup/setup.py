@@ -22,6 +22,8 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'replay = omni_bringup.replay:main',
+            'record = omni_bringup.record:main',
         ],
     },
 )

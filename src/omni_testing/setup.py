@@ -22,6 +22,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'image_stream = omni_testing.image_stream:main',
         ],
     },
 )

@@ -1,0 +1,84 @@
+"""replay: publish a rosbag2 MCAP bag into the live graph (this machine has no `ros2 bag play`).
+
+    ros2 run omni_bringup replay BAG [--rate R] [--loop] [--topics T ...] [--remap FROM:=TO ...]
+                                     [--clock] [--wait-for-subscribers [N]] [--quiet]
+"""
+import argparse
+import signal
+import sys
+import threading
+
+from omni_bringup.cli import fail, init_node, shutdown, split_ros_args
+
+PROGRAM = 'replay'
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=(
+        'Publish a rosbag2 MCAP bag as its recorded CDR bytes with the recorded timing and QoS.'))
+    parser.add_argument('bag', help='bag folder (with metadata.yaml) or its .mcap file')
+    parser.add_argument('--rate', type=float, default=1.0, help='time scale (2 = twice as fast)')
+    parser.add_argument('--loop', action='store_true', help='start again at the end, until stopped')
+    parser.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
+                        help='only these topics (default: all)')
+    parser.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO',
+                        help='publish a recorded topic under another name')
+    parser.add_argument('--clock', action='store_true',
+                        help='publish /clock from the bag time (for nodes with use_sim_time)')
+    parser.add_argument('--wait-for-subscribers', type=int, nargs='?', const=1, default=0,
+                        metavar='N', help='deterministic start: wait until every topic has N '
+                        'subscribers (default 1 when given)')
+    parser.add_argument('--wait-timeout', type=float, default=30.0,
+                        help='seconds to wait for subscribers before starting anyway')
+    parser.add_argument('--start-offset', type=float, default=0.0,
+                        help='skip the first seconds of the bag')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    return parser.parse_args(argv)
+
+
+def parse_remaps(pairs):
+    remap = {}
+    for pair in pairs:
+        source, separator, target = pair.partition(':=')
+        if not separator or not source.startswith('/') or not target.startswith('/'):
+            raise ValueError("remap '%s' is not of the form /from:=/to" % pair)
+        remap[source] = target
+    return remap
+
+
+def main(argv=None):
+    argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    options = parse_args(argv)
+    from omni_common.bag_io import BagError
+    from omni_common.replayer import Replayer, ReplayOptions
+    try:
+        remap = parse_remaps(options.remap)
+    except ValueError as exc:
+        return fail(PROGRAM, str(exc), 2)
+    node = None
+    stop = threading.Event()
+    try:
+        node = init_node('omni_replay', ros_args)
+        replayer = Replayer(node, options.bag, ReplayOptions(
+            rate=options.rate, loop=options.loop, topics=tuple(options.topics), remap=remap,
+            publish_clock=options.clock, wait_for_subscribers=options.wait_for_subscribers,
+            wait_timeout=options.wait_timeout, start_offset=options.start_offset))
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        replayer.wait_for_subscribers()
+        from tqdm import tqdm
+        total = None if options.loop else sum(replayer.reader.topics[t].count for t in replayer.topics)
+        with tqdm(total=total, unit='msg', desc='replay', disable=options.quiet,
+                  file=sys.stderr) as bar:
+            replayer.play(progress=bar.update, should_stop=stop.is_set)
+        replayer.close()
+        return 0
+    except BagError as exc:
+        return fail(PROGRAM, str(exc))
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        shutdown(node)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,118 @@
+"""replay -> record round trip across separate processes, and the tools' error handling."""
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import PoseStamped
+from rosbags.rosbag2 import Reader
+
+from omni_common.bag_io import BagReader, BagWriter
+from omni_common.image_codec import bgr_to_image
+from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_testing.probe import wait_for_node
+from omni_testing.processes import find_executable, wait_until
+
+FRAMES = 20
+
+
+@pytest.fixture(scope='module')
+def source_bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp('bags') / 'source'
+    rng = np.random.default_rng(7)
+    with BagWriter(path) as bag:
+        bag.add_topic('/omni/image_raw', 'sensor_msgs/msg/Image', SENSOR_QOS)
+        bag.add_topic('/ground_truth/pose', PoseStamped, RELIABLE_QOS)
+        for i in range(FRAMES):
+            t = 1_700_000_000_000_000_000 + i * 50_000_000
+            image = bgr_to_image(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8), frame_id='cam')
+            image.header.stamp.sec, image.header.stamp.nanosec = divmod(t, 10**9)
+            bag.write('/omni/image_raw', t, image)
+            pose = PoseStamped()
+            pose.header.stamp = image.header.stamp
+            pose.header.frame_id = 'map'
+            pose.pose.position.x = i * 0.1
+            bag.write('/ground_truth/pose', t, pose)
+    return path
+
+
+def payloads(path):
+    by_topic = {}
+    for topic, _, data, _ in BagReader(path).messages():
+        by_topic.setdefault(topic, []).append(data)
+    return by_topic
+
+
+def test_replay_record_round_trip_is_byte_identical(source_bag, tmp_path, node_processes, ros_node):
+    out = tmp_path / 'recorded'
+    replay = node_processes.start('omni_bringup', 'replay',
+                                  [source_bag, '--wait-for-subscribers', '1', '--quiet'])
+    # the replay process is its own node on the graph, waiting for its audience
+    assert wait_for_node(ros_node, '/omni_replay', timeout=20), node_processes.dump_logs()
+    record = node_processes.start('omni_bringup', 'record',
+                                  [out, '--topics', '/omni/image_raw', '/ground_truth/pose'])
+    assert wait_until(lambda: not replay.alive(), 60), node_processes.dump_logs()
+    assert replay.popen.returncode == 0, replay.log()
+    time.sleep(1.0)  # let the last messages land
+    assert record.stop() == 0, record.log()
+
+    meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9
+    recorded, original = payloads(out), payloads(source_bag)
+    for topic in original:
+        assert len(recorded.get(topic, [])) == FRAMES, (topic, node_processes.dump_logs())
+        assert recorded[topic] == original[topic]
+    with Reader(out) as plain:  # readable by stock rosbags
+        qos = {c.topic: c.ext.offered_qos_profiles for c in plain.connections}
+        assert qos['/omni/image_raw'][0].reliability.name == 'BEST_EFFORT'
+        assert qos['/ground_truth/pose'][0].reliability.name == 'RELIABLE'
+
+
+def run_tool(name, *args):
+    return subprocess.run([find_executable('omni_bringup', name)] + [str(a) for a in args],
+                          capture_output=True, text=True, timeout=60)
+
+
+def corrupt_copy(source, tmp_path, how):
+    target = tmp_path / how
+    target.mkdir()
+    for f in source.iterdir():
+        data = f.read_bytes()
+        if f.suffix == '.mcap':
+            data = data[:len(data) // 3] if how == 'truncated' else bytes(len(data))
+        (target / f.name).write_bytes(data)
+    return target
+
+
+@pytest.mark.parametrize('case', ['missing', 'folder', 'truncated', 'zeroed', 'plain_file'])
+def test_replay_bad_input_is_one_line_and_nonzero(case, source_bag, tmp_path):
+    if case == 'missing':
+        path = tmp_path / 'missing'
+    elif case == 'folder':
+        path = tmp_path
+    elif case == 'plain_file':
+        path = tmp_path / 'notes.txt'
+        path.write_text('hello')
+    else:
+        path = corrupt_copy(source_bag, tmp_path, case)
+    result = run_tool('replay', path, '--quiet')
+    assert result.returncode != 0
+    lines = [l for l in result.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and lines[0].startswith('replay: error:'), result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+def test_replay_unknown_topic_is_reported(source_bag):
+    result = run_tool('replay', source_bag, '--topics', '/nope', '--quiet')
+    assert result.returncode != 0 and 'not in the bag' in result.stderr
+
+
+def test_record_never_overwrites(source_bag, tmp_path):
+    before = payloads(source_bag)
+    result = run_tool('record', source_bag, '--topics', '/x', '--duration', '0.1', '--quiet')
+    assert result.returncode != 0
+    assert 'not overwriting' in result.stderr and 'Traceback' not in result.stderr
+    assert payloads(source_bag) == before
+    missing_parent = run_tool('record', tmp_path / 'no' / 'such' / 'bag', '--all', '--quiet')
+    assert missing_parent.returncode != 0 and 'does not exist' in missing_parent.stderr
