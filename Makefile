@@ -9,13 +9,16 @@ VENV := .venv
 STAMP := $(VENV)/.installed-$(shell sha256sum env/requirements.lock | cut -c1-16)
 RUN := tools/ros_env
 COLCON_FLAGS := --base-paths src --event-handlers console_cohesion- summary+
-PYTEST_FLAGS ?=
+# Benchmarks run briefly inside `make test` (their tables still print); `make bench` runs them fully.
+PYTEST_FLAGS ?= -W ignore::DeprecationWarning --benchmark-max-time=0.2 --benchmark-min-rounds=3 \
+  --benchmark-columns=min,median,mean,max,rounds --benchmark-sort=name
 
-.PHONY: test build unit graph-tests env lock clean bags
+.PHONY: test build unit graph-tests env lock clean bench
 
 # Environment: rebuilt only when the lock file changes (the stamp carries the lock's hash).
 env: $(STAMP)
 $(STAMP): env/requirements.lock
+	@$(PYTHON) -c 'import ensurepip, venv' 2>/dev/null || { echo "error: $(PYTHON) cannot create virtual environments; on Debian: sudo apt install python3-venv"; exit 1; }
 	@echo "== creating the Python environment in $(VENV) from env/requirements.lock"
 	@rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +27,8 @@ $(STAMP): env/requirements.lock
 
 # Regenerate the hashed lock from env/requirements.in (needs network to the package index).
 lock:
-	$(VENV)/bin/uv pip compile --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
+	$(PYTHON) -m venv .cache/lock-venv && .cache/lock-venv/bin/pip install -q uv
+	.cache/lock-venv/bin/uv pip compile --python-version 3.11 --python-platform x86_64-manylinux_2_28 \
 	  --generate-hashes --no-emit-index-url --no-emit-find-links --no-header \
 	  env/requirements.in -o env/requirements.lock
 
@@ -35,12 +39,16 @@ build: env
 unit: build
 	$(RUN) colcon test $(COLCON_FLAGS) --executor sequential --return-code-on-test-failure \
 	  --pytest-args -q -p no:cacheprovider $(PYTEST_FLAGS)
-	$(RUN) colcon test-result --all
+	$(RUN) colcon test-result --all --verbose
 
 graph-tests: build
 	$(RUN) python -m pytest test -q -p no:cacheprovider $(PYTEST_FLAGS)
 
 test: unit graph-tests
+
+bench: build
+	$(RUN) python -m pytest src test -q -p no:cacheprovider -W ignore::DeprecationWarning \
+	  -k bench --benchmark-only --benchmark-columns=min,median,mean,max,rounds
 
 clean:
 	rm -rf build install log

@@ -10,6 +10,9 @@
   <exec_depend>omni_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
