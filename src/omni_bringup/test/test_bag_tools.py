@@ -116,3 +116,28 @@ def test_record_never_overwrites(source_bag, tmp_path):
     assert payloads(source_bag) == before
     missing_parent = run_tool('record', tmp_path / 'no' / 'such' / 'bag', '--all', '--quiet')
     assert missing_parent.returncode != 0 and 'does not exist' in missing_parent.stderr
+
+
+def test_replay_loop_clock_remap_and_rate(source_bag, node_processes, ros_node):
+    from rosgraph_msgs.msg import Clock
+    clock, poses = [], []
+    ros_node.create_subscription(Clock, '/clock', lambda m: clock.append(
+        m.clock.sec * 10**9 + m.clock.nanosec), RELIABLE_QOS)
+    ros_node.create_subscription(PoseStamped, '/replayed/pose', lambda m: poses.append(
+        m.pose.position.x), RELIABLE_QOS)
+    replay = node_processes.start('omni_bringup', 'replay', [
+        source_bag, '--topics', '/ground_truth/pose', '--remap', '/ground_truth/pose:=/replayed/pose',
+        '--loop', '--clock', '--rate', '4', '--wait-for-subscribers', '--quiet'])
+    from omni_testing.probe import spin_until
+    # 20 poses span 0.95 s of bag time; at rate 4 a pass is ~0.24 s: several passes soon.
+    assert spin_until(ros_node, lambda: len(poses) >= 2 * FRAMES + 5, 30), replay.log()
+    assert replay.alive()  # --loop keeps going until stopped
+    assert replay.stop() == 0
+    first_pass = poses[:FRAMES]
+    assert first_pass == pytest.approx([i * 0.1 for i in range(FRAMES)])
+    assert poses[FRAMES:2 * FRAMES] == first_pass
+    start = 1_700_000_000_000_000_000
+    assert clock and all(start <= t <= start + 19 * 50_000_000 for t in clock)
+    # within a pass the clock never runs backwards
+    backwards = sum(1 for a, b in zip(clock, clock[1:]) if b < a)
+    assert backwards <= len(poses) // FRAMES + 1
