@@ -1,0 +1,1 @@
+pytest_plugins = ['omni_testing.pytest_plugin']
