@@ -19,9 +19,11 @@ setup(
     maintainer_email='robotics@example.com',
     description='Serial bridge to the AGV motor/servo controller with a CRC-checked protocol and a firmware simulator.',
     license='Apache-2.0',
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'hypothesis']},
     entry_points={
         'console_scripts': [
+            'base_driver = agv_base_driver.base_driver_node:main',
+            'firmware_sim = agv_base_driver.firmware_sim_node:main',
         ],
     },
 )

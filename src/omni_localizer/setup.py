@@ -22,6 +22,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'localizer = omni_localizer.localizer_node:main',
         ],
     },
 )

@@ -22,6 +22,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'generate_bags = omni_sim.generate_bags:main',
         ],
     },
 )

@@ -22,6 +22,9 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'beacon_detector = omni_tracker.detector_node:main',
+            'beacon_tracker = omni_tracker.tracker_node:main',
+            'compare_trackers = omni_tracker.compare_trackers:main',
         ],
     },
 )

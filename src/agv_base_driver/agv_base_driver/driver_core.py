@@ -1,0 +1,248 @@
+"""The base driver's logic without ROS or a serial port: link state, watchdog, commands, odometry.
+
+The node feeds it bytes and wall-clock seconds and writes the bytes it returns; everything that
+decides what the robot does lives here so it can be tested offline against ``FirmwareModel``.
+"""
+import math
+from dataclasses import dataclass
+
+from agv_base_driver import protocol as p
+from agv_base_driver.kinematics import CommandShaper, DiffDriveGeometry, WheelOdometry, tick_delta
+
+DISCONNECTED = 'disconnected'  # port not open
+HANDSHAKE = 'handshake'  # port open, waiting for the controller's Version
+CONNECTED = 'connected'
+SILENT = 'silent'  # handshake done once, but no valid frame for link_timeout
+
+
+@dataclass
+class DriverConfig:
+    wheel_radius: float = 0.075
+    track_width: float = 0.40
+    ticks_per_rev: int = 4096
+    max_linear_velocity: float = 1.0
+    max_angular_velocity: float = 2.0
+    max_linear_acceleration: float = 1.0
+    max_angular_acceleration: float = 3.0
+    max_wheel_speed: float = 20.0
+    command_period: float = 0.05
+    cmd_vel_timeout: float = 0.5  # 0 disables the watchdog
+    heartbeat_period: float = 0.2
+    link_timeout: float = 0.5
+    handshake_retry: float = 0.3
+    wheel_variance_per_meter: float = 1e-4
+    wheel_speed_variance: float = 1e-4
+    auto_enable: bool = True
+    servo_count: int = 2
+    servo_min_angle: float = -0.5 * math.pi
+    servo_max_angle: float = 0.5 * math.pi
+
+    @property
+    def geometry(self):
+        return DiffDriveGeometry(self.wheel_radius, self.track_width, self.ticks_per_rev)
+
+
+@dataclass
+class OdometryUpdate:
+    time: float  # host clock (s) the frame arrived
+    encoders: p.Encoders
+
+
+class DriverCore:
+    def __init__(self, config=None):
+        self.config = config or DriverConfig()
+        c = self.config
+        self.geometry = c.geometry
+        self.shaper = CommandShaper(self.geometry, c.max_linear_velocity, c.max_angular_velocity,
+                                    c.max_linear_acceleration, c.max_angular_acceleration,
+                                    c.max_wheel_speed)
+        self.odometry = WheelOdometry(self.geometry, c.wheel_variance_per_meter,
+                                      c.wheel_speed_variance)
+        self.encoder = p.FrameEncoder()
+        self.decoder = p.FrameDecoder()
+        self.state = DISCONNECTED
+        self.version = None
+        self.incompatible = None  # a Version with a protocol we do not speak
+        self.status = None
+        self.ranges = None
+        self.cmd = (0.0, 0.0)
+        self.cmd_time = None
+        self.wheel_command = (0.0, 0.0)
+        self.estop_requested = False
+        self.enabled_requested = c.auto_enable
+        self.frames_sent = 0
+        self.connects = 0
+        self.encoder_jumps = 0
+        self._last_rx = None
+        self._last_control = None
+        self._last_heartbeat = -math.inf
+        self._last_handshake = -math.inf
+        self._last_ticks = None  # (boot_id, time_ms, left, right)
+        self._pending = []
+        self._start = None
+
+    # ---- link events -------------------------------------------------------------------------
+    def on_connected(self, now):
+        """Port just opened: start the handshake. Returns bytes to write."""
+        self.state = HANDSHAKE
+        self.decoder.reset()
+        self.version = None
+        self._last_rx = now
+        self._last_handshake = now
+        return self._frame(p.VersionRequest())
+
+    def on_disconnected(self):
+        self.state = DISCONNECTED
+        self.decoder.reset()
+        self.version = None
+        self.shaper.stop()
+
+    def link_state(self, now):
+        if self.state == CONNECTED and now - self._last_rx > self.config.link_timeout:
+            self.state = SILENT
+        return self.state
+
+    def receive(self, data, now):
+        """Decode incoming bytes; returns the list of decoded messages (after applying them)."""
+        messages = []
+        for frame in self.decoder.feed(data):
+            self._last_rx = now
+            message = frame.message
+            if isinstance(message, p.Version):
+                self._on_version(message)
+            elif self.version is None:
+                continue  # telemetry before the handshake: counters may be from an old boot
+            elif isinstance(message, p.Encoders):
+                self._on_encoders(message)
+            elif isinstance(message, p.Status):
+                self.status = message
+                self._enforce_drive_state(message)
+            elif isinstance(message, p.Ranges):
+                self.ranges = message
+            else:
+                continue  # host->controller types echoed back: ignore
+            if self.state == SILENT:
+                self.state = CONNECTED
+            messages.append(message)
+        return messages
+
+    def _on_version(self, version):
+        if version.protocol != p.PROTOCOL_VERSION:
+            self.version = None
+            self.state = HANDSHAKE
+            self.incompatible = version
+            return
+        if self._last_ticks is not None and self._last_ticks[0] != version.boot_id:
+            self._last_ticks = None  # controller rebooted: its counters restarted
+        self.version = version
+        self.state = CONNECTED
+        self.connects += 1
+        self._pending.append(self._drive_state_message())
+
+    def _on_encoders(self, enc):
+        boot = self.version.boot_id
+        if self._last_ticks is not None and self._last_ticks[0] == boot:
+            _, last_ms, last_left, last_right = self._last_ticks
+            elapsed = ((enc.time_ms - last_ms) & 0xFFFFFFFF) / 1000.0
+            d_left = tick_delta(enc.left_ticks, last_left)
+            d_right = tick_delta(enc.right_ticks, last_right)
+            # More travel than the wheels can physically do in the elapsed time is a glitch.
+            limit = 2.0 * self.config.max_wheel_speed * max(elapsed, 0.02) \
+                * self.geometry.ticks_per_rev / (2.0 * math.pi) + 4
+            if abs(d_left) > limit or abs(d_right) > limit or elapsed > 3600.0:
+                self.encoder_jumps += 1
+            else:
+                self.odometry.update_ticks(d_left, d_right)
+        self.odometry.set_wheel_speeds(enc.left_speed, enc.right_speed)
+        self._last_ticks = (boot, enc.time_ms, enc.left_ticks, enc.right_ticks)
+
+    def _drive_state_message(self):
+        if self.estop_requested:
+            return p.Enable(p.DRIVE_ESTOP)
+        return p.Enable(p.DRIVE_ENABLED if self.enabled_requested else p.DRIVE_DISABLED)
+
+    def _enforce_drive_state(self, status):
+        wanted = self._drive_state_message().state
+        if status.drive_state != wanted:
+            self._pending.append(p.Enable(wanted))
+
+    # ---- inputs ------------------------------------------------------------------------------
+    def set_cmd_vel(self, v, w, now):
+        """Returns False (and ignores it) for a non-finite command."""
+        if not (math.isfinite(v) and math.isfinite(w)):
+            return False
+        self.cmd = (float(v), float(w))
+        self.cmd_time = now
+        return True
+
+    def set_estop(self, active):
+        if active != self.estop_requested:
+            self.estop_requested = active
+            self._pending.append(self._drive_state_message())
+
+    def set_enabled(self, enabled):
+        if enabled != self.enabled_requested:
+            self.enabled_requested = enabled
+            self._pending.append(self._drive_state_message())
+
+    def set_servo(self, servo_id, angle):
+        """Queue a servo command; returns an error string for a bad request, else None."""
+        c = self.config
+        if not 0 <= servo_id < c.servo_count:
+            return 'servo id %d outside 0..%d' % (servo_id, c.servo_count - 1)
+        if not math.isfinite(angle):
+            return 'servo angle is not finite'
+        angle = min(max(angle, c.servo_min_angle), c.servo_max_angle)
+        self._pending.append(p.ServoCommand(servo_id, float(angle)))
+        return None
+
+    def cmd_age(self, now):
+        return math.inf if self.cmd_time is None else now - self.cmd_time
+
+    def watchdog_tripped(self, now):
+        timeout = self.config.cmd_vel_timeout
+        return timeout > 0.0 and self.cmd_age(now) > timeout or self.cmd_time is None
+
+    # ---- periodic output ---------------------------------------------------------------------
+    def control_step(self, now):
+        """Called every command period: returns the bytes to send now."""
+        c = self.config
+        dt = 0.0 if self._last_control is None else min(max(now - self._last_control, 0.0),
+                                                        2.0 * c.command_period)
+        self._last_control = now
+        if self._start is None:
+            self._start = now
+        state = self.link_state(now)
+        out = bytearray()
+        if state == DISCONNECTED:
+            self.shaper.stop()
+            return bytes(out)
+        if state == HANDSHAKE:
+            self.shaper.stop()
+            if now - self._last_handshake >= c.handshake_retry:
+                self._last_handshake = now
+                out += self._frame(p.VersionRequest())
+            return bytes(out)
+        for message in self._pending:
+            out += self._frame(message)
+        self._pending.clear()
+        if self.watchdog_tripped(now) or self.estop_requested or not self.enabled_requested:
+            left, right = self.shaper.stop()
+        else:
+            left, right = self.shaper.step(self.cmd[0], self.cmd[1], dt)
+        self.wheel_command = (left, right)
+        out += self._frame(p.WheelVelocity(left, right))
+        if now - self._last_heartbeat >= c.heartbeat_period:
+            self._last_heartbeat = now
+            out += self._frame(p.Heartbeat(int((now - self._start) * 1000.0) & 0xFFFFFFFF))
+        return bytes(out)
+
+    def stop_frames(self):
+        """What to send on shutdown: zero wheel speeds, then disable the drive."""
+        self.shaper.stop()
+        self.wheel_command = (0.0, 0.0)
+        return self._frame(p.WheelVelocity(0.0, 0.0)) + self._frame(p.Enable(p.DRIVE_DISABLED))
+
+    def _frame(self, message):
+        self.frames_sent += 1
+        return self.encoder.encode(message)

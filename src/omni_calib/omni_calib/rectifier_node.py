@@ -1,0 +1,112 @@
+"""rectifier node: /omni/image_raw -> /omni/image_rect (perspective), /omni/image_panorama
+(cylindrical unwrap) and /omni/camera_info. Maps are built once at start; each frame is a remap.
+
+Bad frames (wrong encoding, size not matching the calibration, truncated data) are reported on
+/diagnostics with a throttled log line and skipped.
+"""
+import math
+
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+
+from omni_calib.calibration_file import CalibrationFileError, load_calibration
+from omni_calib.fisheye_model import FisheyeModel
+from omni_calib.rectify import camera_info_fields, panorama_maps, perspective_maps, remap
+from omni_common.diagnostics import OK, DiagnosticsReporter
+from omni_common.image_codec import ImageDecodeError, bgr_to_image, image_to_bgr
+from omni_common.params import ParameterError, ParamSpec, declare_parameters
+from omni_common.qos import SENSOR_QOS
+
+OPTICAL_FRAME = 'omni_camera_optical_frame'
+
+PARAMS = [
+    ParamSpec('calibration_file', '', 'calibration YAML written by `calibrate`; empty = use the '
+              'lens_* parameters below'),
+    ParamSpec('use_svr', False, 'build the maps from the SVR mapping in the calibration file '
+              'instead of its radius->angle model'),
+    ParamSpec('lens_f', 236.0, 'fallback lens focal length, px per rad', 10.0, 10000.0),
+    ParamSpec('lens_cx', 403.7, 'fallback principal point u, px', 0.0, 20000.0),
+    ParamSpec('lens_cy', 396.2, 'fallback principal point v, px', 0.0, 20000.0),
+    ParamSpec('lens_k', [0.018, -0.0021], 'fallback radial coefficients k1.. of r = f w (1 + k1 w^2 + ...)',
+              -10.0, 10.0),
+    ParamSpec('lens_width', 800, 'fallback image width, px', 16, 20000),
+    ParamSpec('lens_height', 800, 'fallback image height, px', 16, 20000),
+    ParamSpec('lens_max_incidence_deg', 92.5, 'fallback half field of view, deg', 10.0, 179.0),
+    ParamSpec('rect_width', 640, 'perspective image width, px', 16, 8000),
+    ParamSpec('rect_height', 640, 'perspective image height, px', 16, 8000),
+    ParamSpec('rect_fov_deg', 120.0, 'perspective horizontal field of view, deg', 1.0, 170.0),
+    ParamSpec('panorama_width', 1440, 'panorama width, px (360 deg of azimuth)', 16, 16000),
+    ParamSpec('panorama_height', 360, 'panorama height, px', 8, 8000),
+    ParamSpec('panorama_min_elevation_deg', -2.5, 'panorama bottom edge, deg above the lens horizon',
+              -60.0, 80.0),
+    ParamSpec('panorama_max_elevation_deg', 60.0, 'panorama top edge, deg above the lens horizon',
+              -50.0, 85.0),
+]
+
+
+class Rectifier(Node):
+    def __init__(self):
+        super().__init__('rectifier')
+        self.p = declare_parameters(self, PARAMS)
+        if self.p.panorama_max_elevation_deg <= self.p.panorama_min_elevation_deg:
+            raise ParameterError('panorama_max_elevation_deg must exceed panorama_min_elevation_deg')
+        self.model, mapper = self._load_model()
+        self.rect_maps = perspective_maps(mapper, self.p.rect_width, self.p.rect_height, self.p.rect_fov_deg)
+        self.panorama_maps = panorama_maps(mapper, self.p.panorama_width, self.p.panorama_height,
+                                           self.p.panorama_min_elevation_deg,
+                                           self.p.panorama_max_elevation_deg)
+        fields = camera_info_fields(self.model)
+        self.camera_info = CameraInfo(width=fields['width'], height=fields['height'],
+                                      distortion_model=fields['distortion_model'], d=fields['d'],
+                                      k=fields['k'], r=fields['r'], p=fields['p'])
+        self.expected_size = (self.model.width, self.model.height)
+        self.diagnostics = DiagnosticsReporter(self, 'rectifier')
+        self.diagnostics.set(OK, 'waiting for images', frames=0)
+        self.frames = 0
+        self.rect_pub = self.create_publisher(Image, '/omni/image_rect', SENSOR_QOS)
+        self.panorama_pub = self.create_publisher(Image, '/omni/image_panorama', SENSOR_QOS)
+        self.info_pub = self.create_publisher(CameraInfo, '/omni/camera_info', SENSOR_QOS)
+        self.create_subscription(Image, '/omni/image_raw', self.on_image, SENSOR_QOS)
+        self.get_logger().info('rectifier ready: %r, maps %dx%d and %dx%d' % (
+            self.model, self.p.rect_width, self.p.rect_height, self.p.panorama_width, self.p.panorama_height))
+
+    def _load_model(self):
+        if self.p.calibration_file:
+            try:
+                calibration = load_calibration(self.p.calibration_file, load_svr=self.p.use_svr)
+            except CalibrationFileError as exc:
+                raise ParameterError('calibration_file: %s' % exc) from None
+            if self.p.use_svr and calibration.svr is None:
+                raise ParameterError('use_svr is set but %s has no SVR mapping' % self.p.calibration_file)
+            model = calibration.camera_model
+            return model, (calibration.svr if self.p.use_svr else model)
+        try:
+            model = FisheyeModel(self.p.lens_f, self.p.lens_cx, self.p.lens_cy, k=list(self.p.lens_k),
+                                 width=self.p.lens_width, height=self.p.lens_height,
+                                 max_incidence=math.radians(self.p.lens_max_incidence_deg))
+        except ValueError as exc:
+            raise ParameterError('lens_* parameters: %s' % exc) from None
+        return model, model
+
+    def on_image(self, msg):
+        try:
+            image = image_to_bgr(msg, expected_size=self.expected_size)
+        except ImageDecodeError as exc:
+            self.diagnostics.bad_input(str(exc))
+            return
+        header = msg.header
+        self.rect_pub.publish(bgr_to_image(remap(image, self.rect_maps), header.stamp, OPTICAL_FRAME))
+        self.panorama_pub.publish(bgr_to_image(remap(image, self.panorama_maps), header.stamp, OPTICAL_FRAME))
+        self.camera_info.header = header
+        self.info_pub.publish(self.camera_info)
+        self.frames += 1
+        self.diagnostics.set(OK, 'rectifying', frames=self.frames)
+
+
+def main(args=None):
+    from omni_common.params import run_node
+    return run_node(Rectifier, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,28 @@
+# Default parameters of the `localizer` node: the paper's setup (§6).
+#   install/omni_localizer/lib/omni_localizer/localizer --ros-args --params-file <this file>
+localizer:
+  ros__parameters:
+    beacon_names: [a, b]
+    # x, y, z per beacon in map (m): A at the origin, B 1.67 m along +X
+    beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]
+    lens_height: 0.88
+    # empty: the camera_* values below (the simulator's true lens) until a calibration exists
+    calibration_file: ''
+    camera_f: 236.0
+    camera_cx: 403.7
+    camera_cy: 396.2
+    camera_k: [0.018, -0.0021]
+    image_width: 800
+    image_height: 800
+    pixel_sigma_floor: 0.3
+    default_pixel_sigma: 1.0
+    min_incidence_deg: 2.0
+    max_incidence_deg: 80.0
+    range_gap_tolerance: 0.05
+    consistency_p_value: 1.0e-06
+    max_position_std: 0.25
+    max_yaw_std_deg: 5.0
+    sync_timeout: 0.3
+    sync_max_pending: 50
+    path_max_length: 2000
+    map_frame: map

@@ -1,0 +1,106 @@
+"""Standard-message conversions of the localizer: tracks in, poses out (no rclpy node here)."""
+import math
+
+import numpy as np
+import yaml
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+
+from omni_calib.fisheye_model import FisheyeModel
+
+# Variance published for the pose components the solver does not estimate (z, roll, pitch):
+# large, as REP-145 / robot_localization expect for "unknown".
+UNKNOWN_VARIANCE = 1e6
+_XY_YAW = (0, 1, 5)           # indices of x, y, yaw in the 6x6 pose covariance
+
+
+class TrackError(ValueError):
+    """A track message the localizer cannot use; the message says why."""
+
+
+def stamp_to_ns(stamp):
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def track_measurement(odometry, default_sigma):
+    """nav_msgs/Odometry track -> (stamp_ns, pixel (2,), pixel covariance (2, 2)).
+
+    Covariance all zero means the tracker did not fill it: ``default_sigma`` px is used.
+    Raises TrackError for NaN / infinite values or a covariance that is not positive definite."""
+    position = odometry.pose.pose.position
+    pixel = np.array([position.x, position.y], dtype=float)
+    if not np.all(np.isfinite(pixel)):
+        raise TrackError('track pixel is not finite: (%r, %r)' % (position.x, position.y))
+    covariance = np.asarray(odometry.pose.covariance, dtype=float)
+    cov = covariance[[0, 1, 6, 7]].reshape(2, 2)
+    if not np.all(np.isfinite(cov)):
+        raise TrackError('track pixel covariance is not finite')
+    if not np.any(cov):
+        cov = np.eye(2) * default_sigma ** 2
+    cov = 0.5 * (cov + cov.T)
+    if cov[0, 0] <= 0 or np.linalg.det(cov) <= 0:
+        raise TrackError('track pixel covariance is not positive definite: %s'
+                         % np.array2string(cov.ravel(), precision=4))
+    return stamp_to_ns(odometry.header.stamp), pixel, cov
+
+
+def status_state(array, status_name):
+    """(stamp_ns, state string or None) from a /omni/beacon_<name>/status DiagnosticArray."""
+    for status in array.status:
+        if status.name == status_name:
+            for value in status.values:
+                if value.key == 'state':
+                    return stamp_to_ns(array.header.stamp), value.value
+            return stamp_to_ns(array.header.stamp), None
+    return stamp_to_ns(array.header.stamp), None
+
+
+def yaw_to_quaternion(yaw):
+    """(x, y, z, w) of a rotation by ``yaw`` about +z."""
+    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def quaternion_to_yaw(q):
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def pose_message(result, stamp, frame_id):
+    """PoseResult (ok) -> PoseWithCovarianceStamped on the floor (z = 0)."""
+    msg = PoseWithCovarianceStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.pose.pose.position.x = float(result.x)
+    msg.pose.pose.position.y = float(result.y)
+    msg.pose.pose.position.z = 0.0
+    q = msg.pose.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_to_quaternion(result.yaw)
+    covariance = np.zeros((6, 6))
+    covariance[np.ix_(_XY_YAW, _XY_YAW)] = result.cov
+    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
+    msg.pose.covariance = [float(v) for v in covariance.ravel()]
+    return msg
+
+
+def path_pose(pose_msg):
+    stamped = PoseStamped()
+    stamped.header = pose_msg.header
+    stamped.pose = pose_msg.pose.pose
+    return stamped
+
+
+def load_camera_model(path):
+    """FisheyeModel from a YAML calibration file: the model mapping at the top level or under
+    ``camera_model``. Raises ValueError with a clear reason."""
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except OSError as exc:
+        raise ValueError('cannot read calibration file %s: %s' % (path, exc.strerror)) from None
+    except yaml.YAMLError as exc:
+        raise ValueError('calibration file %s is not valid YAML: %s'
+                         % (path, ' '.join(str(exc).split()))) from None
+    if isinstance(data, dict) and isinstance(data.get('camera_model'), dict):
+        data = data['camera_model']
+    try:
+        return FisheyeModel.from_dict(data)
+    except ValueError as exc:
+        raise ValueError('calibration file %s: %s' % (path, exc)) from None

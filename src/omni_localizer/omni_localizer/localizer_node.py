@@ -1,0 +1,207 @@
+"""`localizer` node: beacon tracks -> /agv/pose, /agv/path and diagnostics.
+
+Subscribes /omni/beacon_<name>/track (nav_msgs/Odometry) and /omni/beacon_<name>/status for each
+configured beacon, groups them by image stamp (TrackSynchronizer), solves the pose (PoseSolver)
+and publishes it with the image's stamp. Frames the solver rejects publish nothing; the reason
+goes to a throttled log line and /diagnostics.
+"""
+import math
+import time
+from collections import Counter, deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+
+from omni_calib.fisheye_model import FisheyeModel
+from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
+from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
+from omni_localizer.beacon_observations import observe_pixels
+from omni_localizer.localizer_messages import (TrackError, load_camera_model, path_pose,
+                                               pose_message, stamp_to_ns, status_state,
+                                               track_measurement)
+from omni_localizer.pose_solver import REASON_KEYS, REASONS, PoseSolver, SolverConfig
+from omni_localizer.track_sync import TrackSynchronizer
+
+PARAMETERS = [
+    ParamSpec('beacon_names', ['a', 'b'],
+              'beacon names; beacon <name> is tracked on /omni/beacon_<name>/track'),
+    ParamSpec('beacon_positions', [0.0, 0.0, 2.43, 1.67, 0.0, 2.46],
+              'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0, 1000.0),
+    ParamSpec('lens_height', 0.88, 'height of the lens above the floor, m', 0.05, 10.0),
+    ParamSpec('calibration_file', '',
+              'camera calibration YAML (FisheyeModel mapping); empty: use the camera_* parameters'),
+    ParamSpec('camera_f', 236.0, 'fisheye focal length, px/rad', 10.0, 5000.0),
+    ParamSpec('camera_cx', 403.7, 'principal point u, px', 0.0, 10000.0),
+    ParamSpec('camera_cy', 396.2, 'principal point v, px', 0.0, 10000.0),
+    ParamSpec('camera_k', [0.018, -0.0021], 'odd-polynomial radial distortion coefficients k1, k2, ...',
+              -10.0, 10.0),
+    ParamSpec('image_width', 800, 'image width, px', 1, 100000),
+    ParamSpec('image_height', 800, 'image height, px', 1, 100000),
+    ParamSpec('pixel_sigma_floor', 0.3, 'pixel noise added in quadrature to every track covariance, px',
+              0.0, 100.0),
+    ParamSpec('default_pixel_sigma', 1.0, 'pixel noise assumed when a track carries no covariance, px',
+              0.01, 100.0),
+    ParamSpec('min_incidence_deg', 2.0,
+              'beacons closer to the zenith than this are used through their tangent only, deg',
+              0.0, 30.0),
+    ParamSpec('max_incidence_deg', 80.0, 'beacons closer to the horizon lose their range, deg',
+              10.0, 89.9),
+    ParamSpec('range_gap_tolerance', 0.05,
+              'how far two range circles may miss each other (plus 4 sigma) before rejection, m',
+              0.0, 10.0),
+    ParamSpec('consistency_p_value', 1e-6,
+              'chi-square false-rejection probability of the residual test; 0 disables it', 0.0, 0.5),
+    ParamSpec('max_position_std', 0.25, 'poses with a larger position std are not published, m',
+              0.001, 100.0),
+    ParamSpec('max_yaw_std_deg', 5.0, 'poses with a larger heading std are not published, deg',
+              0.01, 180.0),
+    ParamSpec('sync_timeout', 0.3,
+              'wait this long for all beacons of a frame before solving with what arrived, s',
+              0.0, 10.0),
+    ParamSpec('sync_max_pending', 50, 'frames waiting for beacons at most', 1, 10000),
+    ParamSpec('path_max_length', 2000, 'poses kept in /agv/path', 1, 1000000),
+    ParamSpec('map_frame', 'map', 'frame_id of the published pose and path'),
+]
+
+
+def beacon_positions(values):
+    names = list(values.beacon_names)
+    flat = list(values.beacon_positions)
+    if len(names) < 2:
+        raise ParameterError('beacon_names needs at least two beacons, got %r' % (names,))
+    if len(set(names)) != len(names) or not all(names):
+        raise ParameterError('beacon_names must be unique and non-empty, got %r' % (names,))
+    if len(flat) != 3 * len(names):
+        raise ParameterError('beacon_positions must hold x, y, z for each of the %d beacons (%d numbers), '
+                             'got %d' % (len(names), 3 * len(names), len(flat)))
+    return names, np.asarray(flat, dtype=float).reshape(-1, 3)
+
+
+def build_solver(values):
+    """PoseSolver from the parameter namespace (shared with the offline evaluation)."""
+    _, positions = beacon_positions(values)
+    try:
+        config = SolverConfig(min_incidence=math.radians(values.min_incidence_deg),
+                              max_incidence=math.radians(values.max_incidence_deg),
+                              range_gap_tolerance=values.range_gap_tolerance,
+                              consistency_p_value=values.consistency_p_value,
+                              max_position_std=values.max_position_std,
+                              max_yaw_std=math.radians(values.max_yaw_std_deg))
+        return PoseSolver(positions, values.lens_height, config)
+    except ValueError as exc:
+        raise ParameterError('localizer parameters: %s' % exc) from None
+
+
+def build_camera_model(values):
+    try:
+        if values.calibration_file:
+            return load_camera_model(values.calibration_file)
+        return FisheyeModel(values.camera_f, values.camera_cx, values.camera_cy, values.camera_k,
+                            values.image_width, values.image_height)
+    except ValueError as exc:
+        raise ParameterError('camera model: %s' % exc) from None
+
+
+class LocalizerNode(Node):
+    def __init__(self):
+        super().__init__('localizer')
+        self.values = declare_parameters(self, PARAMETERS)
+        self.names, _ = beacon_positions(self.values)
+        self.solver = build_solver(self.values)
+        self.camera_model = build_camera_model(self.values)
+        self.sync = TrackSynchronizer(self.names, self.values.sync_timeout, self.values.sync_max_pending)
+        self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, '/agv/pose', RELIABLE_QOS)
+        self.path_publisher = self.create_publisher(Path, '/agv/path', LATCHED_QOS)
+        self.path = Path()
+        self.path.header.frame_id = self.values.map_frame
+        self.path_poses = deque(maxlen=self.values.path_max_length)
+        self.last_path_stamp = -1
+        self.diagnostics = DiagnosticsReporter(self, 'localizer')
+        self.poses_published = 0
+        self.rejections = Counter()
+        for name in self.names:
+            self.create_subscription(Odometry, '/omni/beacon_%s/track' % name,
+                                     lambda msg, name=name: self.on_track(name, msg), RELIABLE_QOS)
+            self.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % name,
+                                     lambda msg, name=name: self.on_status(name, msg), RELIABLE_QOS)
+        # timed-out frames (a tracker that stays silent) are released from here
+        self.create_timer(max(self.values.sync_timeout / 2.0, 0.02), self.flush)
+        self.diagnostics.set(OK, 'waiting for beacon tracks', poses_published=0)
+        self.get_logger().info('localizer: beacons %s at %s, lens height %.3f m, %s' % (
+            ', '.join(self.names), np.array2string(self.solver.positions, precision=3).replace('\n', ''),
+            self.solver.lens_height, self.camera_model))
+
+    def on_track(self, name, msg):
+        try:
+            stamp_ns, pixel, cov = track_measurement(msg, self.values.default_pixel_sigma)
+        except TrackError as exc:
+            self.diagnostics.bad_input('beacon %s: %s' % (name, exc))
+            # the beacon has answered for this frame, with nothing usable: don't wait for it
+            if self.sync.add_absent(name, stamp_to_ns(msg.header.stamp), time.monotonic()):
+                self.flush()
+            return
+        if self.sync.add_track(name, stamp_ns, pixel, cov, time.monotonic()):
+            self.flush()
+
+    def on_status(self, name, msg):
+        stamp_ns, state = status_state(msg, 'beacon_%s' % name)
+        if state is None:
+            self.diagnostics.bad_input('beacon %s: status without a beacon_%s state' % (name, name))
+            return
+        if state != 'tracking' and self.sync.add_absent(name, stamp_ns, time.monotonic()):
+            self.flush()
+
+    def flush(self):
+        for frame in self.sync.pop_ready(time.monotonic()):
+            self.solve_frame(frame)
+
+    def solve_frame(self, frame):
+        batch = self.solver.solve_pixels(self.camera_model, frame.pixels[None], frame.pixel_cov[None],
+                                         frame.valid[None], self.values.pixel_sigma_floor)
+        result = batch.frame(0)
+        stamp = _stamp_msg(frame.stamp_ns)
+        if not result.ok:
+            key = REASON_KEYS[result.reason]
+            self.rejections[key] += 1
+            self.get_logger().warning(
+                'no pose for frame %d.%09d: %s (%d beacons tracked)' % (
+                    frame.stamp_ns // 10**9, frame.stamp_ns % 10**9, REASONS[result.reason],
+                    int(frame.valid.sum())), throttle_duration_sec=5.0)
+            self.diagnostics.set(WARN, 'last frame rejected: %s' % REASONS[result.reason],
+                                 **{'rejected_' + key: count for key, count in self.rejections.items()})
+            return
+        pose = pose_message(result, stamp, self.values.map_frame)
+        self.pose_publisher.publish(pose)
+        self.poses_published += 1
+        if frame.stamp_ns > self.last_path_stamp:
+            self.last_path_stamp = frame.stamp_ns
+            self.path_poses.append(path_pose(pose))
+            self.path.header.stamp = stamp
+            self.path.poses = list(self.path_poses)
+            self.path_publisher.publish(self.path)
+        std = np.sqrt(np.diag(result.cov))
+        message = 'localizing'
+        if result.zenith.any() or result.horizon.any():
+            message = 'localizing; beacon near %s' % ('zenith' if result.zenith.any() else 'horizon')
+        self.diagnostics.set(OK, message, poses_published=self.poses_published,
+                             x=result.x, y=result.y, yaw_deg=math.degrees(result.yaw),
+                             std_x=std[0], std_y=std[1], std_yaw_deg=math.degrees(std[2]),
+                             chi2=result.chi2, beacons_used=int(result.used.sum()),
+                             late_messages=self.sync.late_messages)
+
+
+def _stamp_msg(stamp_ns):
+    from builtin_interfaces.msg import Time
+    return Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
+
+
+def main(args=None):
+    return run_node(LocalizerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

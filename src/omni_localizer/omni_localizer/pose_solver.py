@@ -1,0 +1,363 @@
+"""Robot pose (x, y, yaw) in `map` from beacons' incidence angles and azimuths (no rclpy).
+
+Paper §4.3, corrected (../shared/paper/NOTES.md) and extended:
+
+* Closed form for an initial guess from two beacons i, j: horizontal ranges
+  rho = (h - v) * tan(omega), then along the baseline x' = (rho_i^2 - rho_j^2 + d^2) / (2 d) and
+  across it y' = +-sqrt(rho_i^2 - x'^2). The sign is not assumed (the paper keeps y >= 0): the
+  cross product of the two bearing vectors, sin(alpha_j - alpha_i), is positive exactly when the
+  robot is left of the directed line i -> j, and it is rotation invariant so the robot-frame
+  azimuths give it directly. Heading: circular mean of (map bearing - image azimuth).
+* Weighted Gauss-Newton over all N >= 2 beacons at arbitrary (x, y, z), residuals in incidence
+  angle (the range measurement; its noise stays Gaussian near the horizon where tan explodes) and
+  azimuth (the bearing), weighted by the covariance propagated from the trackers' pixel
+  covariance. The pose covariance is the inverse information matrix at the solution.
+* Degenerate or inconsistent geometry gives ok=False with a reason, never NaN or a wild pose:
+  too few usable beacons, ranges that cannot intersect, heading or position unobservable, a
+  chi-square test on the residuals, and an upper bound on the resulting standard deviations.
+  Beacons near the zenith (azimuth meaningless) lose their bearing and beacons near the horizon
+  lose their range; both are flagged per frame.
+
+Everything is vectorised over P frames x N beacons; ``solve`` is the one-frame wrapper.
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import chi2 as chi2_distribution
+
+from omni_localizer.beacon_observations import BeaconObservations, observe_pixels, wrap_angle
+
+OK = 0
+TOO_FEW_BEACONS = 1
+RANGES_DO_NOT_INTERSECT = 2
+UNDERDETERMINED = 3
+INCONSISTENT = 4
+NOT_CONVERGED = 5
+UNCERTAIN = 6
+REASONS = {
+    OK: 'ok',
+    TOO_FEW_BEACONS: 'fewer than two beacons with a usable range',
+    RANGES_DO_NOT_INTERSECT: 'beacon ranges cannot intersect',
+    UNDERDETERMINED: 'pose not observable from these beacons (no usable bearing or singular geometry)',
+    INCONSISTENT: 'beacon measurements are mutually inconsistent (chi-square test failed)',
+    NOT_CONVERGED: 'least squares did not converge',
+    UNCERTAIN: 'pose uncertainty above the configured limit',
+}
+REASON_KEYS = {OK: 'ok', TOO_FEW_BEACONS: 'too_few_beacons',
+               RANGES_DO_NOT_INTERSECT: 'ranges_do_not_intersect', UNDERDETERMINED: 'underdetermined',
+               INCONSISTENT: 'inconsistent', NOT_CONVERGED: 'not_converged', UNCERTAIN: 'uncertain'}
+
+# Information floor that keeps the 3x3 normal equations invertible; 1e-9 /m^2 is a 30 km sigma,
+# so an unobservable direction shows up as a huge covariance and fails the uncertainty gate.
+_REGULARISATION = 1e-9
+_TINY_RANGE2 = 1e-12
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Gates and iteration limits; angles in radians, lengths in metres."""
+    min_incidence: float = math.radians(1.0)     # closer to the zenith the azimuth is meaningless
+    max_incidence: float = math.radians(80.0)    # closer to the horizon the range is meaningless
+    range_gap_tolerance: float = 0.05            # ranges may miss each other by this much ...
+    range_gap_sigmas: float = 4.0                # ... plus this many standard deviations
+    consistency_p_value: float = 1e-6            # chi-square false-rejection rate; 0 disables
+    max_position_std: float = 0.25
+    max_yaw_std: float = math.radians(5.0)
+    max_iterations: int = 10
+    convergence_step: float = 1e-9               # m and rad
+
+    def __post_init__(self):
+        if not 0.0 <= self.min_incidence < self.max_incidence < math.pi / 2:
+            raise ValueError('need 0 <= min_incidence < max_incidence < 90 deg')
+        if not 0.0 <= self.consistency_p_value < 1.0:
+            raise ValueError('consistency_p_value must lie in [0, 1)')
+        if self.max_iterations < 1:
+            raise ValueError('max_iterations must be at least 1')
+
+
+@dataclass
+class PoseBatch:
+    """Results for P frames: x, y, yaw (P,), cov (P, 3, 3) over (x, y, yaw), ok (P,), reason (P,)
+    codes (see REASONS), chi2 and dof (P,), used (P, N) beacons in the fit, zenith / horizon (P, N)
+    beacons that lost their bearing / range. Where ok is False the pose fields are NaN."""
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    cov: np.ndarray
+    ok: np.ndarray
+    reason: np.ndarray
+    chi2: np.ndarray
+    dof: np.ndarray
+    used: np.ndarray
+    zenith: np.ndarray
+    horizon: np.ndarray
+
+    def __len__(self):
+        return len(self.ok)
+
+    def frame(self, index):
+        return PoseResult(ok=bool(self.ok[index]), reason=int(self.reason[index]),
+                          x=float(self.x[index]), y=float(self.y[index]),
+                          yaw=float(self.yaw[index]), cov=self.cov[index].copy(),
+                          chi2=float(self.chi2[index]), dof=int(self.dof[index]),
+                          used=self.used[index].copy(), zenith=self.zenith[index].copy(),
+                          horizon=self.horizon[index].copy())
+
+
+@dataclass
+class PoseResult:
+    ok: bool
+    reason: int
+    x: float = math.nan
+    y: float = math.nan
+    yaw: float = math.nan
+    cov: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
+    chi2: float = math.nan
+    dof: int = 0
+    used: np.ndarray = None
+    zenith: np.ndarray = None
+    horizon: np.ndarray = None
+
+    @property
+    def message(self):
+        return REASONS[self.reason]
+
+    @property
+    def reason_key(self):
+        return REASON_KEYS[self.reason]
+
+
+class PoseSolver:
+    """Solve base_link (x, y, yaw) in `map` for beacons at ``beacon_positions`` (N, 3) metres, the
+    lens ``lens_height`` above the floor at the base_link origin, pointing straight up."""
+
+    def __init__(self, beacon_positions, lens_height, config=None):
+        positions = np.asarray(beacon_positions, dtype=float)
+        if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] < 2:
+            raise ValueError('beacon_positions must be an (N, 3) array with N >= 2, got shape %s'
+                             % (positions.shape,))
+        if not np.all(np.isfinite(positions)) or not math.isfinite(lens_height):
+            raise ValueError('beacon positions and lens height must be finite')
+        self.positions = positions
+        self.lens_height = float(lens_height)
+        self.heights = positions[:, 2] - self.lens_height       # beacon height above the lens
+        if np.any(self.heights <= 0.05):
+            raise ValueError('every beacon must be more than 5 cm above the lens (heights above lens: %s)'
+                             % np.array2string(self.heights, precision=3))
+        baselines = np.hypot(*(positions[:, None, :2] - positions[None, :, :2]).transpose(2, 0, 1))
+        if np.any(baselines[~np.eye(len(positions), dtype=bool)] < 1e-3):
+            raise ValueError('two beacons share the same floor point; they cannot fix a position')
+        self.config = config or SolverConfig()
+        # chi-square thresholds by degrees of freedom (index = dof), up to 2N - 3
+        dofs = np.arange(2 * len(positions) + 1)
+        if self.config.consistency_p_value > 0:
+            self._chi2_limit = np.where(dofs > 0, chi2_distribution.isf(
+                self.config.consistency_p_value, np.maximum(dofs, 1)), np.inf)
+        else:
+            self._chi2_limit = np.full(len(dofs), np.inf)
+
+    @property
+    def beacon_count(self):
+        return len(self.positions)
+
+    # ---------------------------------------------------------------- public API
+    def solve_pixels(self, camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor=0.0):
+        """Pixels (P, N, 2) + covariance (P, N, 2, 2) -> PoseBatch; see observe_pixels."""
+        return self.solve_batch(observe_pixels(camera_model, pixels, pixel_cov, valid,
+                                               pixel_sigma_floor))
+
+    def solve(self, observations):
+        """One frame: BeaconObservations with P == 1 (or (N,) arrays) -> PoseResult."""
+        obs = observations
+        if np.ndim(obs.omega) == 1:
+            obs = BeaconObservations(obs.omega[None], obs.alpha[None], obs.cov[None], obs.valid[None])
+        return self.solve_batch(obs).frame(0)
+
+    def solve_batch(self, obs):
+        """BeaconObservations over P frames -> PoseBatch."""
+        cfg = self.config
+        omega = np.asarray(obs.omega, dtype=float)
+        alpha = np.asarray(obs.alpha, dtype=float)
+        cov = np.asarray(obs.cov, dtype=float)
+        frames, beacons = omega.shape
+        if beacons != self.beacon_count:
+            raise ValueError('observations have %d beacons, the map has %d' % (beacons, self.beacon_count))
+        valid = np.asarray(obs.valid, dtype=bool) & np.isfinite(omega) & np.isfinite(alpha) \
+            & np.all(np.isfinite(cov), axis=(-1, -2))
+        omega = np.where(valid, omega, 0.5)
+        alpha = np.where(valid, alpha, 0.0)
+        cov = np.where(valid[..., None, None], cov, np.eye(2))
+        tangent, tangent_cov = _tangents(obs, omega, alpha, cov)
+        near_zenith = valid & (omega < cfg.min_incidence)
+        zenith = near_zenith & np.all(np.isfinite(tangent), axis=-1) \
+            & np.all(np.isfinite(tangent_cov), axis=(-1, -2))
+        valid &= ~(near_zenith & ~zenith)
+        horizon = valid & (omega > cfg.max_incidence)
+        range_ok = valid & ~horizon & ~zenith
+        bearing_ok = valid & ~zenith
+        tangent = np.where(zenith[..., None], tangent, 0.0)
+        tangent_cov = np.where(zenith[..., None, None], tangent_cov, np.eye(2))
+        reason = np.zeros(frames, dtype=np.int64)
+
+        # ---- information matrices: (omega, alpha) with the unusable parts dropped, or the tangent
+        info = np.zeros((frames, beacons, 2, 2))
+        both = range_ok & bearing_ok
+        inverse = _inverse_2x2(np.where(both[..., None, None], cov, np.eye(2)))
+        info[..., 0, 0] = np.where(both, inverse[..., 0, 0], _reciprocal(cov[..., 0, 0], range_ok))
+        info[..., 1, 1] = np.where(both, inverse[..., 1, 1], _reciprocal(cov[..., 1, 1], bearing_ok))
+        info[..., 0, 1] = info[..., 1, 0] = np.where(both, inverse[..., 0, 1], 0.0)
+        info = np.where(zenith[..., None, None], _inverse_2x2(tangent_cov), info)
+
+        # ---- closed-form start from the first two beacons with ranges
+        has_range = range_ok | zenith
+        reason[has_range.sum(axis=1) < 2] = TOO_FEW_BEACONS
+        reason[(reason == OK) & (bearing_ok.sum(axis=1) + zenith.sum(axis=1) == 0)] = UNDERDETERMINED
+        order = np.argsort(~has_range, axis=1, kind='stable')
+        first, second = order[:, 0], order[:, 1 % beacons]
+        rows = np.arange(frames)
+        clipped = np.minimum(omega, cfg.max_incidence)
+        rho = self.heights * np.tan(clipped)
+        rho_sigma = self.heights / np.cos(clipped) ** 2 * np.sqrt(cov[..., 0, 0])
+        x, y, gap, gap_sigma = _two_range_intersection(
+            self.positions[first, :2], self.positions[second, :2],
+            rho[rows, first], rho[rows, second], alpha[rows, first], alpha[rows, second],
+            rho_sigma[rows, first], rho_sigma[rows, second])
+        bad_gap = gap > cfg.range_gap_tolerance + cfg.range_gap_sigmas * gap_sigma
+        reason[(reason == OK) & bad_gap] = RANGES_DO_NOT_INTERSECT
+        yaw_weight = bearing_ok + 1e-3 * zenith     # an overhead beacon's azimuth: last resort
+        yaw = _circular_mean(wrap_angle(np.arctan2(self.positions[:, 1] - y[:, None],
+                                                   self.positions[:, 0] - x[:, None]) - alpha),
+                             yaw_weight)
+        state = np.stack([x, y, yaw], axis=-1)
+        state = np.where(np.isfinite(state), state, 0.0)
+
+        # ---- weighted Gauss-Newton over all beacons
+        step_norm = np.full(frames, np.inf)
+        for _ in range(cfg.max_iterations):
+            residual, jacobian = self._residuals(state, omega, alpha, tangent, zenith)
+            normal, gradient = _normal_equations(jacobian, info, residual)
+            delta = np.linalg.solve(normal, gradient[..., None])[..., 0]
+            state = state + delta
+            step_norm = np.max(np.abs(delta), axis=1)
+            if np.all(step_norm[reason == OK] < cfg.convergence_step):
+                break
+        state[:, 2] = wrap_angle(state[:, 2])
+        residual, jacobian = self._residuals(state, omega, alpha, tangent, zenith)
+        normal, _ = _normal_equations(jacobian, info, residual)
+        pose_cov = np.linalg.inv(normal)
+        chi2 = np.einsum('pnk,pnkl,pnl->p', residual, info, residual)
+        dof = range_ok.sum(axis=1) + bearing_ok.sum(axis=1) + 2 * zenith.sum(axis=1) - 3
+
+        # ---- gates
+        finite = np.all(np.isfinite(state), axis=1) & np.all(np.isfinite(pose_cov), axis=(1, 2))
+        reason[(reason == OK) & ~finite] = UNDERDETERMINED
+        # inconsistent data also slows Gauss-Newton down (large residuals): report the cause
+        chi2_limit = self._chi2_limit[np.clip(dof, 0, len(self._chi2_limit) - 1)]
+        reason[(reason == OK) & (dof > 0) & ~(chi2 <= chi2_limit)] = INCONSISTENT
+        reason[(reason == OK) & ~(step_norm < max(cfg.convergence_step, 1e-6))] = NOT_CONVERGED
+        position_std = np.sqrt(np.maximum(np.linalg.eigvalsh(pose_cov[:, :2, :2])[:, -1], 0.0))
+        yaw_std = np.sqrt(np.maximum(pose_cov[:, 2, 2], 0.0))
+        reason[(reason == OK) & (position_std > 1e3)] = UNDERDETERMINED
+        reason[(reason == OK) & ~((position_std <= cfg.max_position_std)
+                                  & (yaw_std <= cfg.max_yaw_std))] = UNCERTAIN
+        ok = reason == OK
+        nan = np.where(ok, 0.0, np.nan)
+        return PoseBatch(x=state[:, 0] + nan, y=state[:, 1] + nan, yaw=state[:, 2] + nan,
+                         cov=pose_cov + nan[:, None, None], ok=ok, reason=reason, chi2=chi2, dof=dof,
+                         used=range_ok | bearing_ok | zenith, zenith=zenith, horizon=horizon)
+
+    def predict_angles(self, x, y, yaw):
+        """Noise-free (omega, alpha) (P, N) of every beacon seen from poses (P,) - for tests/sims."""
+        state = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float),
+                                             np.asarray(yaw, float)), axis=-1).reshape(-1, 3)
+        dx = self.positions[:, 0] - state[:, 0:1]
+        dy = self.positions[:, 1] - state[:, 1:2]
+        return (np.arctan2(np.hypot(dx, dy), self.heights),
+                wrap_angle(np.arctan2(dy, dx) - state[:, 2:3]))
+
+    # ---------------------------------------------------------------- internals
+    def _residuals(self, state, omega, alpha, tangent, zenith):
+        """Residuals (P, N, 2) and their Jacobians (P, N, 2, 3) w.r.t. (x, y, yaw): (omega, alpha)
+        for most beacons, the tangent for beacons overhead."""
+        dx = self.positions[:, 0] - state[:, 0:1]
+        dy = self.positions[:, 1] - state[:, 1:2]
+        range2 = np.maximum(dx * dx + dy * dy, _TINY_RANGE2)
+        horizontal = np.sqrt(range2)
+        heights = self.heights
+        residual = np.empty(dx.shape + (2,))
+        residual[..., 0] = omega - np.arctan2(horizontal, heights)
+        residual[..., 1] = wrap_angle(alpha - np.arctan2(dy, dx) + state[:, 2:3])
+        domega = heights / (range2 + heights * heights) / horizontal
+        jacobian = np.zeros(dx.shape + (2, 3))
+        jacobian[..., 0, 0] = -domega * dx
+        jacobian[..., 0, 1] = -domega * dy
+        jacobian[..., 1, 0] = dy / range2
+        jacobian[..., 1, 1] = -dx / range2
+        jacobian[..., 1, 2] = -1.0
+        if np.any(zenith):
+            cos, sin = np.cos(state[:, 2:3]), np.sin(state[:, 2:3])
+            forward = (cos * dx + sin * dy) / heights      # map offset rotated into base_link
+            left = (-sin * dx + cos * dy) / heights
+            tangent_residual = np.stack([tangent[..., 0] - forward, tangent[..., 1] - left], axis=-1)
+            tangent_jacobian = np.stack([
+                np.stack([-cos / heights + 0 * dx, -sin / heights + 0 * dx, left], axis=-1),
+                np.stack([sin / heights + 0 * dx, -cos / heights + 0 * dx, -forward], axis=-1)], axis=-2)
+            residual = np.where(zenith[..., None], tangent_residual, residual)
+            jacobian = np.where(zenith[..., None, None], tangent_jacobian, jacobian)
+        return residual, jacobian
+
+
+def _reciprocal(values, mask):
+    """1 / values where mask and values > 0, else 0 (no information)."""
+    good = mask & (values > 0)
+    return np.where(good, 1.0 / np.where(good, values, 1.0), 0.0)
+
+
+def _inverse_2x2(matrices):
+    """Closed-form inverse of (..., 2, 2) matrices; singular ones give zeros (no information)."""
+    a, b = matrices[..., 0, 0], matrices[..., 0, 1]
+    c, d = matrices[..., 1, 0], matrices[..., 1, 1]
+    det = a * d - b * c
+    good = np.isfinite(det) & (det > 0)
+    scale = np.where(good, 1.0 / np.where(good, det, 1.0), 0.0)
+    return np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2) * scale[..., None, None]
+
+
+def _tangents(obs, omega, alpha, cov):
+    """The observations' tangents, or (when absent) their first-order form from the angles."""
+    if obs.tangent is not None and obs.tangent_cov is not None:
+        return np.asarray(obs.tangent, dtype=float), np.asarray(obs.tangent_cov, dtype=float)
+    tan, sec2 = np.tan(omega), 1.0 / np.cos(omega) ** 2
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    jac = np.stack([np.stack([sec2 * ca, -tan * sa], -1), np.stack([sec2 * sa, tan * ca], -1)], -2)
+    return np.stack([tan * ca, tan * sa], -1), jac @ cov @ np.swapaxes(jac, -1, -2)
+
+
+def _normal_equations(jacobian, info, residual):
+    weighted = np.swapaxes(jacobian, -1, -2) @ info          # (P, N, 3, 2)
+    normal = np.sum(weighted @ jacobian, axis=1) + _REGULARISATION * np.eye(3)
+    gradient = np.sum(weighted @ residual[..., None], axis=1)[..., 0]
+    return normal, gradient
+
+
+def _circular_mean(angles, weights):
+    return np.arctan2(np.sum(weights * np.sin(angles), axis=-1), np.sum(weights * np.cos(angles), axis=-1))
+
+
+def _two_range_intersection(p_i, p_j, rho_i, rho_j, alpha_i, alpha_j, sigma_i, sigma_j):
+    """Intersect two range circles around floor points p_i, p_j (P, 2); pick the side from the
+    bearing order. Returns x, y, and how far the circles miss each other (0 when they cut) with
+    that gap's standard deviation."""
+    baseline = p_j - p_i
+    spacing = np.hypot(baseline[:, 0], baseline[:, 1])
+    along_unit = baseline / spacing[:, None]
+    across_unit = np.stack([-along_unit[:, 1], along_unit[:, 0]], axis=-1)
+    along = (rho_i ** 2 - rho_j ** 2 + spacing ** 2) / (2.0 * spacing)
+    gap = np.maximum.reduce([np.abs(rho_i - rho_j) - spacing, spacing - (rho_i + rho_j),
+                             np.zeros_like(spacing)])
+    across = np.sqrt(np.maximum(rho_i ** 2 - along ** 2, 0.0))
+    # cross(bearing_i, bearing_j) > 0 <=> the robot is left of the directed line i -> j
+    side = np.where(np.sin(alpha_j - alpha_i) >= 0.0, 1.0, -1.0)
+    point = p_i + along[:, None] * along_unit + (side * across)[:, None] * across_unit
+    return point[:, 0], point[:, 1], gap, np.hypot(sigma_i, sigma_j)

@@ -1,0 +1,105 @@
+"""Group beacon tracks by image stamp (exact match) into frames for the solver (no rclpy).
+
+A frame is complete once every beacon has either sent its track for that stamp or said (on its
+status topic) that it is not tracking in that frame; a frame still incomplete ``timeout`` seconds
+after its first message is released with what it has, so one silent tracker delays poses by at
+most the timeout. Frames come out as soon as they are ready, so they may leave out of stamp order.
+"""
+from collections import OrderedDict, deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class SyncedFrame:
+    stamp_ns: int
+    pixels: np.ndarray        # (N, 2), NaN where the beacon has no track
+    pixel_cov: np.ndarray     # (N, 2, 2)
+    valid: np.ndarray         # (N,) bool
+    complete: bool            # every beacon answered (track or not-tracking status)
+    first_seen: float         # arrival time of the frame's first message (s, caller's clock)
+
+
+@dataclass
+class _Pending:
+    first_seen: float
+    pixels: np.ndarray
+    pixel_cov: np.ndarray
+    answered: np.ndarray = field(default=None)
+
+
+class TrackSynchronizer:
+    def __init__(self, beacon_names, timeout=0.3, max_pending=50, remember=500):
+        self.names = list(beacon_names)
+        if len(set(self.names)) != len(self.names) or not self.names:
+            raise ValueError('beacon names must be unique and non-empty: %r' % (self.names,))
+        self._index = {name: i for i, name in enumerate(self.names)}
+        self.timeout = float(timeout)
+        self.max_pending = int(max_pending)
+        self._pending = OrderedDict()          # stamp_ns -> _Pending, in arrival order
+        self._released = deque(maxlen=remember)
+        self._released_set = set()
+        self.late_messages = 0
+
+    @property
+    def pending_count(self):
+        return len(self._pending)
+
+    def add_track(self, name, stamp_ns, pixel, pixel_cov, now):
+        """A beacon's (u, v) and 2x2 pixel covariance for the image with ``stamp_ns``.
+        Returns False (and counts it) when that frame was already released."""
+        entry = self._entry(name, stamp_ns, now)
+        if entry is None:
+            return False
+        i = self._index[name]
+        entry.pixels[i] = pixel
+        entry.pixel_cov[i] = pixel_cov
+        entry.answered[i] = True
+        return True
+
+    def add_absent(self, name, stamp_ns, now):
+        """The beacon's tracker processed this frame but is not tracking (lost / waiting)."""
+        entry = self._entry(name, stamp_ns, now)
+        if entry is None:
+            return False
+        entry.answered[self._index[name]] = True
+        return True
+
+    def pop_ready(self, now):
+        """Frames that are complete, timed out, or pushed out by the pending limit."""
+        ready = []
+        overflow = len(self._pending) - self.max_pending
+        for stamp, entry in list(self._pending.items()):
+            complete = bool(entry.answered.all())
+            if complete or now - entry.first_seen >= self.timeout or overflow > 0:
+                overflow -= 1
+                ready.append(self._release(stamp, entry, complete))
+        ready.sort(key=lambda frame: frame.stamp_ns)
+        return ready
+
+    def _entry(self, name, stamp_ns, now):
+        if name not in self._index:
+            raise KeyError('unknown beacon %r (known: %s)' % (name, ', '.join(self.names)))
+        stamp_ns = int(stamp_ns)
+        if stamp_ns in self._released_set:
+            self.late_messages += 1
+            return None
+        entry = self._pending.get(stamp_ns)
+        if entry is None:
+            count = len(self.names)
+            entry = _Pending(first_seen=now, pixels=np.full((count, 2), np.nan),
+                             pixel_cov=np.full((count, 2, 2), np.nan),
+                             answered=np.zeros(count, dtype=bool))
+            self._pending[stamp_ns] = entry
+        return entry
+
+    def _release(self, stamp, entry, complete):
+        del self._pending[stamp]
+        if len(self._released) == self._released.maxlen:
+            self._released_set.discard(self._released[0])
+        self._released.append(stamp)
+        self._released_set.add(stamp)
+        valid = np.all(np.isfinite(entry.pixels), axis=1)
+        return SyncedFrame(stamp_ns=stamp, pixels=entry.pixels, pixel_cov=entry.pixel_cov,
+                           valid=valid, complete=complete, first_seen=entry.first_seen)

@@ -1,0 +1,49 @@
+"""Solver cost (target: <= 50 us per pose). Results are asserted for correctness, never for time."""
+import numpy as np
+import pytest
+
+from omni_localizer.beacon_observations import observe_pixels
+from omni_localizer.pose_solver import PoseSolver
+from synthetic import LENS_HEIGHT, PAPER_BEACONS, isotropic_cov, lens_model, render_pixels
+
+
+def _poses(count, seed=7):
+    rng = np.random.default_rng(seed)
+    return np.stack([rng.uniform(-1.5, 3.0, count), rng.uniform(-3.0, 3.0, count),
+                     rng.uniform(-np.pi, np.pi, count)], axis=-1)
+
+
+@pytest.fixture(scope='module')
+def setup():
+    model = lens_model()
+    poses = _poses(1000)
+    poses[np.abs(poses[:, 1]) < 0.1, 1] = 0.5
+    pixels = render_pixels(model, poses) + np.random.default_rng(1).normal(0, 0.3, (1000, 2, 2))
+    return model, PoseSolver(PAPER_BEACONS, LENS_HEIGHT), poses, pixels, isotropic_cov(1000, 2, 0.3)
+
+
+@pytest.mark.benchmark(group='pose_solver')
+def test_bench_single_pose_from_angles(benchmark, setup):
+    """One frame at a time, as the localizer node does it (angles already computed)."""
+    model, solver, poses, pixels, cov = setup
+    obs = observe_pixels(model, pixels[:1], cov[:1])
+    result = benchmark(solver.solve, obs)
+    assert result.ok and np.hypot(result.x - poses[0, 0], result.y - poses[0, 1]) < 0.05
+
+
+@pytest.mark.benchmark(group='pose_solver')
+def test_bench_single_pose_from_pixels(benchmark, setup):
+    """One frame including the pixel -> angle conversion through the camera model."""
+    model, solver, poses, pixels, cov = setup
+    batch = benchmark(solver.solve_pixels, model, pixels[:1], cov[:1])
+    assert batch.ok[0]
+
+
+@pytest.mark.benchmark(group='pose_solver')
+def test_bench_batch_of_1000_poses_from_pixels(benchmark, setup):
+    """Offline evaluation path: divide the time by 1000 for the per-pose cost."""
+    model, solver, poses, pixels, cov = setup
+    batch = benchmark(solver.solve_pixels, model, pixels, cov)
+    assert batch.ok.mean() > 0.99
+    error = np.hypot(batch.x - poses[:, 0], batch.y - poses[:, 1])[batch.ok]
+    assert np.median(error) < 0.02

@@ -1,0 +1,119 @@
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+
+from omni_localizer import localizer_messages as lm
+from omni_localizer.pose_solver import PoseResult
+from omni_localizer.track_sync import TrackSynchronizer
+
+COV = np.eye(2) * 0.25
+
+
+def test_frame_released_when_every_beacon_answered():
+    sync = TrackSynchronizer(['a', 'b'], timeout=1.0)
+    sync.add_track('a', 100, [1.0, 2.0], COV, now=0.0)
+    assert sync.pop_ready(now=0.1) == []
+    sync.add_track('b', 100, [3.0, 4.0], COV, now=0.1)
+    (frame,) = sync.pop_ready(now=0.1)
+    assert frame.stamp_ns == 100 and frame.complete and frame.valid.tolist() == [True, True]
+    np.testing.assert_allclose(frame.pixels, [[1, 2], [3, 4]])
+    assert sync.pending_count == 0
+
+
+def test_lost_status_completes_a_frame_and_timeout_releases_stragglers():
+    sync = TrackSynchronizer(['a', 'b', 'c'], timeout=0.5)
+    sync.add_track('a', 1, [1.0, 1.0], COV, now=0.0)
+    sync.add_track('b', 1, [2.0, 2.0], COV, now=0.0)
+    sync.add_absent('c', 1, now=0.01)
+    sync.add_track('a', 2, [1.0, 1.0], COV, now=0.02)
+    (frame,) = sync.pop_ready(now=0.02)
+    assert frame.stamp_ns == 1 and frame.complete and frame.valid.tolist() == [True, True, False]
+    assert sync.pop_ready(now=0.3) == []
+    (late,) = sync.pop_ready(now=0.6)
+    assert late.stamp_ns == 2 and not late.complete and late.valid.tolist() == [True, False, False]
+    # a message for an already released frame is counted and dropped
+    assert not sync.add_track('b', 2, [0.0, 0.0], COV, now=0.7)
+    assert sync.late_messages == 1 and sync.pending_count == 0
+
+
+def test_pending_limit_and_stamp_order():
+    sync = TrackSynchronizer(['a', 'b'], timeout=10.0, max_pending=3)
+    for stamp in (5, 3, 4, 1, 2):
+        sync.add_track('a', stamp, [0.0, 0.0], COV, now=0.0)
+    frames = sync.pop_ready(now=0.0)
+    assert [f.stamp_ns for f in frames] == [3, 5]     # the two oldest arrivals, in stamp order
+    sync.add_track('b', 1, [0.0, 0.0], COV, now=0.0)
+    assert [f.stamp_ns for f in sync.pop_ready(now=0.0)] == [1]
+    with pytest.raises(KeyError):
+        sync.add_track('z', 1, [0, 0], COV, now=0.0)
+    with pytest.raises(ValueError):
+        TrackSynchronizer(['a', 'a'])
+
+
+def _odometry(u, v, cov=(0.25, 0.0, 0.0, 0.25), sec=12, nanosec=345):
+    msg = Odometry()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = u, v, 9.0
+    covariance = [0.0] * 36
+    covariance[0], covariance[1], covariance[6], covariance[7] = cov
+    msg.pose.covariance = covariance
+    return msg
+
+
+def test_track_measurement_conversion_and_validation():
+    stamp, pixel, cov = lm.track_measurement(_odometry(10.0, 20.0, (0.5, 0.1, 0.1, 0.4)), 1.0)
+    assert stamp == 12 * 10**9 + 345
+    np.testing.assert_allclose(pixel, [10, 20])
+    np.testing.assert_allclose(cov, [[0.5, 0.1], [0.1, 0.4]])
+    _, _, cov = lm.track_measurement(_odometry(1.0, 2.0, (0, 0, 0, 0)), 2.0)
+    np.testing.assert_allclose(cov, np.eye(2) * 4.0)
+    with pytest.raises(lm.TrackError, match='not finite'):
+        lm.track_measurement(_odometry(math.nan, 2.0), 1.0)
+    with pytest.raises(lm.TrackError, match='covariance is not finite'):
+        lm.track_measurement(_odometry(1.0, 2.0, (math.inf, 0, 0, 1)), 1.0)
+    with pytest.raises(lm.TrackError, match='positive definite'):
+        lm.track_measurement(_odometry(1.0, 2.0, (1.0, 2.0, 2.0, 1.0)), 1.0)
+
+
+def test_status_state():
+    array = DiagnosticArray()
+    array.header.stamp.sec = 3
+    array.status = [DiagnosticStatus(name='beacon_a', values=[KeyValue(key='state', value='lost')])]
+    assert lm.status_state(array, 'beacon_a') == (3 * 10**9, 'lost')
+    assert lm.status_state(array, 'beacon_b') == (3 * 10**9, None)
+
+
+def test_pose_message_layout():
+    cov = np.array([[1e-4, 2e-5, 3e-6], [2e-5, 4e-4, 5e-6], [3e-6, 5e-6, 6e-5]])
+    result = PoseResult(ok=True, reason=0, x=1.5, y=-2.0, yaw=math.radians(170), cov=cov)
+    stamp = lm.PoseStamped().header.stamp
+    stamp.sec = 7
+    msg = lm.pose_message(result, stamp, 'map')
+    assert msg.header.frame_id == 'map' and msg.header.stamp.sec == 7
+    assert msg.pose.pose.position.x == 1.5 and msg.pose.pose.position.y == -2.0
+    assert abs(lm.quaternion_to_yaw(msg.pose.pose.orientation) - math.radians(170)) < 1e-12
+    full = np.array(msg.pose.covariance).reshape(6, 6)
+    np.testing.assert_allclose(full[np.ix_([0, 1, 5], [0, 1, 5])], cov)
+    assert full[2, 2] == full[3, 3] == full[4, 4] == lm.UNKNOWN_VARIANCE
+
+
+def test_load_camera_model(tmp_path):
+    from omni_calib.fisheye_model import FisheyeModel
+    model = FisheyeModel(236.0, 403.7, 396.2, [0.018, -0.0021])
+    import yaml
+    path = tmp_path / 'calibration.yaml'
+    path.write_text(yaml.safe_dump({'camera_model': model.to_dict(), 'rms_px': 0.1}))
+    assert lm.load_camera_model(str(path)).to_dict() == model.to_dict()
+    path.write_text(yaml.safe_dump(model.to_dict()))
+    assert lm.load_camera_model(str(path)).to_dict() == model.to_dict()
+    path.write_text('f: [unclosed')
+    with pytest.raises(ValueError, match='not valid YAML'):
+        lm.load_camera_model(str(path))
+    path.write_text('cx: 1\ncy: 2\n')
+    with pytest.raises(ValueError, match="lacks required field 'f'"):
+        lm.load_camera_model(str(path))
+    with pytest.raises(ValueError, match='cannot read'):
+        lm.load_camera_model(str(tmp_path / 'missing.yaml'))

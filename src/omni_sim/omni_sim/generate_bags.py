@@ -1,0 +1,128 @@
+"""generate_bags: render the bag library, seeded and byte-reproducible.
+
+  generate_bags --set committed --out bags            # the small committed set + MANIFEST.sha256
+  generate_bags --set full --out bags/generated       # the long experiment / stress bags
+  generate_bags --bags stress_decoy,experiment2 --out /tmp/b
+  generate_bags --check --out bags                    # re-render the committed set, compare hashes
+  generate_bags --list
+
+Existing bags are never replaced unless --overwrite is given. Errors are one line on stderr and
+a non-zero exit status.
+"""
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from omni_common.bag_io import BagError
+from omni_sim import bag_library
+from omni_sim.bag_library import COMMITTED, FULL, LibraryError, bag_names
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog='generate_bags', description=__doc__.split('\n')[0])
+    choice = parser.add_mutually_exclusive_group()
+    choice.add_argument('--set', choices=['committed', 'full', 'all'],
+                        help='which named set to render')
+    choice.add_argument('--bags', help='comma-separated bag names (see --list)')
+    choice.add_argument('--list', action='store_true', help='list the bags and exit')
+    parser.add_argument('--out', help='output folder (default: bags/ for committed, '
+                        'bags/generated for full)')
+    parser.add_argument('--scene', help='scene YAML (default: the paper room)')
+    parser.add_argument('--overwrite', action='store_true', help='replace existing bags')
+    parser.add_argument('--check', action='store_true',
+                        help='re-render the committed set into a temporary folder and compare it '
+                        'with <out>/MANIFEST.sha256 (exit 1 on any difference)')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bars')
+    return parser
+
+
+def _names(args):
+    if args.bags:
+        names = [n.strip() for n in args.bags.split(',') if n.strip()]
+        unknown = [n for n in names if n not in bag_names()]
+        if unknown:
+            raise LibraryError('unknown bag(s) %s; known: %s' % (', '.join(unknown),
+                                                                ', '.join(bag_names())))
+        return names
+    return {'committed': list(COMMITTED), 'full': list(FULL), 'all': list(COMMITTED + FULL),
+            None: list(COMMITTED)}[args.set]
+
+
+def _default_out(args):
+    root = bag_library.bags_root()
+    return root / 'generated' if args.set in ('full', 'all') else root
+
+
+def generate(names, out, scene=None, overwrite=False, progress=True):
+    """Render ``names`` into ``out``; returns {name: verify summary}."""
+    out = Path(out)
+    if not out.is_dir():
+        raise LibraryError('output folder %s does not exist' % out)
+    existing = [n for n in names if (out / n).exists()]
+    if existing and not overwrite:
+        raise LibraryError('%s already exist(s) in %s; not overwriting (pass --overwrite)'
+                           % (', '.join(existing), out))
+    summaries = {}
+    for name in names:
+        target = out / name
+        # Render beside the target first: a failed run never leaves a half bag in its place.
+        staging = Path(tempfile.mkdtemp(prefix='.%s.' % name, dir=out))
+        try:
+            bag_library.generate_bag(name, staging / name, scene, progress)
+            summaries[name] = bag_library.verify_bag(staging / name)
+            if target.exists():
+                shutil.rmtree(target)
+            (staging / name).rename(target)
+            summaries[name]['path'] = str(target)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    return summaries
+
+
+def check(out, scene=None, progress=True):
+    """Re-render the manifest's bags in a temporary folder; list of differing files."""
+    expected = bag_library.read_manifest(out)
+    names = sorted({rel.split('/')[0] for rel in expected})
+    with tempfile.TemporaryDirectory(prefix='omni-bag-check-') as scratch:
+        generate(names, scratch, scene, progress=progress)
+        actual = bag_library.bag_hashes(scratch, names)
+    return sorted(rel for rel in set(expected) | set(actual) if expected.get(rel) != actual.get(rel))
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    try:
+        if args.list:
+            for name in bag_names():
+                print('%-24s %s' % (name, 'committed' if name in COMMITTED else 'on demand'))
+            return 0
+        out = Path(args.out) if args.out else _default_out(args)
+        progress = not args.no_progress
+        if args.check:
+            differing = check(out, args.scene, progress)
+            if differing:
+                print('generate_bags: %d file(s) differ from %s: %s' % (
+                    len(differing), out / bag_library.MANIFEST_FILE, ', '.join(differing)),
+                    file=sys.stderr)
+                return 1
+            print('all bags in %s reproduce their manifest hashes' % out)
+            return 0
+        names = _names(args)
+        summaries = generate(names, out, args.scene, args.overwrite, progress)
+        if args.set == 'committed' or (args.set is None and not args.bags):
+            bag_library.write_manifest(out, bag_library.bag_hashes(out, names))
+        for name, summary in summaries.items():
+            print('%-24s %7.1f MB  %s' % (name, summary['bytes'] / 1e6, summary['path']))
+        return 0
+    except (LibraryError, bag_library.SceneError, BagError, OSError) as exc:
+        print('generate_bags: %s' % exc, file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('generate_bags: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

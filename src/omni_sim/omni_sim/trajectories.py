@@ -1,0 +1,93 @@
+"""The paper's experiment paths: Table 1 / Table 2 "actual coordinates" as waypoints, joined by a
+smooth drivable (C2) path sampled at a fixed frame rate with the waypoint frames exactly on the
+waypoints. Position and heading are interpolated by clamped cubic splines in time (the robot starts
+and stops at rest), each leg lasting long enough for the cruise speed and the yaw-rate limit, and
+rounded to whole frames. No rclpy here.
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+# (x m, y m, heading deg) in the map frame, from the paper's Tables 1 and 2 ("Actual Coordinates").
+EXPERIMENT_1 = ((1.31, 1.35, 45.0), (2.00, 1.88, 68.0), (2.46, 2.67, 74.0), (2.34, 2.93, 144.0),
+                (1.35, 3.45, 162.0), (0.66, 3.00, 271.0), (0.00, 1.94, 135.0), (-0.92, 1.33, 137.0))
+EXPERIMENT_2 = ((2.12, 1.06, 166.0), (2.05, 1.21, 168.0), (1.53, 1.58, 173.0), (1.07, 1.75, 176.0),
+                (0.52, 1.93, 179.0), (0.06, 1.73, 188.0), (-0.32, 0.51, 211.0), (-0.78, 1.22, 218.0))
+EXPERIMENTS = {'experiment1': EXPERIMENT_1, 'experiment2': EXPERIMENT_2}
+
+
+def mirrored(waypoints):
+    """The same run reflected in the AB line: y -> -y, heading -> -heading."""
+    return tuple((x, -y, -heading) for x, y, heading in waypoints)
+
+
+@dataclass(frozen=True)
+class TrajectorySample:
+    t: np.ndarray        # (N,) s since the start of the run
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray      # rad, continuous (unwrapped)
+    vx: np.ndarray       # map-frame velocity, m/s
+    vy: np.ndarray
+    yaw_rate: np.ndarray  # rad/s
+
+
+class Trajectory:
+    """Smooth path through waypoints [(x, y, heading_deg), ...].
+
+    ``speed`` (m/s) and ``max_yaw_rate`` (rad/s) set each leg's duration; the robot holds still
+    for ``lead_in`` s before the first waypoint and ``lead_out`` s after the last.
+    """
+
+    def __init__(self, waypoints, speed=0.3, max_yaw_rate=0.6, rate_hz=10.0, lead_in=1.0,
+                 lead_out=1.0):
+        table = np.asarray(waypoints, dtype=float)
+        if table.ndim != 2 or table.shape[1] != 3 or len(table) < 2 or not np.all(np.isfinite(table)):
+            raise ValueError('waypoints must be at least two finite (x, y, heading_deg) rows')
+        if not (speed > 0 and max_yaw_rate > 0 and rate_hz > 0 and lead_in >= 0 and lead_out >= 0):
+            raise ValueError('speed, max_yaw_rate and rate_hz must be > 0; lead_in/out >= 0')
+        self.waypoints = table
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        # Shortest turn between consecutive table headings.
+        self._yaw_knots = np.unwrap(np.radians(table[:, 2]))
+        legs = np.hypot(np.diff(table[:, 0]), np.diff(table[:, 1]))
+        turns = np.abs(np.diff(self._yaw_knots))
+        # A clamped spline peaks above the mean leg speed; 1.3 keeps the peak near `speed`.
+        durations = np.maximum(1.3 * legs / speed, 1.3 * turns / max_yaw_rate)
+        leg_frames = np.maximum(np.ceil(durations * self.rate_hz - 1e-9), 1).astype(int)
+        first = int(round(lead_in * self.rate_hz))
+        self.waypoint_frames = first + np.concatenate([[0], np.cumsum(leg_frames)])
+        self.frame_count = int(self.waypoint_frames[-1] + round(lead_out * self.rate_hz) + 1)
+        knot_times = self.waypoint_frames * self.dt
+        self._t0, self._t1 = knot_times[0], knot_times[-1]
+        self._splines = [CubicSpline(knot_times, values, bc_type='clamped')
+                         for values in (table[:, 0], table[:, 1], self._yaw_knots)]
+
+    @property
+    def duration(self):
+        return (self.frame_count - 1) * self.dt
+
+    def frame_times(self):
+        return np.arange(self.frame_count) * self.dt
+
+    def sample(self, t):
+        """Pose and velocity at time(s) t; held at the end waypoints outside the driven span."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        moving = (t > self._t0) & (t < self._t1)
+        clamped = np.clip(t, self._t0, self._t1)
+        position = [spline(clamped) for spline in self._splines]
+        rates = [np.where(moving, spline(clamped, 1), 0.0) for spline in self._splines]
+        return TrajectorySample(t, position[0], position[1], position[2], *rates)
+
+    def waypoint_headings(self):
+        """Table headings (rad, unwrapped as the spline uses them)."""
+        return self._yaw_knots.copy()
+
+
+def yaw_to_quaternion(yaw):
+    """(x, y, z, w) of a rotation by yaw about +Z."""
+    half = 0.5 * float(yaw)
+    return 0.0, 0.0, math.sin(half), math.cos(half)

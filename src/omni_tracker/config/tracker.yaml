@@ -1,0 +1,65 @@
+# omni_tracker defaults: the paper's two beacons (A red, B blue). Load with
+#   beacon_detector --ros-args --params-file config/tracker.yaml
+#   beacon_tracker --ros-args -r __node:=beacon_tracker_a --params-file config/tracker.yaml
+beacon_detector:
+  ros__parameters:
+    beacon_names: [a, b]
+    beacon_colours: [40.0, 40.0, 220.0, 220.0, 90.0, 30.0]   # BGR per beacon
+    initial_pixels: [-1.0, -1.0, -1.0, -1.0]                 # unknown
+    image_topic: /omni/image_raw
+    min_radius: 2.0
+    max_radius: 30.0
+    mask_threshold: 0.35
+    hough_accumulator: 8.0
+    hough_canny: 100.0
+    min_score: 0.3
+    prior_sigma: 60.0
+    status_timeout: 1.0
+
+beacon_tracker_a:
+  ros__parameters:
+    beacon_name: a
+    beacon_colour: [40.0, 40.0, 220.0]
+    image_topic: /omni/image_raw
+    publish_particles: false
+    buffer_frames: 20
+    seed: 0
+    n_particles: 500
+    sigma_position: 1.0
+    sigma_acceleration: 150.0
+    sigma_scale: 0.03
+    max_speed: 600.0
+    likelihood_sigma: 0.12
+    ring_weight: 0.5
+    adapt_rate: 0.1
+    adapt_threshold: 0.8
+    lost_confidence: 0.5
+    lost_after_frames: 2
+    refine: true
+    refine_feedback: 0.5
+    nominal_dt: 0.1
+    max_dt: 1.0
+
+beacon_tracker_b:
+  ros__parameters:
+    beacon_name: b
+    beacon_colour: [220.0, 90.0, 30.0]
+    image_topic: /omni/image_raw
+    publish_particles: false
+    buffer_frames: 20
+    seed: 1
+    n_particles: 500
+    sigma_position: 1.0
+    sigma_acceleration: 150.0
+    sigma_scale: 0.03
+    max_speed: 600.0
+    likelihood_sigma: 0.12
+    ring_weight: 0.5
+    adapt_rate: 0.1
+    adapt_threshold: 0.8
+    lost_confidence: 0.5
+    lost_after_frames: 2
+    refine: true
+    refine_feedback: 0.5
+    nominal_dt: 0.1
+    max_dt: 1.0

@@ -1,0 +1,134 @@
+"""Beacon colour appearance: a soft per-pixel membership map and a sub-pixel centre measurement.
+
+Membership is the projection of a pixel's chroma (BGR minus its grey level) onto the beacon's
+chroma direction, normalised so the pure beacon colour scores 1 and any grey scores 0. A pixel
+blending a fraction alpha of the beacon with a grey background scores alpha, so the anti-aliased
+rim contributes in proportion to its coverage and the weighted centroid is sub-pixel accurate.
+Chroma orthogonal to the beacon's (other hues) is subtracted, so a blue pixel never counts as red.
+No rclpy here.
+"""
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BeaconAppearance:
+    """A beacon's identity and colour (BGR, 0..255)."""
+
+    name: str
+    bgr: tuple
+
+    def __post_init__(self):
+        bgr = np.asarray(self.bgr, dtype=float).ravel()
+        if bgr.size != 3 or not np.all(np.isfinite(bgr)) or np.any(bgr < 0) or np.any(bgr > 255):
+            raise ValueError('beacon %r colour must be three BGR values in 0..255, got %r'
+                             % (self.name, self.bgr))
+        chroma = bgr - bgr.mean()
+        if np.linalg.norm(chroma) < 20.0:
+            raise ValueError('beacon %r colour %r is too grey to be told apart by colour'
+                             % (self.name, self.bgr))
+        object.__setattr__(self, 'bgr', tuple(float(c) for c in bgr))
+
+    @property
+    def chroma(self):
+        bgr = np.asarray(self.bgr, dtype=float)
+        return bgr - bgr.mean()
+
+    def membership(self, bgr_image, off_hue_penalty=1.0):
+        """(H, W) float32 map: ~1 on the beacon colour, ~0 on greys and other hues.
+
+        Brightness scales it (a shaded or under-exposed beacon scores < 1); callers gate relative to
+        the local peak, so only the shape of the map matters, not its scale.
+        """
+        pixels = np.asarray(bgr_image, dtype=np.float32)
+        chroma = pixels - pixels.mean(axis=-1, keepdims=True)
+        direction = self.chroma.astype(np.float32)
+        norm2 = float(direction @ direction)
+        along = chroma @ (direction / norm2)
+        # Chroma left after removing the beacon-direction component: another hue.
+        residual = chroma - along[..., None] * direction
+        across = np.sqrt(np.einsum('...c,...c->...', residual, residual)) / np.sqrt(norm2)
+        return (along - off_hue_penalty * across).astype(np.float32)
+
+
+@dataclass
+class CentreMeasurement:
+    """Sub-pixel beacon measurement in full-image pixels."""
+
+    u: float
+    v: float
+    radius: float        # equivalent-area radius (px)
+    axes: tuple          # ellipse semi-axes (major, minor) from second moments (px)
+    angle_deg: float     # major-axis angle, image x toward image y
+    strength: float      # peak membership in the blob (brightness-relative)
+    area: float          # soft area (sum of weights, px^2)
+    covariance: np.ndarray  # 2x2 centre covariance estimate (px^2)
+
+
+def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5, min_area=3.0,
+                   min_strength=0.25, _grow=2):
+    """Soft-membership centroid of the beacon-coloured blob nearest (u, v), within a window.
+
+    The window is a square of half-size ``search_radius`` around (u, v). Pixels whose membership
+    exceeds ``gate_fraction`` of the blob's peak form the blob core; the core's connected
+    component nearest (u, v) is kept (so a same-hue object elsewhere in the window does not pull
+    the centroid), grown by one pixel to take in the anti-aliased rim, and its pixels' membership
+    weights the centroid. Returns a CentreMeasurement or None when no blob is there.
+    """
+    image = np.asarray(bgr_image)
+    height, width = image.shape[:2]
+    if not (np.isfinite(u) and np.isfinite(v) and np.isfinite(search_radius)):
+        return None
+    half = int(np.ceil(max(search_radius, 2.0)))
+    x0, x1 = int(np.floor(u)) - half, int(np.floor(u)) + half + 2
+    y0, y1 = int(np.floor(v)) - half, int(np.floor(v)) + half + 2
+    x0c, y0c, x1c, y1c = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+    if x1c - x0c < 2 or y1c - y0c < 2:
+        return None
+    weights = appearance.membership(image[y0c:y1c, x0c:x1c])
+    peak = float(np.percentile(weights, 99.5)) if weights.size > 200 else float(weights.max())
+    if peak < min_strength:
+        return None
+    core = (weights > gate_fraction * peak).astype(np.uint8)
+    count, labels = cv2.connectedComponents(core, connectivity=8)
+    if count < 2:
+        return None
+    # Component nearest the guess: smallest distance from any of its pixels to (u, v).
+    ys, xs = np.nonzero(labels)
+    dist2 = (xs + x0c - u) ** 2 + (ys + y0c - v) ** 2
+    order = np.argsort(dist2, kind='stable')
+    chosen = labels[ys[order[0]], xs[order[0]]]
+    blob = (labels == chosen).astype(np.uint8)
+    touches = ((blob[0].any() and y0c == y0) or (blob[-1].any() and y1c == y1)
+               or (blob[:, 0].any() and x0c == x0) or (blob[:, -1].any() and x1c == x1))
+    if touches and _grow > 0:
+        # The window cut the blob (a guess too small, e.g. for a rim ellipse): look wider.
+        return measure_centre(image, appearance, u, v, search_radius * 1.6, gate_fraction,
+                              min_area, min_strength, _grow - 1)
+    blob = cv2.dilate(blob, np.ones((3, 3), np.uint8))
+    w = np.where(blob > 0, np.clip(weights / peak, 0.0, 1.0), 0.0)
+    area = float(w.sum())
+    if area < min_area:
+        return None
+    grid_y, grid_x = np.mgrid[y0c:y1c, x0c:x1c]
+    cu = float((w * grid_x).sum() / area)
+    cv = float((w * grid_y).sum() / area)
+    du, dv = grid_x - cu, grid_y - cv
+    cxx = float((w * du * du).sum() / area)
+    cyy = float((w * dv * dv).sum() / area)
+    cxy = float((w * du * dv).sum() / area)
+    eig, vec = np.linalg.eigh(np.array([[cxx, cxy], [cxy, cyy]]))
+    eig = np.clip(eig, 1e-6, None)
+    # A uniform ellipse with semi-axis a has second moment a^2 / 4 along that axis.
+    axes = (2.0 * np.sqrt(eig[1]), 2.0 * np.sqrt(eig[0]))
+    angle = float(np.degrees(np.arctan2(vec[1, 1], vec[0, 1])))
+    # Centroid noise: per-pixel weight noise (from the blob's non-saturated rim) over the area.
+    rim = (w > 0.05) & (w < 0.95)
+    sigma_w = float(np.std(w[rim])) if np.count_nonzero(rim) > 3 else 0.1
+    var_u = max(sigma_w ** 2 * float((blob * du * du).sum()) / area ** 2, 1e-4)
+    var_v = max(sigma_w ** 2 * float((blob * dv * dv).sum()) / area ** 2, 1e-4)
+    return CentreMeasurement(u=cu, v=cv, radius=float(np.sqrt(area / np.pi)), axes=axes,
+                             angle_deg=angle, strength=peak, area=area,
+                             covariance=np.array([[var_u, 0.0], [0.0, var_v]]))

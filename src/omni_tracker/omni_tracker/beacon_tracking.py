@@ -1,0 +1,129 @@
+"""One beacon's tracker: particle filter + sub-pixel refinement + a lost/recover state machine.
+
+The particle filter gives robustness (occlusion, same-hue decoys, fast motion); alone its mean is
+a few tenths to a few px off. Each frame the colour blob nearest the filter's mean is measured
+(appearance.measure_centre, sub-pixel) and, when it is where the filter says, it is the published
+centre and the particle cloud is pulled part of the way onto it. The tracker declares itself lost
+when the colour evidence at its estimate stays low for a few frames (or the estimate leaves the
+image) and waits for a detection to re-initialise it. No rclpy here.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from omni_tracker.appearance import measure_centre
+from omni_tracker.particle_filter import ColourParticleFilter
+
+WAITING = 'waiting'
+TRACKING = 'tracking'
+LOST = 'lost'
+
+
+@dataclass
+class TrackerConfig:
+    lost_confidence: float = 0.5     # evidence below this counts as a miss
+    lost_after_frames: int = 2       # consecutive misses before declaring lost
+    refine: bool = True
+    refine_window: float = 2.0       # search half-size, in beacon radii
+    refine_max_offset: float = 1.0   # accept a measurement within this many radii of the PF mean
+    refine_feedback: float = 0.5     # fraction of (measurement - PF mean) applied to the cloud
+    nominal_dt: float = 0.1          # s, used when stamps go backwards or jump
+    max_dt: float = 1.0              # s
+
+    def validate(self):
+        if not 0 <= self.lost_confidence <= 1:
+            raise ValueError('lost_confidence must be in [0, 1]')
+        if self.lost_after_frames < 1:
+            raise ValueError('lost_after_frames must be >= 1')
+        if not 0 <= self.refine_feedback <= 1:
+            raise ValueError('refine_feedback must be in [0, 1]')
+        if not 0 < self.nominal_dt <= self.max_dt:
+            raise ValueError('need 0 < nominal_dt <= max_dt')
+        return self
+
+
+@dataclass
+class TrackOutput:
+    state: str
+    u: float = float('nan')
+    v: float = float('nan')
+    radius: float = float('nan')
+    du: float = 0.0                    # px/s
+    dv: float = 0.0
+    dradius: float = 0.0
+    covariance: np.ndarray = None      # 2x2 px^2
+    radius_variance: float = 0.0
+    confidence: float = 0.0
+    ess: float = 0.0
+    refined: bool = False
+
+    @property
+    def tracking(self):
+        return self.state == TRACKING
+
+
+class BeaconTracker:
+    def __init__(self, appearance, filter_config=None, config=None, seed=0):
+        self.appearance = appearance
+        self.config = (config or TrackerConfig()).validate()
+        self.filter = ColourParticleFilter(filter_config, seed=seed)
+        self.state = WAITING
+        self.last_stamp = None
+        self.last_output = None
+        self.misses = 0
+
+    def initialise(self, bgr, stamp, u, v, radius):
+        """(Re)start on a detection at (u, v, radius) in the frame stamped ``stamp`` (s)."""
+        self.filter.initialise(bgr, u, v, radius)
+        self.state = TRACKING
+        self.last_stamp = stamp
+        self.misses = 0
+        self.last_output = TrackOutput(state=TRACKING, u=u, v=v, radius=radius,
+                                       covariance=np.eye(2) * 0.25, confidence=1.0,
+                                       ess=float(self.filter.config.n_particles))
+        return self.last_output
+
+    def update(self, bgr, stamp):
+        """Track into a new frame; returns TrackOutput (state WAITING/LOST carry no estimate)."""
+        cfg = self.config
+        if self.state != TRACKING:
+            return TrackOutput(state=self.state)
+        dt = stamp - self.last_stamp if self.last_stamp is not None else cfg.nominal_dt
+        if not (0 < dt <= cfg.max_dt):
+            dt = cfg.nominal_dt
+        self.last_stamp = stamp
+        est = self.filter.step(bgr, dt)
+        u, v, du, dv, _ = est.state
+        radius = est.radius
+        covariance = est.covariance[0:2, 0:2]
+        refined = False
+        if cfg.refine:
+            m = measure_centre(bgr, self.appearance, u, v, search_radius=cfg.refine_window * radius + 2)
+            if m is not None and np.hypot(m.u - u, m.v - v) <= cfg.refine_max_offset * radius + 1.0:
+                refined = True
+                self.filter.shift(cfg.refine_feedback * (m.u - u), cfg.refine_feedback * (m.v - v))
+                u, v, radius = m.u, m.v, m.radius
+                covariance = m.covariance
+        height, width = bgr.shape[:2]
+        in_image = 0 <= u < width and 0 <= v < height
+        confidence = float(np.clip(est.rho, 0.0, 1.0)) if in_image else 0.0
+        if confidence < cfg.lost_confidence:
+            self.misses += 1
+        else:
+            self.misses = 0
+        if self.misses >= cfg.lost_after_frames or not in_image:
+            self.state = LOST
+            self.last_output = TrackOutput(state=LOST, u=u, v=v, radius=radius, confidence=confidence,
+                                           ess=est.ess)
+            return self.last_output
+        previous = self.last_output
+        dradius = (radius - previous.radius) / dt if previous is not None and np.isfinite(previous.radius) else 0.0
+        self.last_output = TrackOutput(state=TRACKING, u=float(u), v=float(v), radius=float(radius),
+                                       du=float(du), dv=float(dv), dradius=float(dradius),
+                                       covariance=np.asarray(covariance, float),
+                                       radius_variance=float(est.covariance[4, 4] * self.filter.base_radius ** 2),
+                                       confidence=confidence, ess=est.ess, refined=refined)
+        return self.last_output
+
+    def particles(self):
+        return None if self.filter.particles is None else self.filter.particles.copy()

@@ -1,0 +1,135 @@
+"""beacon_detector node: publishes a detection for every beacon whose tracker is not tracking.
+
+Subscribes /omni/image_raw and each tracker's status and track; on a frame, beacons whose tracker
+reported waiting/lost (or has said nothing for status_timeout seconds, e.g. it is not up yet or
+was restarted) are detected (omni_tracker.detector) near their last known position and published
+on /omni/beacon_<name>/detection with the image's header.
+"""
+import copy
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
+from omni_common.image_codec import ImageDecodeError, image_to_bgr
+from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_tracker.appearance import BeaconAppearance
+from omni_tracker.detector import BeaconDetector, DetectorConfig
+from omni_tracker.messages import detection_message, parse_status
+
+PARAMS = [
+    ParamSpec('beacon_names', ['a', 'b'], 'beacon identities, in beacon order'),
+    ParamSpec('beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
+              'beacon colours, BGR 0..255, three values per beacon in beacon order', 0.0, 255.0),
+    ParamSpec('initial_pixels', [-1.0, -1.0, -1.0, -1.0],
+              "optional (u, v) px per beacon where each is expected at start (the paper sets the "
+              "landmarks' original image positions); negative = unknown"),
+    ParamSpec('image_topic', '/omni/image_raw', 'input image topic (bgr8 preferred)'),
+    ParamSpec('min_radius', 2.0, 'smallest beacon image radius searched (px)', 1.0, 100.0),
+    ParamSpec('max_radius', 30.0, 'largest beacon image radius searched (px)', 2.0, 400.0),
+    ParamSpec('mask_threshold', 0.35, 'colour membership above which a pixel is beacon-coloured', 0.05, 0.95),
+    ParamSpec('hough_accumulator', 8.0, 'cv2.HoughCircles accumulator threshold (param2)', 1.0, 200.0),
+    ParamSpec('hough_canny', 100.0, 'cv2.HoughCircles Canny high threshold (param1)', 1.0, 500.0),
+    ParamSpec('min_score', 0.3, 'lowest detection score published (0..1)', 0.0, 1.0),
+    ParamSpec('prior_sigma', 60.0, 'px scale over which a last known position is preferred', 1.0, 2000.0),
+    ParamSpec('status_timeout', 1.0, 's without a tracker status after which its beacon is detected anyway',
+              0.05, 60.0),
+]
+
+
+class BeaconDetectorNode(Node):
+    def __init__(self):
+        super().__init__('beacon_detector')
+        p = declare_parameters(self, PARAMS)
+        names = list(p.beacon_names)
+        if len(p.beacon_colours) != 3 * len(names):
+            raise ParameterError("parameter 'beacon_colours' needs 3 values per beacon (%d names, %d values)"
+                                 % (len(names), len(p.beacon_colours)))
+        if len(p.initial_pixels) not in (0, 2 * len(names)):
+            raise ParameterError("parameter 'initial_pixels' needs 2 values per beacon")
+        if p.min_radius >= p.max_radius:
+            raise ParameterError("parameter 'min_radius' must be below 'max_radius'")
+        try:
+            appearances = [BeaconAppearance(n, tuple(p.beacon_colours[3 * i:3 * i + 3]))
+                           for i, n in enumerate(names)]
+            self.detector = BeaconDetector(appearances, DetectorConfig(
+                min_radius=p.min_radius, max_radius=p.max_radius, mask_threshold=p.mask_threshold,
+                hough_accumulator=p.hough_accumulator, hough_canny=p.hough_canny,
+                min_score=p.min_score, prior_sigma=p.prior_sigma))
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        self.names = names
+        self.status_timeout = p.status_timeout
+        self.last_status = {n: None for n in names}     # (state, monotonic time)
+        self.last_known = {}
+        for i, n in enumerate(names):
+            if len(p.initial_pixels) == 2 * len(names) and min(p.initial_pixels[2 * i:2 * i + 2]) >= 0:
+                self.last_known[n] = tuple(p.initial_pixels[2 * i:2 * i + 2])
+        self.diagnostics = DiagnosticsReporter(self, 'beacon_detector')
+        self.detections_published = 0
+        self.publishers_ = {n: self.create_publisher(PoseWithCovarianceStamped,
+                                                     '/omni/beacon_%s/detection' % n, RELIABLE_QOS)
+                            for n in names}
+        for n in names:
+            self.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % n,
+                                     lambda msg, n=n: self.on_status(n, msg), RELIABLE_QOS)
+            self.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
+                                     lambda msg, n=n: self.on_track(n, msg), RELIABLE_QOS)
+        # Depth 1: when detection is slower than the camera, work on the newest frame, not a backlog
+        # (a tracker can only initialise on a frame it still has buffered).
+        newest_only = copy.copy(SENSOR_QOS)
+        newest_only.depth = 1
+        self.create_subscription(Image, p.image_topic, self.on_image, newest_only)
+        self.diagnostics.set(OK, 'waiting for images')
+
+    def on_status(self, name, msg):
+        parsed = parse_status(msg, name)
+        if parsed is None:
+            return
+        state, u, v = parsed
+        self.last_status[name] = (state, time.monotonic())
+        if math.isfinite(u) and math.isfinite(v):
+            self.last_known[name] = (u, v)
+
+    def on_track(self, name, msg):
+        u, v = msg.pose.pose.position.x, msg.pose.pose.position.y
+        if math.isfinite(u) and math.isfinite(v):
+            self.last_known[name] = (u, v)
+
+    def wanted(self):
+        now = time.monotonic()
+        return [n for n, s in self.last_status.items()
+                if s is None or s[0] != 'tracking' or now - s[1] > self.status_timeout]
+
+    def on_image(self, msg):
+        wanted = self.wanted()
+        if not wanted:
+            return
+        try:
+            bgr = image_to_bgr(msg)
+        except ImageDecodeError as exc:
+            self.diagnostics.bad_input(str(exc))
+            return
+        detections = self.detector.detect(bgr, priors=self.last_known, names=wanted)
+        for name, det in detections.items():
+            self.publishers_[name].publish(detection_message(msg.header, det))
+            self.detections_published += 1
+        missing = sorted(set(wanted) - set(detections))
+        self.diagnostics.set(WARN if missing else OK,
+                             'not found: %s' % ', '.join(missing) if missing else 'detected %s' % ', '.join(sorted(detections)),
+                             detections_published=self.detections_published,
+                             last_scores=' '.join('%s=%.2f' % (n, d.score) for n, d in sorted(detections.items())))
+
+
+def main(args=None):
+    return run_node(BeaconDetectorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,232 @@
+"""Colour-histogram particle filter for one beacon (paper §4.2, Nummiaro et al. 2003).
+
+State per particle: (u, v, du, dv, scale) in px, px/s and a factor on the initial radius.
+Motion: constant velocity with white acceleration noise, plus small position and log-scale
+diffusion. Observation: HSV histogram (H x S bins for chromatic pixels, V bins for the greys, one
+bin for "outside the image") of a disk of radius scale * r0 around the particle, kernel-weighted
+(Epanechnikov); the likelihood is exp(-d^2 / 2 sigma^2) with d^2 the Bhattacharyya distance to
+the reference histogram, plus a term that penalises a surrounding ring that looks like the
+reference too (which is what makes the scale observable: a disk that is too small still looks
+pure). Reference adapts during stable tracking: q <- (1 - alpha) q + alpha p(estimate).
+Systematic resampling when the effective sample size falls below N/2.
+
+All particles' histograms come from one gather + one bincount over precomputed sample offsets;
+there is no Python loop over particles or pixels. No rclpy here.
+"""
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class ParticleFilterConfig:
+    n_particles: int = 500
+    sigma_position: float = 1.0        # px per frame: diffusion on (u, v)
+    sigma_acceleration: float = 150.0  # px/s^2: constant-velocity model's white acceleration
+    sigma_scale: float = 0.03          # log-scale diffusion per frame
+    min_scale: float = 0.5
+    max_scale: float = 2.0
+    max_speed: float = 600.0           # px/s: velocities are clipped to this
+    likelihood_sigma: float = 0.12     # on the Bhattacharyya distance
+    ring_weight: float = 0.5           # weight of the "ring must not look like the beacon" term
+    hue_bins: int = 8
+    saturation_bins: int = 8
+    value_bins: int = 4
+    min_saturation: int = 50           # 0..255: greyer pixels go to the value bins
+    min_value: int = 40                # 0..255: darker pixels go to the value bins
+    adapt_rate: float = 0.1            # Nummiaro's alpha
+    adapt_threshold: float = 0.8       # update the reference only when rho(estimate) exceeds this
+    resample_fraction: float = 0.5     # resample when ESS < fraction * N
+    init_sigma_position: float = 1.0   # px
+    init_sigma_velocity: float = 20.0  # px/s
+    init_sigma_scale: float = 0.05
+
+    def validate(self):
+        if self.n_particles < 10:
+            raise ValueError('n_particles must be at least 10')
+        for name in ('sigma_position', 'sigma_acceleration', 'sigma_scale', 'likelihood_sigma',
+                     'init_sigma_position', 'init_sigma_velocity', 'init_sigma_scale'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError('%s must be a finite non-negative number, got %r' % (name, value))
+        if self.likelihood_sigma <= 0:
+            raise ValueError('likelihood_sigma must be positive')
+        if not 0 < self.min_scale < 1 < self.max_scale:
+            raise ValueError('need 0 < min_scale < 1 < max_scale')
+        if not 0 <= self.adapt_rate <= 1 or not 0 < self.resample_fraction <= 1:
+            raise ValueError('adapt_rate must be in [0, 1] and resample_fraction in (0, 1]')
+        return self
+
+
+def _disk_offsets(ring_radii, ring_counts):
+    pts = []
+    for radius, count in zip(ring_radii, ring_counts):
+        angles = np.arange(count) * (2 * np.pi / count) + (0.5 * np.pi / count if count > 1 else 0)
+        pts.append(np.stack([radius * np.cos(angles), radius * np.sin(angles)], axis=1))
+    return np.concatenate(pts)
+
+
+# Sample points on the unit disk (kernel region) and on the surrounding ring, in radii.
+DISK_OFFSETS = _disk_offsets([0.0, 0.22, 0.44, 0.64, 0.82, 0.96], [1, 6, 12, 16, 22, 26])
+DISK_KERNEL = 1.0 - np.sum(DISK_OFFSETS ** 2, axis=1)           # Epanechnikov
+RING_OFFSETS = _disk_offsets([1.35, 1.6], [24, 28])
+
+
+@dataclass
+class FilterEstimate:
+    state: np.ndarray        # (5,) u, v, du, dv, scale
+    covariance: np.ndarray   # (5, 5) weighted particle covariance
+    radius: float            # scale * r0 (px)
+    rho: float               # Bhattacharyya coefficient of the estimate's disk vs reference, 0..1
+    ess: float               # effective sample size before any resampling
+    resampled: bool
+
+
+class HsvHistogram:
+    """Maps BGR pixels to histogram bin indices; the last bin (index n_bins - 1) is 'outside'."""
+
+    def __init__(self, config):
+        self.hue_bins, self.sat_bins, self.val_bins = config.hue_bins, config.saturation_bins, config.value_bins
+        self.min_saturation, self.min_value = config.min_saturation, config.min_value
+        self.chromatic_bins = self.hue_bins * self.sat_bins
+        self.n_bins = self.chromatic_bins + self.val_bins + 1
+        self.outside_bin = self.n_bins - 1
+
+    def bin_image(self, bgr):
+        hsv = cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2HSV)
+        h = hsv[..., 0].astype(np.int32) * self.hue_bins // 180
+        s = hsv[..., 1].astype(np.int32) * self.sat_bins // 256
+        v = hsv[..., 2].astype(np.int32) * self.val_bins // 256
+        chromatic = (hsv[..., 1] >= self.min_saturation) & (hsv[..., 2] >= self.min_value)
+        return np.where(chromatic, h * self.sat_bins + s, self.chromatic_bins + v).astype(np.int32)
+
+    def histograms(self, bins, origin, centres, radii, offsets, kernel):
+        """(P, n_bins) normalised kernel-weighted histograms of P regions at once.
+
+        ``bins``: bin image of a region of interest whose top-left pixel is ``origin`` (x, y) in the
+        full image; ``centres`` (P, 2) and ``radii`` (P,) in full-image px; samples falling outside
+        the region of interest count in the 'outside' bin.
+        """
+        count = centres.shape[0]
+        xs = np.rint(centres[:, None, 0] + radii[:, None] * offsets[None, :, 0]).astype(np.int64) - origin[0]
+        ys = np.rint(centres[:, None, 1] + radii[:, None] * offsets[None, :, 1]).astype(np.int64) - origin[1]
+        height, width = bins.shape
+        inside = (xs >= 0) & (ys >= 0) & (xs < width) & (ys < height)
+        sample_bins = np.where(inside, bins[np.clip(ys, 0, height - 1), np.clip(xs, 0, width - 1)],
+                               self.outside_bin)
+        flat = (np.arange(count)[:, None] * self.n_bins + sample_bins).ravel()
+        weights = np.broadcast_to(kernel, sample_bins.shape).ravel()
+        hist = np.bincount(flat, weights=weights, minlength=count * self.n_bins).reshape(count, self.n_bins)
+        return hist / kernel.sum()
+
+
+class ColourParticleFilter:
+    """One beacon's particle filter. Call initialise() once, then step() per frame."""
+
+    def __init__(self, config=None, seed=0):
+        self.config = (config or ParticleFilterConfig()).validate()
+        self.rng = np.random.default_rng(seed)
+        self.histogram = HsvHistogram(self.config)
+        self.particles = None
+        self.weights = None
+        self.reference = None
+        self.base_radius = None
+        self.image_shape = None
+
+    @property
+    def initialised(self):
+        return self.particles is not None
+
+    def initialise(self, bgr, u, v, radius, velocity=(0.0, 0.0)):
+        """Spread particles around a detection and take the reference histogram there."""
+        cfg = self.config
+        if not (np.isfinite(u) and np.isfinite(v) and np.isfinite(radius) and radius > 0):
+            raise ValueError('initialisation needs a finite centre and a positive radius')
+        n = cfg.n_particles
+        self.base_radius = float(radius)
+        self.image_shape = bgr.shape[:2]
+        p = np.empty((n, 5))
+        p[:, 0] = u + cfg.init_sigma_position * self.rng.standard_normal(n)
+        p[:, 1] = v + cfg.init_sigma_position * self.rng.standard_normal(n)
+        p[:, 2] = velocity[0] + cfg.init_sigma_velocity * self.rng.standard_normal(n)
+        p[:, 3] = velocity[1] + cfg.init_sigma_velocity * self.rng.standard_normal(n)
+        p[:, 4] = np.exp(cfg.init_sigma_scale * self.rng.standard_normal(n))
+        self.particles = p
+        self.weights = np.full(n, 1.0 / n)
+        self.reference = self.region_histograms(bgr, np.array([[u, v]]), np.array([radius]))[0][0]
+
+    def region_histograms(self, bgr, centres, radii):
+        """Disk and ring histograms (each (P, n_bins)) for P regions, from one ROI conversion."""
+        height, width = bgr.shape[:2]
+        reach = float(np.max(radii)) * RING_OFFSETS[:, 0].max() + 2
+        x0 = int(np.clip(np.floor(centres[:, 0].min() - reach), 0, width))
+        x1 = int(np.clip(np.ceil(centres[:, 0].max() + reach) + 1, 0, width))
+        y0 = int(np.clip(np.floor(centres[:, 1].min() - reach), 0, height))
+        y1 = int(np.clip(np.ceil(centres[:, 1].max() + reach) + 1, 0, height))
+        if x1 - x0 < 1 or y1 - y0 < 1:
+            bins = np.full((1, 1), self.histogram.outside_bin, np.int32)
+            x0 = y0 = -10 ** 6  # everything lands outside
+        else:
+            bins = self.histogram.bin_image(bgr[y0:y1, x0:x1])
+        origin = (x0, y0)
+        disk = self.histogram.histograms(bins, origin, centres, radii, DISK_OFFSETS, DISK_KERNEL)
+        ring = self.histogram.histograms(bins, origin, centres, radii, RING_OFFSETS,
+                                         np.ones(len(RING_OFFSETS)))
+        return disk, ring
+
+    def predict(self, dt):
+        cfg = self.config
+        p, n = self.particles, self.particles.shape[0]
+        accel = cfg.sigma_acceleration * self.rng.standard_normal((n, 2))
+        p[:, 0:2] += p[:, 2:4] * dt + 0.5 * accel * dt * dt + cfg.sigma_position * self.rng.standard_normal((n, 2))
+        p[:, 2:4] = np.clip(p[:, 2:4] + accel * dt, -cfg.max_speed, cfg.max_speed)
+        p[:, 4] = np.clip(p[:, 4] * np.exp(cfg.sigma_scale * self.rng.standard_normal(n)),
+                          cfg.min_scale, cfg.max_scale)
+
+    def step(self, bgr, dt):
+        """Predict by dt seconds, weight against the frame, estimate, maybe resample and adapt."""
+        if not self.initialised:
+            raise RuntimeError('particle filter used before initialise()')
+        cfg = self.config
+        self.predict(dt)
+        p = self.particles
+        radii = p[:, 4] * self.base_radius
+        disk, ring = self.region_histograms(bgr, p[:, 0:2], radii)
+        sqrt_q = np.sqrt(self.reference)
+        rho_disk = np.sqrt(disk) @ sqrt_q
+        rho_ring = np.sqrt(ring) @ sqrt_q
+        distance2 = (1.0 - rho_disk) + cfg.ring_weight * rho_ring
+        log_w = np.log(np.maximum(self.weights, 1e-300)) - distance2 / (2 * cfg.likelihood_sigma ** 2)
+        log_w -= log_w.max()
+        w = np.exp(log_w)
+        w /= w.sum()
+        self.weights = w
+        mean = w @ p
+        centred = p - mean
+        cov = (centred * w[:, None]).T @ centred
+        ess = float(1.0 / np.sum(w * w))
+        resampled = ess < cfg.resample_fraction * p.shape[0]
+        if resampled:
+            self.resample()
+        mean_disk, _ = self.region_histograms(bgr, mean[None, 0:2], np.array([mean[4] * self.base_radius]))
+        rho = float(np.sqrt(mean_disk[0]) @ sqrt_q)
+        if rho > cfg.adapt_threshold and cfg.adapt_rate > 0:
+            self.reference = (1 - cfg.adapt_rate) * self.reference + cfg.adapt_rate * mean_disk[0]
+        return FilterEstimate(state=mean, covariance=cov, radius=float(mean[4] * self.base_radius),
+                              rho=rho, ess=ess, resampled=resampled)
+
+    def resample(self):
+        """Systematic resampling: one uniform draw, N evenly spaced pointers into the weight CDF."""
+        n = self.particles.shape[0]
+        positions = (self.rng.random() + np.arange(n)) / n
+        cdf = np.cumsum(self.weights)
+        cdf[-1] = 1.0
+        index = np.searchsorted(cdf, positions, side='left')
+        self.particles = self.particles[index]
+        self.weights = np.full(n, 1.0 / n)
+
+    def shift(self, du, dv):
+        """Move the whole cloud (used to pull it onto a sub-pixel measurement)."""
+        self.particles[:, 0] += du
+        self.particles[:, 1] += dv

@@ -1,0 +1,173 @@
+"""beacon_tracker node: one beacon's particle-filter tracker (run one process per beacon).
+
+Keeps the last few frames; a detection for one of them (re)initialises the tracker there and the
+later buffered frames are tracked at once, so no frame after a detection goes without a track.
+Per frame: /omni/beacon_<name>/track (while tracking), /omni/beacon_<name>/status (always) and,
+if enabled, /omni/beacon_<name>/particles.
+"""
+from collections import deque
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
+from omni_common.image_codec import ImageDecodeError, image_to_bgr
+from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_tracker.appearance import BeaconAppearance
+from omni_tracker.beacon_tracking import TRACKING, BeaconTracker, TrackerConfig
+from omni_tracker.messages import (parse_detection, particles_message, status_message,
+                                   track_message)
+from omni_tracker.particle_filter import ParticleFilterConfig
+
+PARAMS = [
+    ParamSpec('beacon_name', 'a', 'beacon identity; topics are /omni/beacon_<name>/...'),
+    ParamSpec('beacon_colour', [40.0, 40.0, 220.0], 'beacon colour, BGR 0..255', 0.0, 255.0),
+    ParamSpec('image_topic', '/omni/image_raw', 'input image topic'),
+    ParamSpec('publish_particles', False, 'publish the particle cloud as geometry_msgs/PoseArray'),
+    ParamSpec('buffer_frames', 20, 'frames kept to initialise on a late-arriving detection', 1, 100),
+    ParamSpec('seed', 0, 'random seed of the particle filter', 0, 2 ** 31 - 1),
+    ParamSpec('n_particles', 500, 'number of particles', 10, 100000),
+    ParamSpec('sigma_position', 1.0, 'position diffusion per frame (px)', 0.0, 100.0),
+    ParamSpec('sigma_acceleration', 150.0, 'white acceleration of the constant-velocity model (px/s^2)',
+              0.0, 1.0e5),
+    ParamSpec('sigma_scale', 0.03, 'log-scale diffusion per frame', 0.0, 1.0),
+    ParamSpec('max_speed', 600.0, 'largest beacon image speed (px/s)', 1.0, 1.0e5),
+    ParamSpec('likelihood_sigma', 0.12, 'likelihood width on the Bhattacharyya distance', 0.01, 2.0),
+    ParamSpec('ring_weight', 0.5, 'weight of the surrounding-ring term in the likelihood', 0.0, 5.0),
+    ParamSpec('adapt_rate', 0.1, 'reference histogram update rate alpha (Nummiaro)', 0.0, 1.0),
+    ParamSpec('adapt_threshold', 0.8, 'update the reference only above this Bhattacharyya coefficient',
+              0.0, 1.0),
+    ParamSpec('lost_confidence', 0.5, 'confidence below which a frame counts as a miss', 0.0, 1.0),
+    ParamSpec('lost_after_frames', 2, 'consecutive misses before the tracker declares itself lost', 1, 100),
+    ParamSpec('refine', True, 'refine each estimate with a sub-pixel colour-blob centroid'),
+    ParamSpec('refine_feedback', 0.5, 'fraction of the refinement offset applied to the particles', 0.0, 1.0),
+    ParamSpec('nominal_dt', 0.1, 'frame interval assumed when stamps go backwards or jump (s)', 0.001, 10.0),
+    ParamSpec('max_dt', 1.0, 'largest frame interval taken from stamps (s)', 0.001, 60.0),
+]
+
+
+def stamp_seconds(header):
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+class BeaconTrackerNode(Node):
+    def __init__(self):
+        super().__init__('beacon_tracker')
+        p = declare_parameters(self, PARAMS)
+        if len(p.beacon_colour) != 3:
+            raise ParameterError("parameter 'beacon_colour' needs three BGR values")
+        if not p.beacon_name or not p.beacon_name.replace('_', '').isalnum():
+            raise ParameterError("parameter 'beacon_name' must be a non-empty identifier, got %r"
+                                 % p.beacon_name)
+        try:
+            appearance = BeaconAppearance(p.beacon_name, tuple(p.beacon_colour))
+            self.tracker = BeaconTracker(
+                appearance,
+                ParticleFilterConfig(n_particles=p.n_particles, sigma_position=p.sigma_position,
+                                     sigma_acceleration=p.sigma_acceleration, sigma_scale=p.sigma_scale,
+                                     max_speed=p.max_speed, likelihood_sigma=p.likelihood_sigma,
+                                     ring_weight=p.ring_weight, adapt_rate=p.adapt_rate,
+                                     adapt_threshold=p.adapt_threshold),
+                TrackerConfig(lost_confidence=p.lost_confidence, lost_after_frames=p.lost_after_frames,
+                              refine=p.refine, refine_feedback=p.refine_feedback,
+                              nominal_dt=p.nominal_dt, max_dt=p.max_dt),
+                seed=p.seed)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        self.name = p.beacon_name
+        self.publish_particles = p.publish_particles
+        self.frames = deque(maxlen=p.buffer_frames)   # (stamp_ns, header, bgr)
+        self.last_processed_ns = None
+        self.pending_detection = None                 # (stamp_ns, u, v, radius) for a frame not yet seen
+        self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0, 'losses': 0}
+        base = '/omni/beacon_%s' % self.name
+        self.track_pub = self.create_publisher(Odometry, base + '/track', RELIABLE_QOS)
+        self.status_pub = self.create_publisher(DiagnosticArray, base + '/status', RELIABLE_QOS)
+        self.particles_pub = self.create_publisher(PoseArray, base + '/particles', SENSOR_QOS) \
+            if self.publish_particles else None
+        self.diagnostics = DiagnosticsReporter(self, 'beacon_tracker_%s' % self.name)
+        self.diagnostics.set(WARN, 'waiting for a detection')
+        self.create_subscription(PoseWithCovarianceStamped, base + '/detection', self.on_detection, RELIABLE_QOS)
+        self.create_subscription(Image, p.image_topic, self.on_image, SENSOR_QOS)
+
+    def on_image(self, msg):
+        try:
+            bgr = image_to_bgr(msg)
+        except ImageDecodeError as exc:
+            self.diagnostics.bad_input(str(exc))
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.frames.append((stamp_ns, msg.header, bgr.copy()))
+        pending = self.pending_detection
+        if pending is not None and pending[0] == stamp_ns and self.tracker.state != TRACKING:
+            self.pending_detection = None
+            self.initialise_on(len(self.frames) - 1, *pending[1:])
+            return
+        self.process(stamp_ns, msg.header, bgr)
+
+    def process(self, stamp_ns, header, bgr):
+        was_tracking = self.tracker.state == TRACKING
+        out = self.tracker.update(bgr, stamp_ns * 1e-9)
+        self.last_processed_ns = stamp_ns
+        self.counts['frames'] += 1
+        self.publish(header, out)
+        if was_tracking and not out.tracking:
+            self.counts['losses'] += 1
+            self.get_logger().warning('beacon %s lost (confidence %.2f)' % (self.name, out.confidence))
+
+    def publish(self, header, out):
+        if out.tracking:
+            self.track_pub.publish(track_message(header, self.name, out))
+            self.counts['tracks'] += 1
+            if self.particles_pub is not None:
+                self.particles_pub.publish(particles_message(header, self.tracker.particles(),
+                                                             self.tracker.filter.base_radius))
+        self.status_pub.publish(status_message(header, self.name, out))
+        self.diagnostics.set(OK if out.tracking else WARN, out.state, confidence=out.confidence,
+                             ess=out.ess, **self.counts)
+
+    def on_detection(self, msg):
+        if self.tracker.state == TRACKING:
+            return
+        try:
+            u, v, radius = parse_detection(msg)
+        except ValueError as exc:
+            self.diagnostics.bad_input(str(exc))
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        index = next((i for i, (s, _, _) in enumerate(self.frames) if s == stamp_ns), None)
+        if index is None:
+            if not self.frames or stamp_ns > self.frames[-1][0]:
+                # The detector was quicker than our copy of its frame: use it when that arrives.
+                self.pending_detection = (stamp_ns, u, v, radius)
+            else:
+                self.get_logger().info('detection for a frame no longer buffered; waiting for the next',
+                                       throttle_duration_sec=5.0)
+            return
+        self.initialise_on(index, u, v, radius)
+
+    def initialise_on(self, index, u, v, radius):
+        stamp_ns, header, bgr = self.frames[index]
+        try:
+            out = self.tracker.initialise(bgr, stamp_ns * 1e-9, u, v, radius)
+        except ValueError as exc:
+            self.diagnostics.bad_input('cannot initialise: %s' % exc)
+            return
+        self.counts['initialisations'] += 1
+        self.get_logger().info('beacon %s initialised at (%.2f, %.2f) r=%.2f' % (self.name, u, v, radius))
+        self.publish(header, out)
+        # Catch up on frames that arrived after the detected one.
+        for later_ns, later_header, later_bgr in list(self.frames)[index + 1:]:
+            self.process(later_ns, later_header, later_bgr)
+
+
+def main(args=None):
+    return run_node(BeaconTrackerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,149 @@
+"""Detector + two trackers as separate processes, frames published from the test process.
+
+Covers: frames before initialisation (status 'waiting', no track), a track for every frame once
+detected, sub-pixel accuracy against the synthetic truth, bad input (wrong encoding, truncated
+frame) without a crash, a tracker killed and restarted mid-run resuming, and a beacon leaving the
+image being declared lost while the other keeps tracking.
+"""
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Image
+
+from omni_common.image_codec import bgr_to_image
+from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_testing.probe import spin_for, spin_until, wait_for_node
+from omni_tracker.synthetic_scene import SequenceSpec, make_sequence
+
+BASE_NS = 1_000_000_000_000
+TRACKER_PARAMS = {
+    'a': {'beacon_name': 'a', 'beacon_colour': [40.0, 40.0, 220.0], 'seed': 1},
+    'b': {'beacon_name': 'b', 'beacon_colour': [220.0, 90.0, 30.0], 'seed': 2},
+}
+
+
+def stamp_of(ns):
+    from builtin_interfaces.msg import Time
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def key(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+class Graph:
+    def __init__(self, node):
+        self.node = node
+        self.pub = node.create_publisher(Image, '/omni/image_raw', SENSOR_QOS)
+        self.tracks = {n: {} for n in 'ab'}
+        self.status = {n: {} for n in 'ab'}
+        for n in 'ab':
+            node.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
+                                     lambda m, n=n: self.tracks[n].__setitem__(key(m.header), m), RELIABLE_QOS)
+            node.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % n,
+                                     lambda m, n=n: self.status[n].__setitem__(
+                                         key(m.header), {kv.key: kv.value for kv in m.status[0].values}),
+                                     RELIABLE_QOS)
+
+    def send(self, frame, names, expect_track=()):
+        """Publish one frame; wait for the named trackers' status (and tracks) for its stamp."""
+        ns = BASE_NS + frame.stamp_ns
+        self.pub.publish(bgr_to_image(frame.image, stamp_of(ns), 'omni_camera_optical_frame'))
+        ok = spin_until(self.node, lambda: all(ns in self.status[n] for n in names)
+                        and all(ns in self.tracks[n] for n in expect_track), 8.0)
+        spin_for(self.node, 0.05)  # roughly a camera's pace, so the detector keeps up
+        return ns, ok
+
+
+def error(track, truth):
+    p = track.pose.pose.position
+    return math.hypot(p.x - truth[0], p.y - truth[1])
+
+
+@pytest.mark.timeout(180) if hasattr(pytest.mark, 'timeout') else (lambda f: f)
+def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
+    frames = list(make_sequence(SequenceSpec(n_frames=56, leave_image=True, leave_from=30, seed=4)))
+    procs = {n: node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS[n],
+                                     node_name='beacon_tracker_%s' % n) for n in 'ab'}
+    graph = Graph(ros_node)
+    for n in 'ab':
+        assert wait_for_node(ros_node, '/beacon_tracker_%s' % n, 20.0), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 2, 10.0)
+
+    # Bad input first: wrong encoding and a truncated frame; nobody may crash.
+    bad = Image(encoding='yuv422', width=8, height=8, step=16, data=bytes(128))
+    truncated = bgr_to_image(frames[0].image, stamp_of(BASE_NS - 1), 'omni_camera_optical_frame')
+    truncated.data = bytes(truncated.data[:1000])
+    graph.pub.publish(bad)
+    graph.pub.publish(truncated)
+    spin_for(ros_node, 0.5)
+
+    # Frames before any detection: status 'waiting', no track.
+    for frame in frames[:3]:
+        ns, ok = graph.send(frame, 'ab')
+        assert ok, node_processes.dump_logs()
+        assert all(graph.status[n][ns]['state'] == 'waiting' for n in 'ab')
+        assert not graph.tracks['a'] and not graph.tracks['b']
+
+    detector = node_processes.start('omni_tracker', 'beacon_detector')
+    assert wait_for_node(ros_node, '/beacon_detector', 20.0), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 3, 10.0)
+
+    errors = {'a': [], 'b': []}
+    # The first detection can go out before the trackers' subscriptions have matched the
+    # detector's publisher; the next frame brings another. From then on: a track every frame.
+    started = None
+    for frame in frames[3:14]:
+        ns, ok = graph.send(frame, 'ab', expect_track='ab' if started is not None else '')
+        assert ok, node_processes.dump_logs()
+        if started is None:
+            spin_until(ros_node, lambda: all(ns in graph.tracks[n] for n in 'ab'), 1.0)
+            if not all(ns in graph.tracks[n] for n in 'ab'):
+                continue
+            started = frame.index
+        for n in 'ab':
+            errors[n].append(error(graph.tracks[n][ns], frame.truth[n]))
+
+    assert started is not None and started <= 5, node_processes.dump_logs()
+
+    # Kill tracker b mid-run; a keeps tracking every frame.
+    procs['b'].kill()
+    for frame in frames[14:17]:
+        ns, ok = graph.send(frame, 'a', expect_track='a')
+        assert ok, node_processes.dump_logs()
+        errors['a'].append(error(graph.tracks['a'][ns], frame.truth['a']))
+
+    procs['b'] = node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS['b'],
+                                      node_name='beacon_tracker_b')
+    assert wait_for_node(ros_node, '/beacon_tracker_b', 20.0)
+    assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 3, 10.0)
+    resumed_at = None
+    for frame in frames[17:]:
+        # Discovery may still count the killed subscriber, so b's first frames can be missed.
+        ns, ok = graph.send(frame, 'a', expect_track='a')
+        assert ok, node_processes.dump_logs()
+        spin_until(ros_node, lambda: ns in graph.status['b'], 2.0)
+        errors['a'].append(error(graph.tracks['a'][ns], frame.truth['a']))
+        if ns in graph.tracks['b']:
+            if resumed_at is None:
+                resumed_at = frame.index
+            if not np.isnan(frame.truth['b'][0]) and frame.truth['b'][2] > 0.9:
+                errors['b'].append(error(graph.tracks['b'][ns], frame.truth['b']))
+    assert resumed_at is not None and resumed_at <= 22, node_processes.dump_logs()
+
+    # b drifted out of the image: it must have been declared lost, with no track for the frames
+    # where it is outside.
+    outside = [BASE_NS + f.stamp_ns for f in frames if np.isnan(f.truth['b'][0])]
+    assert outside, 'the sequence must take beacon b out of the image'
+    assert all(graph.status['b'][ns]['state'] != 'tracking' for ns in outside if ns in graph.status['b'])
+    assert any(ns in graph.status['b'] for ns in outside)
+    assert not any(ns in graph.tracks['b'] for ns in outside)
+
+    for n in 'ab':
+        rms = float(np.sqrt(np.mean(np.square(errors[n]))))
+        assert rms <= 0.5, (n, rms, errors[n])
+    for proc in list(procs.values()) + [detector]:
+        assert proc.alive(), node_processes.dump_logs()
