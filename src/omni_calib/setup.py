@@ -22,6 +22,8 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'calibrate = omni_calib.calibrate:main',
+            'rectifier = omni_calib.rectifier_node:main',
         ],
     },
 )

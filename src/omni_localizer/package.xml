@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>omni_calib</exec_depend>
+  <exec_depend>omni_common</exec_depend>
+  <exec_depend>omni_testing</exec_depend>
   <exec_depend>omni_tracker</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -21,6 +23,7 @@
   <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>omni_sim</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -103,10 +103,11 @@ class BaseDriverNode(Node):
         self.create_subscription(JointState, 'servo_command', self._on_servo, RELIABLE_QOS)
         self.create_subscription(Bool, 'estop', self._on_estop, RELIABLE_QOS)
         self._silent_since = None
+        self.internal_errors = 0
         self._last_state = None
         self._last_level = None
-        self.create_timer(1.0 / prm.poll_rate, self._poll)
-        self.create_timer(1.0 / prm.command_rate, self._control)
+        self.create_timer(1.0 / prm.poll_rate, lambda: self._guarded(self._poll))
+        self.create_timer(1.0 / prm.command_rate, lambda: self._guarded(self._control))
         self._update_diagnostics(publish_now=True)
 
     def _now(self):
@@ -135,6 +136,18 @@ class BaseDriverNode(Node):
         self.get_logger().warning('e-stop %s' % ('ENGAGED' if msg.data else 'released'))
         self._update_diagnostics(publish_now=True)
 
+    def _guarded(self, callback):
+        # A driver that dies leaves the wheels on their last command until the firmware's own
+        # timeout: report an unexpected error, command zero, and keep going.
+        try:
+            callback()
+        except Exception as exc:  # noqa: BLE001 - deliberately broad, see above
+            self.internal_errors += 1
+            self.get_logger().error('internal error in %s: %s: %s' % (
+                callback.__name__, type(exc).__name__, exc), throttle_duration_sec=5.0)
+            self.core.shaper.stop()
+            self.core.cmd_time = None
+
     # ---- serial ------------------------------------------------------------------------------
     def _poll(self):
         if not self.link.is_open:
@@ -144,6 +157,7 @@ class BaseDriverNode(Node):
             self._lost()
             return
         now = self._now()
+        self.link.write(self.core.watchdog_step(now))
         for message in self.core.receive(data, now):
             if isinstance(message, p.Encoders):
                 self._publish_odometry(message)
@@ -278,6 +292,7 @@ class BaseDriverNode(Node):
             frames_sent=core.frames_sent, tx_overflows=link.tx_overflows,
             disconnects=link.disconnects, open_failures=link.open_failures,
             handshakes=core.connects, encoder_jumps=core.encoder_jumps,
+            invalid_telemetry=core.invalid_telemetry, internal_errors=self.internal_errors,
             cmd_vel_age=core.cmd_age(now), watchdog=core.watchdog_tripped(now),
             wheel_command_left=core.wheel_command[0], wheel_command_right=core.wheel_command[1],
             faults=','.join(faults) or 'none')

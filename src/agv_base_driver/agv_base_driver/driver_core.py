@@ -73,6 +73,7 @@ class DriverCore:
         self.frames_sent = 0
         self.connects = 0
         self.encoder_jumps = 0
+        self.invalid_telemetry = 0  # CRC-valid frames carrying NaN/inf: a firmware bug, not noise
         self._last_rx = None
         self._last_control = None
         self._last_heartbeat = -math.inf
@@ -108,6 +109,9 @@ class DriverCore:
         for frame in self.decoder.feed(data):
             self._last_rx = now
             message = frame.message
+            if not _finite_fields(message):
+                self.invalid_telemetry += 1
+                continue
             if isinstance(message, p.Version):
                 self._on_version(message)
             elif self.version is None:
@@ -237,6 +241,15 @@ class DriverCore:
             out += self._frame(p.Heartbeat(int((now - self._start) * 1000.0) & 0xFFFFFFFF))
         return bytes(out)
 
+    def watchdog_step(self, now):
+        """Called often (every serial poll): a zero command the moment the watchdog trips,
+        instead of waiting up to one command period for the next control_step."""
+        if self.state in (CONNECTED, SILENT) and self.wheel_command != (0.0, 0.0) \
+                and self.watchdog_tripped(now):
+            self.wheel_command = self.shaper.stop()
+            return self._frame(p.WheelVelocity(0.0, 0.0))
+        return b''
+
     def stop_frames(self):
         """What to send on shutdown: zero wheel speeds, then disable the drive."""
         self.shaper.stop()
@@ -246,3 +259,7 @@ class DriverCore:
     def _frame(self, message):
         self.frames_sent += 1
         return self.encoder.encode(message)
+
+
+def _finite_fields(message):
+    return all(math.isfinite(v) for v in vars(message).values() if isinstance(v, float))

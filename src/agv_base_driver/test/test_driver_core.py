@@ -85,6 +85,17 @@ def test_watchdog_zeroes_wheels_within_timeout_plus_one_period():
     assert zero_at and zero_at[0] - t_last <= 0.5 + 0.05 + DT
 
 
+def test_watchdog_step_sends_zero_between_command_ticks():
+    loop = Loop(driver_config=DriverConfig(cmd_vel_timeout=0.5, command_period=0.05))
+    loop.run(1.0, cmd=(0.5, 0.0))
+    t_last = loop.t
+    assert loop.core.watchdog_step(t_last + 0.49) == b''
+    frame = loop.core.watchdog_step(t_last + 0.51)
+    (decoded,) = p.FrameDecoder().feed(frame)
+    assert decoded.message == p.WheelVelocity(0.0, 0.0)
+    assert loop.core.watchdog_step(t_last + 0.52) == b''  # once, not every poll
+
+
 def test_watchdog_disabled_with_zero_timeout_keeps_driving():
     loop = Loop(driver_config=DriverConfig(cmd_vel_timeout=0.0))
     loop.run(1.0, cmd=(0.3, 0.0))
@@ -217,3 +228,12 @@ def test_faulty_link_delay_and_drop_counts():
     assert link.poll(0.05) == b''
     frames = p.FrameDecoder().feed(link.poll(0.1))
     assert len(frames) == link.counts['sent'] and 20 < link.counts['dropped'] < 80
+
+
+def test_telemetry_with_nan_is_dropped_and_counted():
+    loop = Loop()
+    loop.run(0.1)
+    bad = p.encode_frame(p.Encoders(0, 10 ** 6, 10 ** 6, float('nan'), 0.0), 0)
+    loop.core.receive(bad, loop.t)
+    assert loop.core.invalid_telemetry == 1
+    assert loop.core.odometry.x == 0.0 and math.isfinite(loop.core.odometry.v)

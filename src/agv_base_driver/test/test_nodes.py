@@ -13,7 +13,7 @@ from std_srvs.srv import Trigger
 
 from agv_base_driver.firmware_model import DEFAULT_SENSOR_MOUNTS, FirmwareConfig, ranges_to_walls
 from agv_base_driver.kinematics import DiffDriveGeometry, twist_to_wheel_speeds
-from omni_common.diagnostics import ERROR, OK
+from omni_common.diagnostics import ERROR
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_testing.probe import spin_for, spin_until, wait_for_node
 from omni_testing.processes import wait_until
@@ -158,14 +158,21 @@ def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processe
     print('shutdown: zero command %.3f s after SIGINT' % (zero - stop_at))
     assert zero - stop_at < 0.19, zero - stop_at
     assert driver.stop() == 0
-    assert 'Traceback' not in driver.log() and sim.alive()
+    assert 'Traceback' not in driver.log() and 'internal error' not in driver.log() and sim.alive()
 
 
 def test_unplug_error_within_1s_replug_reconnect_within_2s(node_processes, tmp_path, ros_node):
-    sim, driver = _start_pair(node_processes, tmp_path, ros_node, driver_params={'use_stamped_cmd_vel': True})
+    # A noisy wire as well: garbage bursts, corrupted and dropped frames all the time.
+    noisy = {'fault.garbage_rate': 20.0, 'fault.crc_error_probability': 0.05,
+             'fault.drop_probability': 0.05}
+    sim, driver = _start_pair(node_processes, tmp_path, ros_node, sim_params=noisy,
+                              driver_params={'use_stamped_cmd_vel': True})
     graph = Graph(ros_node, stamped=True)
     assert spin_until(ros_node, lambda: graph.link_state() == 'connected', 15.0), \
         node_processes.dump_logs()
+    bad = TwistStamped()
+    bad.twist.linear.x = math.nan
+    graph.cmd_pub.publish(bad)  # bad input: reported, ignored, the node goes on
     graph.drive(0.2, 0.0, 1.0)  # stamped cmd_vel moves the robot too
     assert graph.wheels[-1].velocity[0] > 2.0
     unplug = ros_node.create_client(Trigger, '/firmware_sim/unplug')
@@ -187,16 +194,21 @@ def test_unplug_error_within_1s_replug_reconnect_within_2s(node_processes, tmp_p
         future = replug.call_async(Trigger.Request())
         assert spin_until(ros_node, future.done, 5.0) and future.result().success
         replugged_at = time.time()
-        assert spin_until(ros_node, lambda: any(t > replugged_at and level == OK and v.get('link_state') == 'connected'
-                                                for t, level, _, v in graph.diagnostics), 3.0)
-        ok_at = next(t for t, level, _, v in graph.diagnostics
-                     if t > replugged_at and level == OK and v.get('link_state') == 'connected')
+        # (level may still be WARN for a few seconds: the NaN cmd_vel above is held as bad input)
+        assert spin_until(ros_node, lambda: any(t > replugged_at and v.get('link_state') == 'connected'
+                                                for t, _, _, v in graph.diagnostics), 3.0)
+        ok_at, ok_level = next((t, level) for t, level, _, v in graph.diagnostics
+                               if t > replugged_at and v.get('link_state') == 'connected')
+        assert ok_level != ERROR
         print('replug -> reconnected (handshake done) in %.3f s' % (ok_at - replugged_at))
         assert ok_at - replugged_at < 2.0
     graph.drive(0.2, 0.0, 1.0)
     assert graph.wheels[-1].velocity[0] > 2.0  # driving again after the reconnects
-    assert int(graph.diagnostics[-1][3]['disconnects']) == 2
-    assert driver.alive() and 'Traceback' not in driver.log()
+    values = graph.diagnostics[-1][3]
+    assert int(values['disconnects']) == 2
+    assert int(values['crc_errors']) > 0 and int(values['skipped_bytes']) > 0
+    assert int(values['bad_input_count']) >= 1
+    assert driver.alive() and 'Traceback' not in driver.log() and 'internal error' not in driver.log()
 
 
 @pytest.mark.parametrize('executable, params, name', [

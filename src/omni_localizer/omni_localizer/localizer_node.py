@@ -41,7 +41,7 @@ PARAMETERS = [
               -10.0, 10.0),
     ParamSpec('image_width', 800, 'image width, px', 1, 100000),
     ParamSpec('image_height', 800, 'image height, px', 1, 100000),
-    ParamSpec('pixel_sigma_floor', 0.3, 'pixel noise added in quadrature to every track covariance, px',
+    ParamSpec('pixel_sigma_floor', 0.1, 'pixel noise added in quadrature to every track covariance, px',
               0.0, 100.0),
     ParamSpec('default_pixel_sigma', 1.0, 'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
@@ -157,7 +157,11 @@ class LocalizerNode(Node):
 
     def flush(self):
         for frame in self.sync.pop_ready(time.monotonic()):
-            self.solve_frame(frame)
+            try:
+                self.solve_frame(frame)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                # never die on one frame; the solver itself should already have rejected it
+                self.diagnostics.bad_input('frame %d: solver failed: %s' % (frame.stamp_ns, exc))
 
     def solve_frame(self, frame):
         batch = self.solver.solve_pixels(self.camera_model, frame.pixels[None], frame.pixel_cov[None],
@@ -192,6 +196,15 @@ class LocalizerNode(Node):
                              std_x=std[0], std_y=std[1], std_yaw_deg=math.degrees(std[2]),
                              chi2=result.chi2, beacons_used=int(result.used.sum()),
                              late_messages=self.sync.late_messages)
+
+
+    def close(self):
+        """Called by run_node at shutdown: one line of what this run did."""
+        rejected = ', '.join('%s %d' % item for item in sorted(self.rejections.items())) or 'none'
+        self.get_logger().info('localizer stopping: %d poses published; frames rejected: %s; '
+                               'late track messages %d; bad inputs %d' % (
+                                   self.poses_published, rejected, self.sync.late_messages,
+                                   self.diagnostics.bad_input_count))
 
 
 def _stamp_msg(stamp_ns):

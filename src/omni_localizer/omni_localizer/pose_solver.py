@@ -52,6 +52,8 @@ REASON_KEYS = {OK: 'ok', TOO_FEW_BEACONS: 'too_few_beacons',
 # so an unobservable direction shows up as a huge covariance and fails the uncertainty gate.
 _REGULARISATION = 1e-9
 _TINY_RANGE2 = 1e-12
+_EYE2 = np.eye(2)
+_REGULARISER3 = _REGULARISATION * np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -176,6 +178,11 @@ class PoseSolver:
 
     def solve_batch(self, obs):
         """BeaconObservations over P frames -> PoseBatch."""
+        # Extreme inputs may overflow in one frame; the finiteness gates reject that frame.
+        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+            return self._solve_batch(obs)
+
+    def _solve_batch(self, obs):
         cfg = self.config
         omega = np.asarray(obs.omega, dtype=float)
         alpha = np.asarray(obs.alpha, dtype=float)
@@ -188,26 +195,31 @@ class PoseSolver:
         omega = np.where(valid, omega, 0.5)
         alpha = np.where(valid, alpha, 0.0)
         cov = np.where(valid[..., None, None], cov, np.eye(2))
-        tangent, tangent_cov = _tangents(obs, omega, alpha, cov)
         near_zenith = valid & (omega < cfg.min_incidence)
-        zenith = near_zenith & np.all(np.isfinite(tangent), axis=-1) \
-            & np.all(np.isfinite(tangent_cov), axis=(-1, -2))
-        valid &= ~(near_zenith & ~zenith)
+        any_zenith = bool(near_zenith.any())
+        if any_zenith:
+            tangent, tangent_cov = _tangents(obs, omega, alpha, cov)
+            zenith = near_zenith & np.all(np.isfinite(tangent), axis=-1) \
+                & np.all(np.isfinite(tangent_cov), axis=(-1, -2))
+            valid &= ~(near_zenith & ~zenith)
+            tangent = np.where(zenith[..., None], tangent, 0.0)
+            tangent_cov = np.where(zenith[..., None, None], tangent_cov, _EYE2)
+        else:
+            zenith, tangent = near_zenith, None
         horizon = valid & (omega > cfg.max_incidence)
         range_ok = valid & ~horizon & ~zenith
         bearing_ok = valid & ~zenith
-        tangent = np.where(zenith[..., None], tangent, 0.0)
-        tangent_cov = np.where(zenith[..., None, None], tangent_cov, np.eye(2))
         reason = np.zeros(frames, dtype=np.int64)
 
         # ---- information matrices: (omega, alpha) with the unusable parts dropped, or the tangent
         info = np.zeros((frames, beacons, 2, 2))
         both = range_ok & bearing_ok
-        inverse = _inverse_2x2(np.where(both[..., None, None], cov, np.eye(2)))
+        inverse = _inverse_2x2(np.where(both[..., None, None], cov, _EYE2))
         info[..., 0, 0] = np.where(both, inverse[..., 0, 0], _reciprocal(cov[..., 0, 0], range_ok))
         info[..., 1, 1] = np.where(both, inverse[..., 1, 1], _reciprocal(cov[..., 1, 1], bearing_ok))
         info[..., 0, 1] = info[..., 1, 0] = np.where(both, inverse[..., 0, 1], 0.0)
-        info = np.where(zenith[..., None, None], _inverse_2x2(tangent_cov), info)
+        if any_zenith:
+            info = np.where(zenith[..., None, None], _inverse_2x2(tangent_cov), info)
 
         # ---- closed-form start from the first two beacons with ranges
         has_range = range_ok | zenith
@@ -233,20 +245,23 @@ class PoseSolver:
         state = np.where(np.isfinite(state), state, 0.0)
 
         # ---- weighted Gauss-Newton over all beacons
+        # The last iteration's normal matrix is the information at the solution (its step is
+        # below convergence_step), and the chi-square after that step is r'Wr - g'delta.
         step_norm = np.full(frames, np.inf)
+        pending = reason == OK
         for _ in range(cfg.max_iterations):
             residual, jacobian = self._residuals(state, omega, alpha, tangent, zenith)
             normal, gradient = _normal_equations(jacobian, info, residual)
-            delta = np.linalg.solve(normal, gradient[..., None])[..., 0]
+            delta = _solve_3x3(normal, gradient)
             state = state + delta
             step_norm = np.max(np.abs(delta), axis=1)
-            if np.all(step_norm[reason == OK] < cfg.convergence_step):
+            if np.all(step_norm[pending] < cfg.convergence_step):
                 break
         state[:, 2] = wrap_angle(state[:, 2])
-        residual, jacobian = self._residuals(state, omega, alpha, tangent, zenith)
-        normal, _ = _normal_equations(jacobian, info, residual)
-        pose_cov = np.linalg.inv(normal)
-        chi2 = np.einsum('pnk,pnkl,pnl->p', residual, info, residual)
+        pose_cov = _invert_3x3(normal)
+        weighted_residual = (info @ residual[..., None])[..., 0]
+        chi2 = np.maximum(np.sum(residual * weighted_residual, axis=(1, 2))
+                          - np.sum(gradient * delta, axis=1), 0.0)
         dof = range_ok.sum(axis=1) + bearing_ok.sum(axis=1) + 2 * zenith.sum(axis=1) - 3
 
         # ---- gates
@@ -256,7 +271,9 @@ class PoseSolver:
         chi2_limit = self._chi2_limit[np.clip(dof, 0, len(self._chi2_limit) - 1)]
         reason[(reason == OK) & (dof > 0) & ~(chi2 <= chi2_limit)] = INCONSISTENT
         reason[(reason == OK) & ~(step_norm < max(cfg.convergence_step, 1e-6))] = NOT_CONVERGED
-        position_std = np.sqrt(np.maximum(np.linalg.eigvalsh(pose_cov[:, :2, :2])[:, -1], 0.0))
+        half_trace = 0.5 * (pose_cov[:, 0, 0] + pose_cov[:, 1, 1])
+        half_difference = 0.5 * (pose_cov[:, 0, 0] - pose_cov[:, 1, 1])
+        position_std = np.sqrt(np.maximum(half_trace + np.hypot(half_difference, pose_cov[:, 0, 1]), 0.0))
         yaw_std = np.sqrt(np.maximum(pose_cov[:, 2, 2], 0.0))
         reason[(reason == OK) & (position_std > 1e3)] = UNDERDETERMINED
         reason[(reason == OK) & ~((position_std <= cfg.max_position_std)
@@ -295,7 +312,7 @@ class PoseSolver:
         jacobian[..., 1, 0] = dy / range2
         jacobian[..., 1, 1] = -dx / range2
         jacobian[..., 1, 2] = -1.0
-        if np.any(zenith):
+        if tangent is not None:
             cos, sin = np.cos(state[:, 2:3]), np.sin(state[:, 2:3])
             forward = (cos * dx + sin * dy) / heights      # map offset rotated into base_link
             left = (-sin * dx + cos * dy) / heights
@@ -306,6 +323,29 @@ class PoseSolver:
             residual = np.where(zenith[..., None], tangent_residual, residual)
             jacobian = np.where(zenith[..., None, None], tangent_jacobian, jacobian)
         return residual, jacobian
+
+
+def _solve_3x3(normal, gradient):
+    """Batched solve that never raises: a numerically singular frame gets a NaN step (and is
+    then reported as underdetermined) instead of failing the whole batch."""
+    with np.errstate(all='ignore'):
+        try:
+            return np.linalg.solve(normal, gradient[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            return np.einsum('pij,pj->pi', _invert_3x3(normal), gradient)
+
+
+def _invert_3x3(normal):
+    with np.errstate(all='ignore'):
+        try:
+            return np.linalg.inv(normal)
+        except np.linalg.LinAlgError:
+            finite = np.all(np.isfinite(normal), axis=(1, 2))
+            inverse = np.full(normal.shape, np.nan)
+            good = finite & (np.abs(np.linalg.det(np.where(finite[:, None, None], normal, 0.0))) > 1e-300)
+            if np.any(good):
+                inverse[good] = np.linalg.pinv(normal[good])
+            return inverse
 
 
 def _reciprocal(values, mask):
@@ -321,7 +361,12 @@ def _inverse_2x2(matrices):
     det = a * d - b * c
     good = np.isfinite(det) & (det > 0)
     scale = np.where(good, 1.0 / np.where(good, det, 1.0), 0.0)
-    return np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2) * scale[..., None, None]
+    inverse = np.empty(matrices.shape)
+    inverse[..., 0, 0] = d * scale
+    inverse[..., 0, 1] = -b * scale
+    inverse[..., 1, 0] = -c * scale
+    inverse[..., 1, 1] = a * scale
+    return inverse
 
 
 def _tangents(obs, omega, alpha, cov):
@@ -336,7 +381,7 @@ def _tangents(obs, omega, alpha, cov):
 
 def _normal_equations(jacobian, info, residual):
     weighted = np.swapaxes(jacobian, -1, -2) @ info          # (P, N, 3, 2)
-    normal = np.sum(weighted @ jacobian, axis=1) + _REGULARISATION * np.eye(3)
+    normal = np.sum(weighted @ jacobian, axis=1) + _REGULARISER3
     gradient = np.sum(weighted @ residual[..., None], axis=1)[..., 0]
     return normal, gradient
 

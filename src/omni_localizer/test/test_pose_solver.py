@@ -237,3 +237,15 @@ def test_predict_angles_round_trip():
     cov = np.broadcast_to(np.eye(2) * 1e-6, omega.shape + (2, 2))
     batch = solver.solve_batch(BeaconObservations(omega, alpha, cov, np.ones(omega.shape, bool)))
     assert_poses_match(batch, poses, 1e-8, 1e-8)
+
+
+def test_singular_information_in_one_frame_does_not_fail_the_batch():
+    from omni_localizer.beacon_observations import BeaconObservations
+    solver = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT)
+    poses = paper_poses_rad()[:3]
+    omega, alpha = solver.predict_angles(poses[:, 0], poses[:, 1], poses[:, 2])
+    cov = np.broadcast_to(np.eye(2) * 1e-6, omega.shape + (2, 2)).copy()
+    cov[1] = np.eye(2) * 1e300            # frame 1: practically no information at all
+    batch = solver.solve_batch(BeaconObservations(omega, alpha, cov, np.ones(omega.shape, bool)))
+    assert batch.ok.tolist() == [True, False, True]
+    assert batch.reason[1] in (ps.UNDERDETERMINED, ps.UNCERTAIN)

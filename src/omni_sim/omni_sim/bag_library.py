@@ -320,7 +320,8 @@ def write_calibration_bag(path, model, n_views, progress=True, seed=0):
         for kind, index, image in images:
             ns = STAMP_ORIGIN_NS + index * frame_ns
             stamps.setdefault(kind, []).append(ns)
-            writer.write(CALIBRATION_TOPICS[kind], ns, bgr_to_image(image, _stamp(ns), CAMERA_FRAME))
+            writer.write(CALIBRATION_TOPICS[kind], ns,
+                         bgr_to_image(image, _stamp(ns), CAMERA_FRAME))
     truth = {
         'bag': Path(path).name,
         'purpose': 'calibration targets through the true lens (paper sections 2-3 + checkerboards)',
@@ -328,7 +329,8 @@ def write_calibration_bag(path, model, n_views, progress=True, seed=0):
         'topics': dict(CALIBRATION_TOPICS),
         'cylinder': dict(cylinder_truth, stamp_ns=stamps['cylinder'][0]),
         'grid': dict(grid_truth, stamp_ns=stamps['grid'][0]),
-        'checkerboard': [dict(view[1], stamp_ns=ns) for view, ns in zip(views, stamps['checkerboard'])],
+        'checkerboard': [dict(view[1], stamp_ns=ns)
+                         for view, ns in zip(views, stamps['checkerboard'])],
     }
     _write_truth(path, truth)
     return Path(path)

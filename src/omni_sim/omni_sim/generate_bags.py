@@ -5,6 +5,7 @@
   generate_bags --bags stress_decoy,experiment2 --out /tmp/b
   generate_bags --check --out bags                    # re-render the committed set, compare hashes
   generate_bags --list
+  generate_bags --bags experiment2 --out /tmp/b --preview /tmp/previews
 
 Existing bags are never replaced unless --overwrite is given. Errors are one line on stderr and
 a non-zero exit status.
@@ -34,6 +35,8 @@ def _parser():
     parser.add_argument('--check', action='store_true',
                         help='re-render the committed set into a temporary folder and compare it '
                         'with <out>/MANIFEST.sha256 (exit 1 on any difference)')
+    parser.add_argument('--preview', metavar='DIR',
+                        help='also write DIR/<bag>.png: the path in the room and sample frames')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
     return parser
 
@@ -88,7 +91,8 @@ def check(out, scene=None, progress=True):
     with tempfile.TemporaryDirectory(prefix='omni-bag-check-') as scratch:
         generate(names, scratch, scene, progress=progress)
         actual = bag_library.bag_hashes(scratch, names)
-    return sorted(rel for rel in set(expected) | set(actual) if expected.get(rel) != actual.get(rel))
+    return sorted(rel for rel in set(expected) | set(actual)
+                  if expected.get(rel) != actual.get(rel))
 
 
 def main(argv=None):
@@ -115,6 +119,11 @@ def main(argv=None):
             bag_library.write_manifest(out, bag_library.bag_hashes(out, names))
         for name, summary in summaries.items():
             print('%-24s %7.1f MB  %s' % (name, summary['bytes'] / 1e6, summary['path']))
+        if args.preview:
+            from omni_sim.preview import preview_bag
+            Path(args.preview).mkdir(parents=True, exist_ok=True)
+            for name in names:
+                print('preview: %s' % preview_bag(out / name, Path(args.preview) / (name + '.png')))
         return 0
     except (LibraryError, bag_library.SceneError, BagError, OSError) as exc:
         print('generate_bags: %s' % exc, file=sys.stderr)

@@ -150,8 +150,8 @@ class Scene:
         for i, panel in enumerate(_list(ceiling, 'light_panels', 'ceiling')):
             rect = _vector({'p': panel}, 'p', 'ceiling.light_panels[%d]' % i, 4)
             if not (rect[0] < rect[2] and rect[1] < rect[3]):
-                raise SceneError('ceiling.light_panels[%d] must be [x0, y0, x1, y1] with x0<x1, y0<y1'
-                                 % i)
+                raise SceneError('ceiling.light_panels[%d] must be [x0, y0, x1, y1] with '
+                                 'x0 < x1 and y0 < y1' % i)
             panels.append(rect)
         self.light_panels = np.array(panels).reshape(-1, 4)
         self.fixture_colour = _colour(ceiling, 'fixture_colour', 'ceiling')
@@ -189,7 +189,8 @@ class Scene:
                 raise SceneError('%s.keyframes times must not decrease' % where)
             height = _number(occ, 'height', where, 0.0, 20.0)
             if not self.lens_height < height < min(s.position[2] - s.radius for s in self.beacons):
-                raise SceneError('%s.height must lie between the lens and the lowest beacon' % where)
+                raise SceneError('%s.height must lie between the lens and the lowest beacon'
+                                 % where)
             self.occluders.append(Occluder(_number(occ, 'radius', where, 0.001, 5.0), height,
                                            _colour(occ, 'colour', where), rows))
 
@@ -217,7 +218,8 @@ class Scene:
                 raise SceneError('%s must be a mapping' % where)
             name = item.get('name', '%s_%d' % (key, i))
             if require_name and not (isinstance(name, str) and name.isidentifier()):
-                raise SceneError('%s.name must be a plain identifier like "a", got %r' % (where, name))
+                raise SceneError('%s.name must be a plain identifier like "a", got %r'
+                                 % (where, name))
             spheres.append(Sphere(str(name), _vector(item, 'position', where, 3),
                                   _number(item, 'radius', where, 0.001, 2.0),
                                   _colour(item, 'colour', where)))

@@ -14,7 +14,8 @@ from scipy.interpolate import CubicSpline
 EXPERIMENT_1 = ((1.31, 1.35, 45.0), (2.00, 1.88, 68.0), (2.46, 2.67, 74.0), (2.34, 2.93, 144.0),
                 (1.35, 3.45, 162.0), (0.66, 3.00, 271.0), (0.00, 1.94, 135.0), (-0.92, 1.33, 137.0))
 EXPERIMENT_2 = ((2.12, 1.06, 166.0), (2.05, 1.21, 168.0), (1.53, 1.58, 173.0), (1.07, 1.75, 176.0),
-                (0.52, 1.93, 179.0), (0.06, 1.73, 188.0), (-0.32, 0.51, 211.0), (-0.78, 1.22, 218.0))
+                (0.52, 1.93, 179.0), (0.06, 1.73, 188.0), (-0.32, 0.51, 211.0),
+                (-0.78, 1.22, 218.0))
 EXPERIMENTS = {'experiment1': EXPERIMENT_1, 'experiment2': EXPERIMENT_2}
 
 
@@ -44,7 +45,8 @@ class Trajectory:
     def __init__(self, waypoints, speed=0.3, max_yaw_rate=0.6, rate_hz=10.0, lead_in=1.0,
                  lead_out=1.0):
         table = np.asarray(waypoints, dtype=float)
-        if table.ndim != 2 or table.shape[1] != 3 or len(table) < 2 or not np.all(np.isfinite(table)):
+        if table.ndim != 2 or table.shape[1] != 3 or len(table) < 2 \
+                or not np.all(np.isfinite(table)):
             raise ValueError('waypoints must be at least two finite (x, y, heading_deg) rows')
         if not (speed > 0 and max_yaw_rate > 0 and rate_hz > 0 and lead_in >= 0 and lead_out >= 0):
             raise ValueError('speed, max_yaw_rate and rate_hz must be > 0; lead_in/out >= 0')

@@ -1,0 +1,314 @@
+"""``calibrate``: build the calibration file from cylinder/grid images or checkerboard views.
+
+    calibrate --cylinder cyl.png --grid grid.png --out lens.yaml [--json summary.json] [--plots DIR]
+    calibrate --bag calib_bag/ --out lens.yaml                   # /calib/{cylinder,grid,checkerboard}/image_raw
+    calibrate --checkerboard FOLDER_OR_BAG --board 9x6 --square 0.04 --out lens.yaml
+
+Prints the lens centre, the SVR / OpenCV / equidistant / radial-model hold-out table and the
+per-view checkerboard table; writes the YAML (+ .npz), an optional JSON summary and PNG plots.
+Bad inputs give one line on stderr and a non-zero exit; an existing --out is kept unless --force.
+"""
+import argparse
+import glob
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+CYLINDER_TOPIC = '/calib/cylinder/image_raw'
+GRID_TOPIC = '/calib/grid/image_raw'
+CHECKERBOARD_TOPIC = '/calib/checkerboard/image_raw'
+IMAGE_EXTENSIONS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff')
+
+
+class UsageError(Exception):
+    pass
+
+
+def read_image(path):
+    import cv2
+    if not os.path.isfile(path):
+        raise UsageError('%s: no such image file' % path)
+    image = cv2.imread(path, cv2.IMREAD_COLOR)
+    if image is None:
+        raise UsageError('%s: not a readable image' % path)
+    return image
+
+
+def bag_images(path, topic, limit=None):
+    """Decoded BGR frames on ``topic`` of a bag, with names '<topic>#<index>'."""
+    from omni_common.bag_io import BagReader
+    from omni_common.image_codec import image_to_bgr
+    images, names = [], []
+    with BagReader(path) as reader:
+        if topic not in reader.topics:
+            return images, names
+        for index, (_, _, msg) in enumerate(reader.decoded([topic])):
+            images.append(np.array(image_to_bgr(msg)))
+            names.append('%s#%d' % (topic, index))
+            if limit and len(images) >= limit:
+                break
+    return images, names
+
+
+def is_bag(path):
+    return os.path.isdir(path) and os.path.isfile(os.path.join(path, 'metadata.yaml')) or \
+        (os.path.isfile(path) and path.endswith('.mcap'))
+
+
+def checkerboard_images(path):
+    if is_bag(path):
+        return bag_images(path, CHECKERBOARD_TOPIC)
+    if os.path.isdir(path):
+        files = sorted(f for f in glob.glob(os.path.join(path, '*')) if f.lower().endswith(IMAGE_EXTENSIONS))
+        if not files:
+            raise UsageError('%s: no images (%s) in this folder' % (path, ', '.join(IMAGE_EXTENSIONS)))
+        import cv2
+        images, names = [], []
+        for name in files:
+            image = cv2.imread(name, cv2.IMREAD_COLOR)
+            images.append(image if image is not None else np.zeros((0, 0), np.uint8))
+            names.append(os.path.basename(name))
+        return images, names
+    raise UsageError('%s: expected a folder of images or a bag' % path)
+
+
+def parse_board(text):
+    try:
+        cols, rows = (int(part) for part in text.lower().split('x'))
+    except ValueError:
+        raise UsageError('--board must look like COLSxROWS (inner corners), e.g. 9x6; got %r' % text) from None
+    if cols < 2 or rows < 2:
+        raise UsageError('--board needs at least 2x2 inner corners')
+    return cols, rows
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog='calibrate', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--cylinder', help='cylinder image (lens centre, paper §2)')
+    parser.add_argument('--grid', help='grid-box target image (SVR mapping and angle model, §3)')
+    parser.add_argument('--bag', help='calibration bag with %s, %s and/or %s' % (CYLINDER_TOPIC, GRID_TOPIC, CHECKERBOARD_TOPIC))
+    parser.add_argument('--checkerboard', help='folder of checkerboard images, or a bag')
+    parser.add_argument('--board', default='9x6', help='checkerboard inner corners COLSxROWS (default 9x6)')
+    parser.add_argument('--square', type=float, default=0.04, help='checkerboard square size, metres')
+    parser.add_argument('--out', required=True, help='calibration YAML to write (.svr.npz beside it)')
+    parser.add_argument('--force', action='store_true', help='replace an existing --out')
+    parser.add_argument('--json', help='write a JSON summary here')
+    parser.add_argument('--plots', help='folder for PNG plots')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the hold-out split')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bars')
+    return parser
+
+
+def _plots(folder, grid_result, checker_result, model):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from omni_calib.targets import incidence
+    os.makedirs(folder, exist_ok=True)
+    written = []
+    # Fig. 7 left: radius vs incidence angle.
+    omega = np.linspace(0, model.max_incidence, 400)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(np.degrees(omega), model.radius_from_incidence(omega), label='fitted model')
+    ax.plot(np.degrees(omega), model.f * omega, '--', label='equidistant r = f w')
+    if grid_result is not None:
+        pts = grid_result.points
+        rays = pts['target_points']
+        radius = np.hypot(pts['image_points'][:, 0] - model.cx, pts['image_points'][:, 1] - model.cy)
+        ax.plot(np.degrees(incidence(rays)), radius, '.', ms=2, label='grid crossings')
+    ax.axvline(90, color='grey', lw=0.5)
+    ax.set_xlabel('incidence angle (deg)')
+    ax.set_ylabel('radius (px)')
+    ax.legend()
+    ax.set_title('radius vs incidence angle')
+    path = os.path.join(folder, 'radius_vs_angle.png')
+    fig.savefig(path, dpi=110, bbox_inches='tight')
+    plt.close(fig)
+    written.append(path)
+    # Fig. 7 right: incidence angle over the image.
+    v, u = np.mgrid[0:model.height:4, 0:model.width:4]
+    pix = np.stack([u.ravel(), v.ravel()], -1).astype(float)
+    angle = np.degrees(incidence(model.pixel_to_ray(pix))).reshape(u.shape)
+    angle[~model.in_field(pix).reshape(u.shape)] = np.nan
+    fig, ax = plt.subplots(figsize=(5, 5))
+    shown = ax.imshow(angle, extent=(0, model.width, model.height, 0), cmap='gray')
+    fig.colorbar(shown, label='incidence (deg)')
+    ax.set_title('incidence angle over the image')
+    path = os.path.join(folder, 'incidence_map.png')
+    fig.savefig(path, dpi=110, bbox_inches='tight')
+    plt.close(fig)
+    written.append(path)
+    if grid_result is not None:
+        pts = grid_result.points
+        test = pts['test']
+        fig, axes = plt.subplots(1, 2, figsize=(10, 5))
+        for ax, name in zip(axes, ('svr', 'radial_polynomial')):
+            err = pts['holdout_errors'][name]
+            sc = ax.scatter(pts['image_points'][test, 0], pts['image_points'][test, 1], c=err, s=10, cmap='viridis')
+            ax.set_xlim(0, model.width)
+            ax.set_ylim(model.height, 0)
+            ax.set_aspect('equal')
+            ax.set_title('%s hold-out error (px)' % name)
+            fig.colorbar(sc, ax=ax)
+        path = os.path.join(folder, 'grid_residuals.png')
+        fig.savefig(path, dpi=110, bbox_inches='tight')
+        plt.close(fig)
+        written.append(path)
+    if checker_result is not None:
+        names = [v.name for v in checker_result.views]
+        values = [checker_result.per_view_rms.get(n, np.nan) for n in names]
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        ax.bar(range(len(names)), np.nan_to_num(values, nan=0.0))
+        ax.set_xticks(range(len(names)))
+        ax.set_xticklabels(names, rotation=90, fontsize=6)
+        ax.set_ylabel('reprojection RMS (px)')
+        ax.set_title('checkerboard per-view RMS (overall %.3f px)' % checker_result.rms_px)
+        path = os.path.join(folder, 'checkerboard_views.png')
+        fig.savefig(path, dpi=110, bbox_inches='tight')
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def run(args):
+    from tqdm import tqdm
+
+    from omni_calib.calibration import calibrate_grid, comparison_table, rms
+    from omni_calib.calibration_file import save_calibration
+    from omni_calib.checkerboard import calibrate_checkerboard
+    from omni_calib.lens_centre import estimate_lens_centre
+
+    if os.path.exists(args.out) and not args.force:
+        raise UsageError('%s exists; refusing to overwrite it (use --force)' % args.out)
+    if not (args.grid or args.checkerboard or args.bag):
+        raise UsageError('give --grid (with optional --cylinder), --checkerboard, or --bag')
+    board = parse_board(args.board)
+    if not (args.square > 0 and math.isfinite(args.square)):
+        raise UsageError('--square must be a positive number of metres')
+    show = not args.no_progress
+
+    cylinder = read_image(args.cylinder) if args.cylinder else None
+    grid = read_image(args.grid) if args.grid else None
+    checker_images, checker_names = [], []
+    if args.bag:
+        if not is_bag(args.bag):
+            raise UsageError('%s: not a rosbag2 bag (no metadata.yaml)' % args.bag)
+        if cylinder is None:
+            found, _ = bag_images(args.bag, CYLINDER_TOPIC, limit=1)
+            cylinder = found[0] if found else None
+        if grid is None:
+            found, _ = bag_images(args.bag, GRID_TOPIC, limit=1)
+            grid = found[0] if found else None
+        if not args.checkerboard:
+            checker_images, checker_names = bag_images(args.bag, CHECKERBOARD_TOPIC)
+        if grid is None and not checker_images and not args.checkerboard:
+            raise UsageError('%s has none of %s, %s' % (args.bag, GRID_TOPIC, CHECKERBOARD_TOPIC))
+    if args.checkerboard:
+        checker_images, checker_names = checkerboard_images(args.checkerboard)
+
+    summary = {'views': []}
+    grid_result = checker_result = None
+    if grid is not None:
+        steps = tqdm(total=5, desc='grid calibration', disable=not show, file=sys.stderr)
+
+        def step(message):
+            steps.set_postfix_str(message)
+            steps.update(1)
+        grid_result = calibrate_grid(grid, cylinder, seed=args.seed, progress=step)
+        steps.close()
+        table = comparison_table(grid_result.comparison)
+        print('\n== lens centre')
+        if grid_result.lens_centre is not None:
+            lc = grid_result.lens_centre
+            print('cylinder: (%.3f, %.3f) px +- (%.3f, %.3f), %d lines, worst line residual %.3f px'
+                  % (lc.centre[0], lc.centre[1], lc.sigma[0], lc.sigma[1], len(lc.line_azimuths),
+                     lc.line_residuals.max()))
+        print('radial model: (%.3f, %.3f) px' % (grid_result.camera_model.cx, grid_result.camera_model.cy))
+        print('\n== undistortion mapping, hold-out (undistorted equidistant image)')
+        print(table)
+        summary['grid'] = grid_result.comparison
+        summary['grid']['svr_hyper_parameters'] = {'forward': grid_result.svr.forward.hyper,
+                                                  'inverse': grid_result.svr.inverse.hyper}
+        summary['views'].append({'name': 'grid', 'rms_px': grid_result.comparison['radial_polynomial']['holdout_rms_px'],
+                                 'points': grid_result.comparison['n_points']})
+    elif cylinder is not None:
+        summary['lens_centre'] = estimate_lens_centre(cylinder).summary()
+    if grid_result is not None and grid_result.lens_centre is not None:
+        summary['lens_centre'] = grid_result.lens_centre.summary()
+
+    if checker_images:
+        progress = (lambda items: tqdm(items, desc='checkerboard corners', disable=not show, file=sys.stderr))
+        image_circle = None
+        if grid_result is not None:
+            from omni_calib.lens_centre import estimate_image_circle
+            image_circle = estimate_image_circle(grid)
+        checker_result = calibrate_checkerboard(checker_images, board, args.square, names=checker_names,
+                                                image_circle=image_circle, progress=progress)
+        print('\n== checkerboard %dx%d, %.3f m squares: %d of %d views used' % (
+            board[0], board[1], args.square, len(checker_result.used), len(checker_result.views)))
+        print('%-28s %-14s %8s %10s  %s' % ('view', 'status', 'corners', 'RMS px', 'note'))
+        for row in checker_result.summary()['per_view']:
+            print('%-28s %-14s %8d %10.4f  %s' % (row['name'][-28:], row['status'][:14], row['corners'],
+                                                 row['rms_px'], row['rejected'] or
+                                                 (row['status'] if row['status'] != 'detected' else '')))
+        print('overall reprojection RMS: %.4f px' % checker_result.rms_px)
+        summary['checkerboard'] = checker_result.summary()
+        summary['views'].extend({'name': r['name'], 'rms_px': r['rms_px'], 'corners': r['corners'],
+                                 'status': r['status'], 'rejected': r['rejected']}
+                                for r in summary['checkerboard']['per_view'])
+
+    if grid_result is not None:
+        model, svr = grid_result.camera_model, grid_result.svr
+        summary['rms_px'] = grid_result.comparison['svr']['holdout_rms_px']
+        summary['rms_source'] = 'grid hold-out, SVR'
+    else:
+        model, svr = checker_result.camera_model, None
+        summary['rms_px'] = checker_result.rms_px
+        summary['rms_source'] = 'checkerboard reprojection'
+    summary['camera_model'] = model.to_dict()
+    print('\n== radius->angle model: %r' % model)
+
+    from omni_calib.calibration_file import _plain
+    figures = _plain({k: v for k, v in summary.items() if k not in ('views',)})
+    save_calibration(args.out, model, svr=svr, lens_centre=summary.get('lens_centre'),
+                     figures={'rms_px': figures['rms_px'], 'rms_source': figures['rms_source'],
+                              'grid': figures.get('grid'),
+                              'checkerboard_rms_px': checker_result.rms_px if checker_result else None},
+                     overwrite=args.force)
+    print('wrote %s' % args.out)
+    if args.json:
+        with open(args.json, 'w') as stream:
+            json.dump(_plain(summary), stream, indent=2, allow_nan=True)
+        print('wrote %s' % args.json)
+    if args.plots:
+        for path in _plots(args.plots, grid_result, checker_result, model):
+            print('wrote %s' % path)
+    return 0
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from omni_calib.calibration_file import CalibrationFileError
+    from omni_calib.lens_centre import CalibrationInputError
+    try:
+        from omni_common.bag_io import BagError
+    except ImportError:  # bag support is optional for image-only runs
+        BagError = CalibrationInputError
+    from omni_common.image_codec import ImageDecodeError
+    try:
+        return run(args)
+    except (UsageError, CalibrationInputError, CalibrationFileError, BagError, ImageDecodeError,
+            FileExistsError) as exc:
+        print('calibrate: error: %s' % exc, file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print('calibrate: error: %s' % exc, file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,450 @@
+"""bag_eval: localize a recorded bag and compare with its ground truth (paper §6, Tables 1-2).
+
+    ros2 run omni_localizer bag_eval BAG [--params FILE] [--calibration FILE] [--json FILE]
+                                         [--plot FILE] [--offline | --geometry-only]
+                                         [--rate R] [--paper-experiment {1,2}] [--overwrite]
+
+Live (default): starts the detector, one tracker per beacon and the localizer as separate node
+processes, replays the bag's images into them at ``--rate`` x recorded speed, and records
+/agv/pose. ``--offline`` runs the same algorithm objects over the bag in this process without DDS
+(deterministic, fast); ``--geometry-only`` skips detection and tracking and solves the simulator's
+exact beacon pixels (isolates camera model + solver). Prints the paper's table layout at the
+waypoints (or notes their absence), the error summary, and writes the JSON summary and the plot.
+"""
+import argparse
+import math
+import os
+import sys
+import tempfile
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import yaml
+
+from omni_localizer import evaluation, offline_eval
+from omni_localizer.bag_truth import IMAGE_TOPIC, read_ground_truth
+
+PROGRAM = 'bag_eval'
+SETTLE_S = 3.0           # after the last image: wait this long without a new pose before stopping
+MAX_DRAIN_S = 20.0
+
+
+class EvalError(Exception):
+    """One line for the user on stderr, exit code 1."""
+
+
+# ---------------------------------------------------------------- parameters
+def load_graph_params(path):
+    """Whole-graph parameter file -> {node name: {param: value}}; '/**' entries apply to all."""
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except OSError as exc:
+        raise EvalError('cannot read parameter file %s: %s' % (path, exc.strerror)) from None
+    except yaml.YAMLError as exc:
+        raise EvalError('parameter file %s is not valid YAML: %s' % (path, ' '.join(str(exc).split()))) from None
+    if not isinstance(data, dict):
+        raise EvalError('parameter file %s must map node names to ros__parameters' % path)
+    nodes = {}
+    for node, section in data.items():
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters', {}), dict):
+            raise EvalError("parameter file %s: entry '%s' needs a ros__parameters mapping" % (path, node))
+        nodes[str(node).lstrip('/')] = dict(section.get('ros__parameters') or {})
+    return nodes
+
+
+def node_params(graph, node):
+    """Parameters one node gets from the whole-graph file ('**' first, then its own section)."""
+    merged = dict(graph.get('**', {}))
+    merged.update(graph.get(node, {}))
+    return merged
+
+
+def localizer_values(graph, calibration=None):
+    """The localizer's parameter namespace: declared defaults, overridden by the file."""
+    from omni_common.params import ParameterError
+    from omni_localizer.localizer_node import PARAMETERS
+    given = node_params(graph, 'localizer')
+    values = {}
+    for spec in PARAMETERS:
+        value = given.get(spec.name, spec.default)
+        if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(spec.default, list) and isinstance(value, list) and spec.default \
+                and isinstance(spec.default[0], float):
+            value = [float(v) if isinstance(v, int) else v for v in value]
+        if type(value) is not type(spec.default):
+            raise EvalError("localizer parameter '%s' must be a %s, got %r"
+                            % (spec.name, type(spec.default).__name__, value))
+        try:
+            spec.check(value)
+        except ParameterError as exc:
+            raise EvalError(str(exc)) from None
+        values[spec.name] = value
+    if calibration:
+        values['calibration_file'] = calibration
+    return SimpleNamespace(**values)
+
+
+def beacon_colours(graph, names):
+    from omni_tracker.detector_node import PARAMS as DETECTOR_PARAMS
+    defaults = {spec.name: spec.default for spec in DETECTOR_PARAMS}
+    detector = node_params(graph, 'beacon_detector')
+    colours = list(detector.get('beacon_colours', defaults['beacon_colours']))
+    detector_names = list(detector.get('beacon_names', defaults['beacon_names']))
+    if len(colours) != 3 * len(detector_names):
+        raise EvalError('beacon_detector.beacon_colours needs three values per beacon')
+    table = {n: tuple(colours[3 * i:3 * i + 3]) for i, n in enumerate(detector_names)}
+    missing = [n for n in names if n not in table]
+    if missing:
+        raise EvalError('no colour for beacon(s) %s in the detector parameters' % ', '.join(missing))
+    return [table[n] for n in names]
+
+
+# ---------------------------------------------------------------- offline modes
+def image_frames(bag_path, progress=True):
+    """(bgr, stamp_s, stamp_ns) of every decodable image; undecodable ones are skipped (counted)."""
+    from tqdm import tqdm
+    from omni_common.bag_io import BagReader
+    from omni_common.image_codec import ImageDecodeError, image_to_bgr
+    from omni_localizer.localizer_messages import stamp_to_ns
+    with BagReader(bag_path) as reader:
+        total = reader.topics[IMAGE_TOPIC].count if IMAGE_TOPIC in reader.topics else None
+        for _, _, msg in tqdm(reader.decoded([IMAGE_TOPIC]), total=total, desc='frames', unit='frame',
+                              disable=not progress, leave=False):
+            try:
+                bgr = image_to_bgr(msg)
+            except ImageDecodeError:
+                continue
+            stamp_ns = stamp_to_ns(msg.header.stamp)
+            yield bgr, stamp_ns * 1e-9, stamp_ns
+
+
+def run_offline(bag_path, values, colours, seed=0, progress=True):
+    """Detector + trackers (omni_tracker.pipeline) + the localizer's solver, frame by frame."""
+    from omni_tracker.appearance import BeaconAppearance
+    from omni_tracker.pipeline import track_frames
+    from omni_localizer.localizer_node import beacon_positions, build_camera_model, build_solver
+    from omni_localizer.pose_solver import REASON_KEYS
+    names, _ = beacon_positions(values)
+    solver, model = build_solver(values), build_camera_model(values)
+    appearances = [BeaconAppearance(n, c) for n, c in zip(names, colours)]
+    stamps = []
+    frames = ((bgr, stamp_s) for bgr, stamp_s, stamp_ns in _recording(image_frames(bag_path, progress), stamps))
+    rows, covs, valid = [], [], []
+    for outputs in track_frames(frames, appearances, seed=seed):
+        pixel = np.full((len(names), 2), np.nan)
+        cov = np.tile(np.eye(2), (len(names), 1, 1))
+        for i, name in enumerate(names):
+            out = outputs.get(name)
+            if out is not None and out.tracking:
+                pixel[i] = out.u, out.v
+                if out.covariance is not None:
+                    cov[i] = out.covariance
+        rows.append(pixel)
+        covs.append(cov)
+        valid.append(np.all(np.isfinite(pixel), axis=1))
+    if not rows:
+        return offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), {})
+    batch = solver.solve_pixels(model, np.array(rows), np.array(covs), np.array(valid),
+                                values.pixel_sigma_floor)
+    stamps = np.asarray(stamps, dtype=np.int64)
+    keys, counts = np.unique(batch.reason[~batch.ok], return_counts=True)
+    return offline_eval.OfflineEstimates(
+        stamps=stamps[batch.ok], poses=np.stack([batch.x, batch.y, batch.yaw], -1)[batch.ok],
+        covariances=batch.cov[batch.ok],
+        rejected={REASON_KEYS[int(k)]: int(c) for k, c in zip(keys, counts)})
+
+
+def _recording(frames, stamps):
+    for bgr, stamp_s, stamp_ns in frames:
+        stamps.append(stamp_ns)
+        yield bgr, stamp_s, stamp_ns
+
+
+def run_geometry_only(ground_truth, values):
+    from omni_localizer.localizer_node import build_camera_model, build_solver
+    return offline_eval.solve_ground_truth_pixels(ground_truth, build_solver(values),
+                                                  build_camera_model(values))
+
+
+# ---------------------------------------------------------------- live graph
+def _graph_override_file(directory, graph, names, colours, calibration):
+    """Per-node parameters the graph needs that the user's file does not give (tracker names and
+    colours), plus the calibration file for every node when given."""
+    overrides = {}
+    for name, colour in zip(names, colours):
+        node = 'beacon_tracker_%s' % name
+        given = node_params(graph, node)
+        section = {}
+        if 'beacon_name' not in given:
+            section['beacon_name'] = name
+        if 'beacon_colour' not in given:
+            section['beacon_colour'] = [float(c) for c in colour]
+        if section:
+            overrides[node] = {'ros__parameters': section}
+    if calibration:
+        overrides['/**'] = {'ros__parameters': {'calibration_file': calibration}}
+    path = os.path.join(directory, 'bag_eval_overrides.yaml')
+    with open(path, 'w') as f:
+        yaml.safe_dump(overrides or {'/**': {'ros__parameters': {}}}, f)
+    return path
+
+
+def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibration, rate,
+             progress=True, log_dir=None):
+    """Start the graph, replay the images, record /agv/pose. Returns (estimates, latencies)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from tqdm import tqdm
+    from omni_common.qos import RELIABLE_QOS
+    from omni_common.replayer import ReplayOptions, Replayer
+    from omni_localizer.localizer_messages import quaternion_to_yaw, stamp_to_ns
+    from omni_localizer.localizer_node import beacon_positions
+    from omni_testing.processes import NodeProcesses
+
+    names, _ = beacon_positions(values)
+    if log_dir:
+        os.makedirs(log_dir, exist_ok=True)
+    else:
+        log_dir = tempfile.mkdtemp(prefix='bag_eval-')
+    print('node logs: %s' % log_dir, flush=True)
+    override = _graph_override_file(log_dir, graph, names, colours, calibration)
+    params_args = (['--params-file', graph_file] if graph_file else []) + ['--params-file', override]
+    processes = NodeProcesses(log_dir)
+    received = []        # (stamp_ns, x, y, yaw, cov3x3, monotonic receive time)
+    published_at = {}    # image stamp ns -> monotonic publish time
+    context = None
+    node = None
+    executor = None
+    spinner = None
+    stop = threading.Event()
+    try:
+        processes.start('omni_tracker', 'beacon_detector', node_name='beacon_detector',
+                        ros_args=params_args)
+        for name in names:
+            processes.start('omni_tracker', 'beacon_tracker', node_name='beacon_tracker_%s' % name,
+                            ros_args=params_args)
+        processes.start('omni_localizer', 'localizer', node_name='localizer', ros_args=params_args)
+
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node('bag_eval', context=context)
+
+        def on_pose(msg):
+            c = np.array(msg.pose.covariance).reshape(6, 6)[np.ix_((0, 1, 5), (0, 1, 5))]
+            received.append((stamp_to_ns(msg.header.stamp), msg.pose.pose.position.x,
+                             msg.pose.pose.position.y, quaternion_to_yaw(msg.pose.pose.orientation),
+                             c, time.monotonic()))
+        node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', on_pose, RELIABLE_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        spinner = threading.Thread(target=lambda: _spin(executor, stop), daemon=True)
+        spinner.start()
+
+        # every image subscriber (detector + trackers) must be there before the first frame
+        replayer = Replayer(node, bag_path, ReplayOptions(
+            rate=rate, topics=(IMAGE_TOPIC,), wait_for_subscribers=1 + len(names), wait_timeout=60.0))
+        def graph_ready():
+            return (_subscriber_count(replayer) >= 1 + len(names)
+                    and node.count_publishers('/agv/pose') >= 1
+                    and all(node.count_subscribers('/omni/beacon_%s/detection' % n) >= 1
+                            and node.count_subscribers('/omni/beacon_%s/track' % n) >= 1
+                            and node.count_publishers('/omni/beacon_%s/track' % n) >= 1 for n in names))
+        if not _wait_for(graph_ready, 60.0, processes):
+            raise EvalError('the graph did not come up within 60 s (logs in %s)' % log_dir)
+        replayer.wait_for_subscribers()
+        frame_stamps = list(ground_truth.frame_stamps)
+        bar = tqdm(total=len(frame_stamps), desc='replay', unit='frame', disable=not progress, leave=False)
+        counter = [0]
+
+        def on_published(_):
+            if counter[0] < len(frame_stamps):
+                published_at.setdefault(int(frame_stamps[counter[0]]), time.monotonic())
+            counter[0] += 1
+            bar.update(1)
+        replayer.play(progress=on_published, should_stop=lambda: _dead(processes) is not None)
+        replayer.close()
+        bar.close()
+        dead = _dead(processes)
+        if dead is not None:
+            raise EvalError('node %s exited during the replay (rc %s); log: %s'
+                            % (dead.name, dead.popen.returncode, dead.log_path))
+        # drain: until every frame has a pose, or no new pose for SETTLE_S
+        deadline = time.monotonic() + MAX_DRAIN_S
+        while time.monotonic() < deadline:
+            last = received[-1][5] if received else 0.0
+            if len({r[0] for r in received}) >= len(frame_stamps) or \
+                    time.monotonic() - max(last, published_at and max(published_at.values()) or 0) > SETTLE_S:
+                break
+            time.sleep(0.05)
+    finally:
+        stop.set()
+        if spinner is not None:
+            spinner.join(2.0)
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if context is not None:
+            context.try_shutdown()
+        processes.stop_all()
+    if not received:
+        return offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), {}), []
+    stamps = np.array([r[0] for r in received], dtype=np.int64)
+    poses = np.array([r[1:4] for r in received])
+    covariances = np.array([r[4] for r in received])
+    latencies = [r[5] - published_at[r[0]] for r in received if r[0] in published_at]
+    return offline_eval.OfflineEstimates(stamps, poses, covariances, {}), latencies
+
+
+def _spin(executor, stop):
+    while not stop.is_set():
+        try:
+            executor.spin_once(timeout_sec=0.05)
+        except Exception:  # context shutting down
+            return
+
+
+def _subscriber_count(replayer):
+    return min(p.get_subscription_count() for p in replayer.publishers.values())
+
+
+def _dead(processes):
+    return next((p for p in processes.processes if not p.alive()), None)
+
+
+def _wait_for(predicate, timeout, processes):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        dead = _dead(processes)
+        if dead is not None:
+            tail = dead.log().strip().splitlines()[-1:] or ['(no output)']
+            raise EvalError('node %s exited at start (rc %s): %s' % (dead.name, dead.popen.returncode, tail[0]))
+        time.sleep(0.1)
+    return False
+
+
+# ---------------------------------------------------------------- report
+def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=None):
+    summary, actual, localized = offline_eval.evaluate(ground_truth, estimates, latencies or None)
+    summary.update({'bag': os.path.abspath(str(bag_path)), 'mode': mode})
+    lines = []
+    if len(actual):
+        extra = []
+        if paper_experiment is not None:
+            paper = evaluation.PAPER_TABLES[paper_experiment]['localized']
+            if len(paper) == len(actual):
+                extra = [('Paper localization', paper)]
+        lines.append(evaluation.format_paper_table(actual, localized, 'Localization at the waypoints of %s (%s)'
+                                                   % (os.path.basename(str(bag_path).rstrip('/')), mode),
+                                                   extra_rows=extra))
+        waypoint_error, waypoint_heading = evaluation.pose_errors(
+            np.c_[localized[:, :2], np.radians(localized[:, 2])], np.c_[actual[:, :2], np.radians(actual[:, 2])])
+        finite = np.isfinite(waypoint_error)
+        if finite.any():
+            summary['waypoint_position_error_mean_m'] = float(np.mean(waypoint_error[finite]))
+            summary['waypoint_position_error_max_m'] = float(np.max(waypoint_error[finite]))
+            summary['waypoint_heading_error_mean_deg'] = float(np.mean(waypoint_heading[finite]))
+            summary['waypoint_heading_error_max_deg'] = float(np.max(waypoint_heading[finite]))
+    else:
+        lines.append('(no waypoint marks in this bag: evaluated over all %d frames)\n'
+                     % len(ground_truth.frame_stamps))
+    lines.append(evaluation.format_summary(summary))
+    if summary.get('rejected'):
+        lines.append('frames without a pose by reason: %s\n' % ', '.join(
+            '%s %d' % item for item in sorted(summary['rejected'].items())))
+    return summary, '\n'.join(lines)
+
+
+def _check_output(path, overwrite):
+    if path is None:
+        return
+    if os.path.exists(path) and not overwrite:
+        raise EvalError('%s exists; not overwriting it (pass --overwrite)' % path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise EvalError('cannot write %s: folder %s does not exist' % (path, directory))
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.split('\n\n')[0])
+    parser.add_argument('bag', help='bag folder (with metadata.yaml) or its .mcap file')
+    parser.add_argument('--params', help='whole-graph parameter file (node name -> ros__parameters)')
+    parser.add_argument('--calibration', help='camera calibration YAML for every node')
+    parser.add_argument('--json', help='write the summary here (JSON)')
+    parser.add_argument('--plot', help='write the trajectory plot here (PNG)')
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument('--offline', action='store_true',
+                      help='run the detector, trackers and solver objects in-process, without DDS')
+    mode.add_argument('--geometry-only', action='store_true',
+                      help="solve the simulator's exact beacon pixels (no detection or tracking)")
+    parser.add_argument('--rate', type=float, default=1.0, help='live replay speed factor (default 1)')
+    parser.add_argument('--paper-experiment', type=int, choices=(1, 2),
+                        help="add the paper's published localization (Table 1 or 2) to the table")
+    parser.add_argument('--seed', type=int, default=0, help='tracker seed for --offline')
+    parser.add_argument('--overwrite', action='store_true', help='replace existing --json / --plot files')
+    parser.add_argument('--log-dir', help='live mode: keep the node logs here (default: a new temp folder)')
+    parser.add_argument('--quiet', action='store_true', help='no progress bars')
+    args = parser.parse_args(argv)
+    if not args.rate > 0:
+        parser.error('--rate must be positive')
+    return args
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    from omni_common.bag_io import BagError
+    from omni_common.params import ParameterError
+    try:
+        _check_output(args.json, args.overwrite)
+        _check_output(args.plot, args.overwrite)
+        graph = load_graph_params(args.params) if args.params else {}
+        values = localizer_values(graph, args.calibration)
+        from omni_localizer.localizer_node import beacon_positions, build_camera_model, build_solver
+        names, positions = beacon_positions(values)
+        build_solver(values)
+        build_camera_model(values)          # fail early on a bad calibration file
+        ground_truth = read_ground_truth(args.bag)
+        latencies = None
+        if args.geometry_only:
+            mode = 'geometry only'
+            estimates = run_geometry_only(ground_truth, values)
+        elif args.offline:
+            mode = 'offline'
+            estimates = run_offline(args.bag, values, beacon_colours(graph, names), args.seed,
+                                    progress=not args.quiet)
+        else:
+            mode = 'live graph, rate %g' % args.rate
+            estimates, latencies = run_live(args.bag, ground_truth, args.params, graph, values,
+                                            beacon_colours(graph, names), args.calibration, args.rate,
+                                            progress=not args.quiet, log_dir=args.log_dir)
+        summary, text = report(args.bag, ground_truth, estimates, latencies, mode, args.paper_experiment)
+        print(text, end='', flush=True)
+        if args.json:
+            evaluation.write_json(args.json, summary, overwrite=True)
+            print('summary: %s' % args.json)
+        if args.plot:
+            order = np.argsort(ground_truth.truth_stamps)
+            evaluation.plot_trajectory(
+                args.plot, ground_truth.truth[order], estimates.poses, positions,
+                waypoints=ground_truth.waypoints if ground_truth.has_waypoints else None,
+                title='%s (%s)' % (os.path.basename(str(args.bag).rstrip('/')), mode),
+                truth_stamps=ground_truth.truth_stamps[order], estimate_stamps=estimates.stamps)
+            print('plot: %s' % args.plot)
+    except (EvalError, BagError, ParameterError, FileNotFoundError, ValueError) as exc:
+        print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr, flush=True)
+        return 1
+    except KeyboardInterrupt:
+        print('%s: interrupted' % PROGRAM, file=sys.stderr, flush=True)
+        return 130
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

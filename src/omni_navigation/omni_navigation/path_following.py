@@ -1,0 +1,248 @@
+"""Path following for a differential-drive robot: PID cross-track/heading or pure pursuit (no ROS).
+
+The path is a polyline of waypoints in `map`. Progress is tracked segment by segment (never by
+the nearest point of the whole path: a closed loop passes its start again at the end). Speed is
+the smallest of: the speed limit, an acceleration ramp, a braking curve to the next sharp corner
+or the goal (sqrt(2 a d), so the robot arrives instead of overshooting), a heading factor (turn
+in place when the heading error is large) and the obstacle factor (linear from 1 at the
+slow-down range to 0 at the stop range).
+
+PID law (cross-track error e, left of the path positive; heading error eh = path - robot):
+    w = kp_heading * eh - kp_cross * e - ki_cross * integral(e)
+With e' = -v sin(eh) this is a damped second-order loop, e'' + kp_heading e' + v kp_cross e = 0:
+the defaults (2.0, 3.0 at 0.3 m/s) are close to critical damping, i.e. no oscillation.
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from omni_navigation.se2 import wrap_angle
+
+PID = 'pid'
+PURE_PURSUIT = 'pure_pursuit'
+CONTROLLERS = (PID, PURE_PURSUIT)
+
+
+class PathError(ValueError):
+    """Not a usable path; the message says why."""
+
+
+class Polyline:
+    """Waypoints (N, 2) in map, N >= 2, no zero-length segments."""
+
+    def __init__(self, points):
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 2 or points.shape[1] < 2:
+            raise PathError('a path needs (x, y) points, got an array of shape %s' % (points.shape,))
+        points = points[:, :2]
+        if not np.all(np.isfinite(points)):
+            raise PathError('path points must be finite numbers')
+        keep = np.ones(len(points), dtype=bool)
+        keep[1:] = np.hypot(*np.diff(points, axis=0).T) > 1e-6  # drop repeated points
+        points = points[keep]
+        if len(points) < 2:
+            raise PathError('a path needs at least two distinct points')
+        self.points = points
+        delta = np.diff(points, axis=0)
+        self.lengths = np.hypot(delta[:, 0], delta[:, 1])
+        self.directions = delta / self.lengths[:, None]
+        self.headings = np.arctan2(delta[:, 1], delta[:, 0])
+        # Turn at the end of each segment (0 after the last).
+        self.turns = np.append(np.abs(wrap_angle(np.diff(self.headings))), 0.0)
+
+    @property
+    def segment_count(self):
+        return len(self.lengths)
+
+    @property
+    def length(self):
+        return float(self.lengths.sum())
+
+    def project(self, segment, position):
+        """(along, cross) of ``position`` on segment: along from its start, cross left positive."""
+        offset = np.asarray(position[:2], dtype=float) - self.points[segment]
+        d = self.directions[segment]
+        return float(offset @ d), float(d[0] * offset[1] - d[1] * offset[0])
+
+    def point_at(self, segment, along):
+        """The point ``along`` metres after the start of ``segment``, continuing onto later ones."""
+        while segment < self.segment_count - 1 and along > self.lengths[segment]:
+            along -= self.lengths[segment]
+            segment += 1
+        along = min(along, self.lengths[segment])
+        return self.points[segment] + along * self.directions[segment]
+
+
+def distance_to_polyline(positions, points):
+    """Unsigned distance of each of (P, 2) positions to the polyline through (N, 2) points."""
+    positions = np.asarray(positions, dtype=float)[:, None, :2]
+    a, b = np.asarray(points, dtype=float)[:-1, :2], np.asarray(points, dtype=float)[1:, :2]
+    ab = b - a
+    denom = np.maximum((ab ** 2).sum(axis=1), 1e-12)
+    s = np.clip(((positions - a) * ab).sum(axis=2) / denom, 0.0, 1.0)
+    closest = a + s[..., None] * ab
+    return np.sqrt(((positions - closest) ** 2).sum(axis=2)).min(axis=1)
+
+
+def obstacle_speed_scale(distance, stop_distance, slowdown_distance):
+    """1 when the nearest obstacle is beyond slowdown_distance, 0 inside stop_distance.
+
+    REP-117 ranges: +inf = nothing in range, -inf = contact (a bumper); NaN is not a reading and
+    is treated as clear here (the node reports it as bad input instead).
+    """
+    if math.isnan(distance) or distance == math.inf:
+        return 1.0
+    if distance <= stop_distance:
+        return 0.0
+    if distance >= slowdown_distance or slowdown_distance <= stop_distance:
+        return 1.0
+    return (distance - stop_distance) / (slowdown_distance - stop_distance)
+
+
+@dataclass
+class FollowerConfig:
+    controller: str = PID
+    max_linear_speed: float = 0.3        # m/s
+    min_linear_speed: float = 0.03       # m/s: creep speed so a corner or the goal is reached
+    max_angular_speed: float = 1.0       # rad/s
+    linear_acceleration: float = 0.5     # m/s^2 speed-up ramp and braking curve
+    kp_heading: float = 2.0              # rad/s per rad
+    kp_cross: float = 3.0                # rad/s per m
+    ki_cross: float = 0.0                # rad/s per m s
+    integral_limit: float = 0.1          # m s, anti-windup
+    max_cross_correction: float = 0.6    # rad/s: caps -kp_cross*e so a far start does not spin
+    lookahead: float = 0.3               # m, pure pursuit
+    turn_in_place_angle: float = 0.6     # rad: heading error above this -> rotate on the spot
+    corner_angle: float = 0.3            # rad: a turn sharper than this brakes to a stop first
+    corner_tolerance: float = 0.02       # m: a corner counts as reached this close
+    goal_tolerance: float = 0.05         # m
+    stop_distance: float = 0.3           # m: obstacle nearer than this -> stop
+    slowdown_distance: float = 0.8       # m: obstacle nearer than this -> slow down
+
+
+@dataclass
+class FollowCommand:
+    v: float
+    w: float
+    cross_track: float = 0.0
+    heading_error: float = 0.0
+    segment: int = 0
+    done: bool = False
+    blocked: bool = False
+    speed_scale: float = 1.0
+
+
+class PathFollower:
+    def __init__(self, config=None):
+        self.config = config or FollowerConfig()
+        if self.config.controller not in CONTROLLERS:
+            raise PathError("controller must be one of %s, got '%s'"
+                            % (', '.join(CONTROLLERS), self.config.controller))
+        self.path = None
+        self.reset()
+
+    def reset(self):
+        self.segment = 0
+        self.done = False
+        self._integral = 0.0
+        self._last_t = None
+        self._last_v = 0.0
+
+    def set_path(self, points):
+        self.path = Polyline(points)
+        self.reset()
+
+    @property
+    def has_path(self):
+        return self.path is not None
+
+    def _advance(self, position):
+        """Move to the next segment once this one's end is reached; True at the goal."""
+        c, path = self.config, self.path
+        while True:
+            along, _ = path.project(self.segment, position)
+            remaining = path.lengths[self.segment] - along
+            last = self.segment == path.segment_count - 1
+            if last:
+                end = path.points[-1]
+                return remaining <= 0.0 or math.hypot(position[0] - end[0], position[1] - end[1]) \
+                    <= c.goal_tolerance
+            tolerance = c.corner_tolerance if path.turns[self.segment] > c.corner_angle \
+                else max(c.corner_tolerance, c.lookahead if c.controller == PURE_PURSUIT else 0.0)
+            if remaining > tolerance:
+                return False
+            self.segment += 1
+            self._integral = 0.0
+
+    def _braking_distance(self, position):
+        """Distance to the next point where the robot must stop (sharp corner or goal)."""
+        path, c = self.path, self.config
+        along, _ = path.project(self.segment, position)
+        distance = path.lengths[self.segment] - along
+        for segment in range(self.segment, path.segment_count):
+            if segment > self.segment:
+                distance += path.lengths[segment]
+            if path.turns[segment] > c.corner_angle or segment == path.segment_count - 1:
+                return max(distance, 0.0)
+        return max(distance, 0.0)
+
+    def step(self, pose, t, obstacle_distance=math.inf):
+        """Command (v, w) for the robot at ``pose`` = (x, y, yaw) in map at time ``t`` (s)."""
+        c = self.config
+        dt = 0.0 if self._last_t is None else min(max(t - self._last_t, 0.0), 0.5)
+        self._last_t = t
+        if self.path is None or self.done:
+            self._last_v = 0.0
+            return FollowCommand(0.0, 0.0, segment=self.segment, done=self.done)
+        x, y, yaw = (float(value) for value in pose)
+        if self._advance((x, y)):
+            self.done = True
+            self._last_v = 0.0
+            return FollowCommand(0.0, 0.0, segment=self.segment, done=True)
+        path = self.path
+        along, cross = path.project(self.segment, (x, y))
+        heading_error = float(wrap_angle(path.headings[self.segment] - yaw))
+        self._integral = float(np.clip(self._integral + cross * dt, -c.integral_limit, c.integral_limit))
+
+        if c.controller == PURE_PURSUIT:
+            target = path.point_at(self.segment, max(along, 0.0) + c.lookahead)
+            dx, dy = target[0] - x, target[1] - y
+            alpha = float(wrap_angle(math.atan2(dy, dx) - yaw))
+            steer_error = alpha
+        else:
+            steer_error = heading_error
+
+        # Speed: limit, ramp, brake to the next stop point, turn factor, obstacle factor.
+        brake = math.sqrt(2.0 * c.linear_acceleration * self._braking_distance((x, y)))
+        v = min(c.max_linear_speed, self._last_v + c.linear_acceleration * dt,
+                max(brake, c.min_linear_speed))
+        turning = abs(steer_error) > c.turn_in_place_angle
+        if turning:
+            v = 0.0
+        else:
+            v *= max(0.0, math.cos(steer_error))
+        scale = obstacle_speed_scale(obstacle_distance, c.stop_distance, c.slowdown_distance)
+        v *= scale
+        # Near the stop range the scaled speed only creeps asymptotically: call it a stop.
+        blocked = scale == 0.0 or (scale < 1.0 and v < 0.5 * c.min_linear_speed and not turning)
+        if blocked:
+            v = 0.0
+
+        if c.controller == PURE_PURSUIT and not turning:
+            distance = max(math.hypot(target[0] - x, target[1] - y), 1e-3)
+            w = 2.0 * v * math.sin(steer_error) / distance
+            if v < c.min_linear_speed:
+                w = c.kp_heading * steer_error  # creeping or stopped: steer directly
+        elif turning:
+            w = c.kp_heading * steer_error
+        else:
+            correction = float(np.clip(c.kp_cross * cross + c.ki_cross * self._integral,
+                                       -c.max_cross_correction, c.max_cross_correction))
+            w = c.kp_heading * heading_error - correction
+        w = float(np.clip(w, -c.max_angular_speed, c.max_angular_speed))
+        if blocked:
+            w = 0.0  # a blocked robot holds still: turning on the spot can sweep into the obstacle
+        self._last_v = v
+        return FollowCommand(v, w, cross_track=cross, heading_error=heading_error,
+                             segment=self.segment, blocked=blocked, speed_scale=scale)
