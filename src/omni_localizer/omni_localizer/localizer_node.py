@@ -178,6 +178,7 @@ class LocalizerNode(Node):
             self.diagnostics.set(WARN, 'last frame rejected: %s' % REASONS[result.reason],
                                  **{'rejected_' + key: count for key, count in self.rejections.items()})
             return
+        self.sync.mark_solved(frame.stamp_ns)
         pose = pose_message(result, stamp, self.values.map_frame)
         self.pose_publisher.publish(pose)
         self.poses_published += 1
@@ -195,7 +196,7 @@ class LocalizerNode(Node):
                              x=result.x, y=result.y, yaw_deg=math.degrees(result.yaw),
                              std_x=std[0], std_y=std[1], std_yaw_deg=math.degrees(std[2]),
                              chi2=result.chi2, beacons_used=int(result.used.sum()),
-                             late_messages=self.sync.late_messages)
+                             late_messages=self.sync.late_messages, reopened_frames=self.sync.reopened)
 
 
     def close(self):

@@ -4,6 +4,10 @@ A frame is complete once every beacon has either sent its track for that stamp o
 status topic) that it is not tracking in that frame; a frame still incomplete ``timeout`` seconds
 after its first message is released with what it has, so one silent tracker delays poses by at
 most the timeout. Frames come out as soon as they are ready, so they may leave out of stamp order.
+
+A tracker that was waiting or lost may still be initialised on that very frame by a detection
+and publish its track afterwards. So a released frame the caller could not solve (it did not
+call ``mark_solved``) is kept for a while: a late track re-opens it and it is released again.
 """
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
@@ -40,7 +44,10 @@ class TrackSynchronizer:
         self._pending = OrderedDict()          # stamp_ns -> _Pending, in arrival order
         self._released = deque(maxlen=remember)
         self._released_set = set()
+        self._unsolved = OrderedDict()         # released, not solved: stamp_ns -> _Pending
+        self._remember = int(remember)
         self.late_messages = 0
+        self.reopened = 0
 
     @property
     def pending_count(self):
@@ -49,7 +56,7 @@ class TrackSynchronizer:
     def add_track(self, name, stamp_ns, pixel, pixel_cov, now):
         """A beacon's (u, v) and 2x2 pixel covariance for the image with ``stamp_ns``.
         Returns False (and counts it) when that frame was already released."""
-        entry = self._entry(name, stamp_ns, now)
+        entry = self._entry(name, stamp_ns, now, reopen=True)
         if entry is None:
             return False
         i = self._index[name]
@@ -66,6 +73,10 @@ class TrackSynchronizer:
         entry.answered[self._index[name]] = True
         return True
 
+    def mark_solved(self, stamp_ns):
+        """The frame gave a pose: later messages for it are late, not a reason to re-solve."""
+        self._unsolved.pop(int(stamp_ns), None)
+
     def pop_ready(self, now):
         """Frames that are complete, timed out, or pushed out by the pending limit."""
         ready = []
@@ -78,12 +89,19 @@ class TrackSynchronizer:
         ready.sort(key=lambda frame: frame.stamp_ns)
         return ready
 
-    def _entry(self, name, stamp_ns, now):
+    def _entry(self, name, stamp_ns, now, reopen=False):
         if name not in self._index:
             raise KeyError('unknown beacon %r (known: %s)' % (name, ', '.join(self.names)))
         stamp_ns = int(stamp_ns)
         if stamp_ns in self._released_set:
-            self.late_messages += 1
+            if reopen and stamp_ns in self._unsolved:
+                entry = self._unsolved.pop(stamp_ns)
+                self._released_set.discard(stamp_ns)
+                self._pending[stamp_ns] = entry
+                self.reopened += 1
+                return entry
+            if reopen:
+                self.late_messages += 1
             return None
         entry = self._pending.get(stamp_ns)
         if entry is None:
@@ -100,6 +118,9 @@ class TrackSynchronizer:
             self._released_set.discard(self._released[0])
         self._released.append(stamp)
         self._released_set.add(stamp)
+        self._unsolved[stamp] = entry
+        while len(self._unsolved) > self._remember:
+            self._unsolved.popitem(last=False)
         valid = np.all(np.isfinite(entry.pixels), axis=1)
-        return SyncedFrame(stamp_ns=stamp, pixels=entry.pixels, pixel_cov=entry.pixel_cov,
+        return SyncedFrame(stamp_ns=stamp, pixels=entry.pixels.copy(), pixel_cov=entry.pixel_cov.copy(),
                            valid=valid, complete=complete, first_seen=entry.first_seen)

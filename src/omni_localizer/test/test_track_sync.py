@@ -34,9 +34,18 @@ def test_lost_status_completes_a_frame_and_timeout_releases_stragglers():
     assert sync.pop_ready(now=0.3) == []
     (late,) = sync.pop_ready(now=0.6)
     assert late.stamp_ns == 2 and not late.complete and late.valid.tolist() == [True, False, False]
-    # a message for an already released frame is counted and dropped
-    assert not sync.add_track('b', 2, [0.0, 0.0], COV, now=0.7)
+    # a message for a frame that already gave a pose is counted and dropped
+    sync.mark_solved(1)
+    assert not sync.add_track('c', 1, [0.0, 0.0], COV, now=0.7)
     assert sync.late_messages == 1 and sync.pending_count == 0
+    # a track for a released frame that gave no pose (tracker initialised on it late) re-opens it
+    assert sync.add_track('b', 2, [5.0, 6.0], COV, now=0.7)
+    assert sync.reopened == 1
+    (again,) = sync.pop_ready(now=0.7)
+    assert again.stamp_ns == 2 and again.valid.tolist() == [True, True, False] and not again.complete
+    np.testing.assert_allclose(again.pixels[:2], [[1, 1], [5, 6]])
+    # a late status for a released frame changes nothing
+    assert not sync.add_absent('c', 2, now=0.8) and sync.pending_count == 0
 
 
 def test_pending_limit_and_stamp_order():

@@ -141,3 +141,25 @@ class TeachRecorder:
     def length(self):
         p = self.points
         return float(np.hypot(*np.diff(p[:, :2], axis=0).T).sum()) if len(p) > 1 else 0.0
+
+
+def smooth_path(points, window=5):
+    """Moving average of (N, 2|3) path points over ``window`` neighbours, ends kept in place.
+
+    Localization noise on taught points (~1 cm at 5 cm spacing) would otherwise give every
+    segment a different heading and the follower would brake at each one as at a corner.
+    """
+    points = np.asarray(points, dtype=float)
+    window = int(window) | 1  # odd, centred
+    if len(points) < 3 or window < 3:
+        return points.copy()
+    half = min(window // 2, (len(points) - 1) // 2)
+    window = 2 * half + 1
+    xy = points[:, :2]
+    # Odd reflection about the end points keeps them fixed and the end directions unbiased.
+    padded = np.vstack([2 * xy[0] - xy[half:0:-1], xy, 2 * xy[-1] - xy[-2:-half - 2:-1]])
+    kernel = np.ones(window) / window
+    smoothed = np.stack([np.convolve(padded[:, k], kernel, mode='valid') for k in range(2)], axis=1)
+    out = points.copy()
+    out[:, :2] = smoothed
+    return out

@@ -7,8 +7,9 @@ or the goal (sqrt(2 a d), so the robot arrives instead of overshooting), a headi
 in place when the heading error is large) and the obstacle factor (linear from 1 at the
 slow-down range to 0 at the stop range).
 
-PID law (cross-track error e, left of the path positive; heading error eh = path - robot):
-    w = kp_heading * eh - kp_cross * e - ki_cross * integral(e)
+PID law (cross-track error e, left of the path positive; heading error eh = path - robot;
+curvature feed-forward kappa on gently curved paths, see Polyline.reference):
+    w = v kappa + kp_heading * eh - kp_cross * e - ki_cross * integral(e)
 With e' = -v sin(eh) this is a damped second-order loop, e'' + kp_heading e' + v kp_cross e = 0:
 the defaults (2.0, 3.0 at 0.3 m/s) are close to critical damping, i.e. no oscillation.
 """
@@ -48,8 +49,9 @@ class Polyline:
         self.lengths = np.hypot(delta[:, 0], delta[:, 1])
         self.directions = delta / self.lengths[:, None]
         self.headings = np.arctan2(delta[:, 1], delta[:, 0])
-        # Turn at the end of each segment (0 after the last).
-        self.turns = np.append(np.abs(wrap_angle(np.diff(self.headings))), 0.0)
+        # Signed turn at the end of each segment (0 after the last).
+        self.signed_turns = np.append(wrap_angle(np.diff(self.headings)), 0.0)
+        self.turns = np.abs(self.signed_turns)
 
     @property
     def segment_count(self):
@@ -64,6 +66,27 @@ class Polyline:
         offset = np.asarray(position[:2], dtype=float) - self.points[segment]
         d = self.directions[segment]
         return float(offset @ d), float(d[0] * offset[1] - d[1] * offset[0])
+
+    def reference(self, segment, along, corner_angle):
+        """Path heading and curvature at ``along`` on ``segment``.
+
+        A gentle vertex (turn <= corner_angle, e.g. a taught curve) is rounded: the heading
+        blends linearly over the half segments either side of it and the curvature is that
+        blend's rate, the feed-forward a PID needs to follow a curve without lagging outside it.
+        Sharp corners are not rounded: the robot stops and turns there.
+        """
+        length = self.lengths[segment]
+        fraction = min(max(along / length, 0.0), 1.0)
+        heading, curvature = float(self.headings[segment]), 0.0
+        if fraction > 0.5 and self.turns[segment] <= corner_angle:
+            turn = float(self.signed_turns[segment])
+            heading += turn * (fraction - 0.5)
+            curvature = turn / length
+        elif fraction < 0.5 and segment > 0 and self.turns[segment - 1] <= corner_angle:
+            turn = float(self.signed_turns[segment - 1])
+            heading -= turn * (0.5 - fraction)
+            curvature = turn / length
+        return heading, curvature
 
     def point_at(self, segment, along):
         """The point ``along`` metres after the start of ``segment``, continuing onto later ones."""
@@ -202,7 +225,8 @@ class PathFollower:
             return FollowCommand(0.0, 0.0, segment=self.segment, done=True)
         path = self.path
         along, cross = path.project(self.segment, (x, y))
-        heading_error = float(wrap_angle(path.headings[self.segment] - yaw))
+        heading, curvature = path.reference(self.segment, along, c.corner_angle)
+        heading_error = float(wrap_angle(heading - yaw))
         self._integral = float(np.clip(self._integral + cross * dt, -c.integral_limit, c.integral_limit))
 
         if c.controller == PURE_PURSUIT:
@@ -239,7 +263,7 @@ class PathFollower:
         else:
             correction = float(np.clip(c.kp_cross * cross + c.ki_cross * self._integral,
                                        -c.max_cross_correction, c.max_cross_correction))
-            w = c.kp_heading * heading_error - correction
+            w = v * curvature + c.kp_heading * heading_error - correction
         w = float(np.clip(w, -c.max_angular_speed, c.max_angular_speed))
         if blocked:
             w = 0.0  # a blocked robot holds still: turning on the spot can sweep into the obstacle

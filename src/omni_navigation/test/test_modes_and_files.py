@@ -7,7 +7,7 @@ import yaml
 from omni_navigation.modes import (AUTONOMOUS, IDLE, PLAYBACK, REMOTE, SOURCE_FOLLOW, SOURCE_STOP,
                                    SOURCE_TELEOP, TEACH, ModeConfig, ModeMachine)
 from omni_navigation.path_files import (PathFileError, TeachRecorder, load_path, parse_path,
-                                        save_path)
+                                        save_path, smooth_path)
 from omni_navigation.path_following import FollowerConfig, PathFollower, distance_to_polyline
 from simulation import run_follower, unicycle_step
 
@@ -103,15 +103,17 @@ def test_teach_then_playback_reproduces_the_path(tmp_path):
         recorder.add(*pose)
     recorder.finish(*localized[-1])
     assert 80 < len(recorder.points) < 110 and recorder.length > 4.5
-    saved = save_path(str(tmp_path / 'taught.yaml'), recorder.points)
+    saved = save_path(str(tmp_path / 'taught.yaml'), smooth_path(recorder.points, 7))
     follower = PathFollower(FollowerConfig())
     follower.set_path(load_path(saved))
     _, played, commands = run_follower(follower, truth[0], 60.0, pose_noise=0.005)
     assert commands[-1].done
     # Playback (true poses) against the taught path (true poses of the teacher): RMS <= 5 cm.
     errors = distance_to_polyline(played, truth)
-    assert np.sqrt(np.mean(errors ** 2)) < 0.05
+    assert np.sqrt(np.mean(errors ** 2)) < 0.02
+    assert errors.max() < 0.05
     assert np.hypot(*(played[-1, :2] - truth[-1, :2])) < 0.08
+    assert len(commands) * 0.05 < 25.0  # no stop-and-go at every taught point
 
 
 def test_teach_recorder_spacing_and_bad_values():
@@ -122,3 +124,13 @@ def test_teach_recorder_spacing_and_bad_values():
     assert recorder.add(0.11, 0.0, 0.0)
     recorder.finish(0.15, 0.0, 0.0)
     assert len(recorder.points) == 3
+
+
+def test_smoothing_keeps_the_ends_and_straight_lines():
+    line = np.stack([np.linspace(0, 1, 11), np.zeros(11), np.zeros(11)], axis=1)
+    np.testing.assert_allclose(smooth_path(line, 7), line, atol=1e-12)
+    noisy = line.copy()
+    noisy[1:-1, 1] = np.random.default_rng(0).normal(0, 0.01, 9)
+    smoothed = smooth_path(noisy, 7)
+    assert np.allclose(smoothed[[0, -1]], noisy[[0, -1]])
+    assert np.abs(smoothed[:, 1]).max() < np.abs(noisy[:, 1]).max()

@@ -507,6 +507,24 @@ def ensure_bag(name, scene_path=None, progress=True):
     return str(target)
 
 
+def prune_cache(scene_path=None):
+    """Delete cached bag folders of other generator hashes; returns the removed paths.
+
+    Only ``bags/generated/<16 hex digits>`` folders are touched, never anything else there.
+    """
+    generated = bags_root() / 'generated'
+    keep = generator_hash(scene_path)
+    removed = []
+    if generated.is_dir():
+        for entry in sorted(generated.iterdir()):
+            name = entry.name
+            if entry.is_dir() and name != keep and len(name) == 16 \
+                    and all(c in '0123456789abcdef' for c in name):
+                shutil.rmtree(entry)
+                removed.append(str(entry))
+    return removed
+
+
 def load_truth(bag_path):
     """The bag's truth.yaml as plain data (validated to be a mapping)."""
     path = Path(bag_path) / TRUTH_FILE
@@ -521,5 +539,6 @@ def load_truth(bag_path):
 
 
 __all__ = ['COMMITTED', 'FULL', 'LibraryError', 'SceneError', 'bag_names', 'bags_root',
-           'ensure_bag', 'generate_bag', 'generator_hash', 'load_truth', 'verify_bag',
+           'ensure_bag', 'generate_bag', 'generator_hash', 'load_truth', 'prune_cache',
+           'verify_bag',
            'read_manifest', 'write_manifest', 'bag_hashes']

@@ -5,6 +5,7 @@
   generate_bags --bags stress_decoy,experiment2 --out /tmp/b
   generate_bags --check --out bags                    # re-render the committed set, compare hashes
   generate_bags --list
+  generate_bags --prune-cache                         # drop cached bags of older generator versions
   generate_bags --bags experiment2 --out /tmp/b --preview /tmp/previews
 
 Existing bags are never replaced unless --overwrite is given. Errors are one line on stderr and
@@ -28,6 +29,8 @@ def _parser():
                         help='which named set to render')
     choice.add_argument('--bags', help='comma-separated bag names (see --list)')
     choice.add_argument('--list', action='store_true', help='list the bags and exit')
+    choice.add_argument('--prune-cache', action='store_true',
+                        help='delete bags/generated/<hash> folders of older generator versions')
     parser.add_argument('--out', help='output folder (default: bags/ for committed, '
                         'bags/generated for full)')
     parser.add_argument('--scene', help='scene YAML (default: the paper room)')
@@ -101,6 +104,10 @@ def main(argv=None):
         if args.list:
             for name in bag_names():
                 print('%-24s %s' % (name, 'committed' if name in COMMITTED else 'on demand'))
+            return 0
+        if args.prune_cache:
+            for path in bag_library.prune_cache(args.scene):
+                print('removed %s' % path)
             return 0
         out = Path(args.out) if args.out else _default_out(args)
         progress = not args.no_progress

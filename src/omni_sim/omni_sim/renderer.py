@@ -100,6 +100,7 @@ class Renderer:
         self._outside = ~self.field
         self._field_u8 = self.field.astype(np.uint8)[None]
         self._up = up & self.field
+        self._up_f32 = self._up.astype(np.float32)
         self._below_horizon = np.nonzero(self.field & (rays[..., 2] <= 1e-3))
         self._room = np.array([scene.x_range[0], scene.x_range[1], scene.y_range[0],
                                scene.y_range[1]], dtype=np.float32)
@@ -168,10 +169,16 @@ class Renderer:
         map_y = s * ox
         map_y += c * oy
         map_y += np.float32(y)
-        on_ceiling = (map_x > self._room[0]) & (map_x < self._room[1])
-        on_ceiling &= map_y > self._room[2]
-        on_ceiling &= map_y < self._room[3]
-        on_ceiling &= self._up
+        # Ceiling coverage: signed distance (m) of the hit inside the room box, over the footprint,
+        # so the ceiling/wall edge is anti-aliased like everything else.
+        inside = np.minimum(map_x - self._room[0], self._room[1] - map_x)
+        np.minimum(inside, map_y - self._room[2], out=inside)
+        np.minimum(inside, self._room[3] - map_y, out=inside)
+        inside /= self._ceiling_foot
+        inside += np.float32(0.5)
+        np.clip(inside, 0.0, 1.0, out=inside)
+        inside *= self._up_f32
+        on_ceiling = inside > 0
 
         # Grout: distance to the nearest tile grid line (both directions), soft over one pixel.
         grout = self._grid_distance(map_x, 0)
@@ -182,8 +189,8 @@ class Renderer:
         grout /= self._ceiling_foot
         grout += np.float32(0.5)
         np.clip(grout, 0.0, 1.0, out=grout)
-        # Blend arithmetically (masked writes are slow): wall + on*(tile - wall) + on*grout*(g - t).
-        ceiling = on_ceiling.astype(np.float32)
+        # Blend arithmetically (masked writes are slow): wall + c*(tile - wall) + c*grout*(g - t).
+        ceiling = inside
         grout *= ceiling
         image = np.empty((3,) + grout.shape, dtype=np.float32)   # channel-planar B, G, R
         for channel in range(3):

@@ -172,3 +172,15 @@ def test_preview_png_shows_the_path_and_frames(tmp_path):
     from omni_sim.preview import preview_bag
     png = preview_bag(_committed('experiment1_waypoints'), tmp_path / 'preview.png')
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 20000
+
+
+def test_prune_cache_removes_only_stale_hash_folders(tmp_path, monkeypatch):
+    monkeypatch.setenv('OMNI_BAGS_DIR', str(tmp_path))
+    generated = tmp_path / 'generated'
+    current = generated / bag_library.generator_hash()
+    stale = generated / '0123456789abcdef'
+    recorded = generated / 'my_recording'
+    for folder in (current, stale, recorded):
+        folder.mkdir(parents=True)
+    assert bag_library.prune_cache() == [str(stale)]
+    assert current.is_dir() and recorded.is_dir() and not stale.exists()
