@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'localizer = omni_localizer.localizer_node:main',
             'bag_eval = omni_localizer.bag_eval:main',
+            'demo = omni_localizer.demo:main',
         ],
     },
 )

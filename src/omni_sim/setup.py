@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'generate_bags = omni_sim.generate_bags:main',
+            'camera_sim = omni_sim.camera_sim_node:main',
         ],
     },
 )

@@ -20,6 +20,7 @@ import numpy as np
 CYLINDER_TOPIC = '/calib/cylinder/image_raw'
 GRID_TOPIC = '/calib/grid/image_raw'
 CHECKERBOARD_TOPIC = '/calib/checkerboard/image_raw'
+QUICK_SVR_GRID = {'C': [100.0], 'gamma': [0.5, 1.0]}
 IMAGE_EXTENSIONS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff')
 
 
@@ -99,6 +100,8 @@ def build_parser():
     parser.add_argument('--plots', help='folder for PNG plots')
     parser.add_argument('--seed', type=int, default=0, help='seed of the hold-out split')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
+    parser.add_argument('--quick', action='store_true',
+                        help='smaller SVR cross-validation grid (smoke tests; slightly less accurate)')
     return parser
 
 
@@ -217,7 +220,8 @@ def run(args):
         def step(message):
             steps.set_postfix_str(message)
             steps.update(1)
-        grid_result = calibrate_grid(grid, cylinder, seed=args.seed, progress=step)
+        grid_result = calibrate_grid(grid, cylinder, seed=args.seed, progress=step,
+                                     svr_grid=QUICK_SVR_GRID if args.quick else None)
         steps.close()
         table = comparison_table(grid_result.comparison)
         print('\n== lens centre')
@@ -299,6 +303,7 @@ def main(argv=None):
     except ImportError:  # bag support is optional for image-only runs
         BagError = CalibrationInputError
     from omni_common.image_codec import ImageDecodeError
+    import cv2
     try:
         return run(args)
     except (UsageError, CalibrationInputError, CalibrationFileError, BagError, ImageDecodeError,
@@ -308,6 +313,11 @@ def main(argv=None):
     except OSError as exc:
         print('calibrate: error: %s' % exc, file=sys.stderr)
         return 1
+    except (ValueError, np.linalg.LinAlgError, cv2.error) as exc:
+        # An image that passed the checks but cannot be calibrated (e.g. degenerate geometry).
+        print('calibrate: error: calibration failed on these inputs: %s' % ' '.join(str(exc).split())[:300],
+              file=sys.stderr)
+        return 3
 
 
 if __name__ == '__main__':

@@ -62,7 +62,11 @@ def detect_grid_points(image, rig=None, centre=None, max_shift_px=2.5, edge_marg
             continue
         predicted = project_radial(np.asarray(params, float), rays[candidates])
         radius = np.hypot(predicted[:, 0] - circle[0], predicted[:, 1] - circle[1])
-        inside = radius < circle_radius - edge_margin_px
+        height, width = gray.shape[:2]
+        margin = window + 2
+        inside = ((radius < circle_radius - edge_margin_px) & np.all(np.isfinite(predicted), axis=1)
+                  & (predicted[:, 0] >= margin) & (predicted[:, 0] < width - margin)
+                  & (predicted[:, 1] >= margin) & (predicted[:, 1] < height - margin))
         candidates, predicted = candidates[inside], predicted[inside]
         if len(candidates) == 0:
             continue

@@ -79,7 +79,7 @@ class Rectifier(Node):
             if self.p.use_svr and calibration.svr is None:
                 raise ParameterError('use_svr is set but %s has no SVR mapping' % self.p.calibration_file)
             model = calibration.camera_model
-            return model, (calibration.svr if self.p.use_svr else model)
+            return model, (calibration.svr.tabulated() if self.p.use_svr else model)
         try:
             model = FisheyeModel(self.p.lens_f, self.p.lens_cx, self.p.lens_cy, k=list(self.p.lens_k),
                                  width=self.p.lens_width, height=self.p.lens_height,

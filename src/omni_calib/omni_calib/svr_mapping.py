@@ -114,6 +114,10 @@ class SvrMapping:
         from omni_calib.targets import ideal_equidistant
         return self.to_fisheye(ideal_equidistant(rays, self.f_ideal, self.centre))
 
+    def tabulated(self, extent_px=None, step=4.0):
+        """A TabulatedInverse: the inverse SVR sampled once on a grid, for fast map building."""
+        return TabulatedInverse(self, extent_px, step)
+
     def to_arrays(self):
         arrays = dict(self.forward.to_arrays('forward_'))
         arrays.update(self.inverse.to_arrays('inverse_'))
@@ -133,3 +137,38 @@ def fit_svr_mapping(pixels, ideal, f_ideal, centre, scale, **kwargs):
     forward = fit_svr_direction(pixels, ideal, centre, scale, **kwargs)
     inverse = fit_svr_direction(ideal, pixels, centre, scale, **kwargs)
     return SvrMapping(forward, inverse, float(f_ideal), np.asarray(centre, float))
+
+
+class TabulatedInverse:
+    """ray_to_pixel through the inverse SVR's displacement sampled every ``step`` px of the ideal
+    image and interpolated bicubically: the displacement is smooth, so this matches the SVR to a
+    few thousandths of a pixel while building a full rectification map in a fraction of the time.
+    """
+
+    def __init__(self, svr, extent_px=None, step=4.0, max_incidence=None):
+        import math
+        self.svr = svr
+        self.step = float(step)
+        self.max_incidence = max_incidence if max_incidence is not None else math.radians(92.5)
+        extent = extent_px if extent_px is not None else svr.f_ideal * self.max_incidence + 4 * step
+        self.origin = np.asarray(svr.centre, float) - extent
+        count = int(np.ceil(2 * extent / self.step)) + 1
+        axis = np.arange(count) * self.step
+        gx, gy = np.meshgrid(self.origin[0] + axis, self.origin[1] + axis)
+        grid = np.stack([gx, gy], axis=-1)
+        self.table = (svr.to_fisheye(grid) - grid).astype(np.float32)
+
+    def ray_to_pixel(self, rays):
+        import cv2
+        from omni_calib.targets import ideal_equidistant
+        rays = np.asarray(rays, dtype=float)
+        ideal = ideal_equidistant(rays.reshape(-1, 3), self.svr.f_ideal, self.svr.centre)
+        coords = ((ideal - self.origin) / self.step).astype(np.float32)
+        # cv2.remap wants 2-D maps under 32767 on a side: lay the points out 1024 to a row.
+        n = len(coords)
+        padded = np.zeros((-(-n // 1024) * 1024, 2), np.float32)
+        padded[:n] = coords
+        padded = padded.reshape(-1, 1024, 2)
+        displacement = cv2.remap(self.table, padded[..., 0], padded[..., 1], cv2.INTER_CUBIC,
+                                 borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)[:n]
+        return (ideal + displacement).reshape(rays.shape[:-1] + (2,))

@@ -33,10 +33,12 @@ def test_calibration_meets_the_reprojection_target(views, true_lens):
     # Recovered board poses agree with the truth for the full views.
     for i in result.used:
         truth = views[i][1]
-        if result.views[i].grid == (6, 9) or truth['visible_fraction'] < 1.0:
+        rows, cols = result.views[i].grid
+        if rows * cols != 54:
             continue
         rvec, tvec = result.poses[result.views[i].name]
-        centre_fit = rodrigues_batch(np.array([rvec]))[0] @ np.array([0.16, 0.1, 0]) + tvec
+        # The detected grid's own centre (its labelling may be transposed or mirrored).
+        centre_fit = rodrigues_batch(np.array([rvec]))[0] @ np.array([(cols - 1) * 0.02, (rows - 1) * 0.02, 0]) + tvec
         centre_true = rodrigues_batch(np.array([truth['rvec']]))[0] @ np.array([0.16, 0.1, 0]) + truth['tvec']
         assert np.linalg.norm(np.array(centre_fit) - centre_true) < 0.01
 

@@ -29,6 +29,7 @@ from omni_localizer.bag_truth import IMAGE_TOPIC, read_ground_truth
 PROGRAM = 'bag_eval'
 SETTLE_S = 3.0           # after the last image: wait this long without a new pose before stopping
 MAX_DRAIN_S = 20.0
+DISCOVERY_SETTLE_S = 2.0
 
 
 class EvalError(Exception):
@@ -256,6 +257,9 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
                             and node.count_publishers('/omni/beacon_%s/track' % n) >= 1 for n in names))
         if not _wait_for(graph_ready, 60.0, processes):
             raise EvalError('the graph did not come up within 60 s (logs in %s)' % log_dir)
+        # this process seeing every endpoint does not mean the nodes have matched each other yet;
+        # reliable-volatile messages sent before they match are lost
+        time.sleep(DISCOVERY_SETTLE_S)
         replayer.wait_for_subscribers()
         frame_stamps = list(ground_truth.frame_stamps)
         bar = tqdm(total=len(frame_stamps), desc='replay', unit='frame', disable=not progress, leave=False)

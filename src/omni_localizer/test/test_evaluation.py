@@ -104,3 +104,15 @@ def test_plot_trajectory_writes_a_png(tmp_path):
                        waypoints=truth[::30], title='synthetic', truth_stamps=stamps,
                        estimate_stamps=stamps)
     assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and path.stat().st_size > 20000
+
+
+def test_demo_comparison_table():
+    from omni_localizer.demo import comparison_table
+    summary = {'position_error_mean_m': 0.004, 'position_error_max_m': 0.012, 'heading_error_mean_deg': 0.1,
+               'heading_error_max_deg': 0.4, 'poses': 320, 'frames': 320,
+               'waypoint_position_error_mean_m': 0.003, 'waypoint_position_error_max_m': 0.005,
+               'waypoint_heading_error_mean_deg': 0.05, 'waypoint_heading_error_max_deg': 0.1}
+    text = comparison_table([(1, summary), (2, dict(summary, position_error_mean_m=None))])
+    assert '0.40 cm / 12.7 cm' in text and '1.20 cm / 32.4 cm' in text and '320/320' in text
+    assert 'n/a / 6.0 cm' in text and '0.40° / 5.0°' in text
+    assert 'experiment 1 at its 8 waypoints only' in text

@@ -172,6 +172,11 @@ class PathFollower:
         self._last_t = None
         self._last_v = 0.0
 
+    def reset_speed(self):
+        """Forget the speed ramp (the robot was held still by someone else)."""
+        self._last_t = None
+        self._last_v = 0.0
+
     def set_path(self, points):
         self.path = Polyline(points)
         self.reset()
@@ -245,7 +250,9 @@ class PathFollower:
         if turning:
             v = 0.0
         else:
-            v *= max(0.0, math.cos(steer_error))
+            # Fades to zero at the turn-in-place angle
+            # (full speed below half of it), so the robot does not drift sideways leaving a corner.
+            v *= min(1.0, 2.0 * (1.0 - abs(steer_error) / c.turn_in_place_angle))
         scale = obstacle_speed_scale(obstacle_distance, c.stop_distance, c.slowdown_distance)
         v *= scale
         # Near the stop range the scaled speed only creeps asymptotically: call it a stop.

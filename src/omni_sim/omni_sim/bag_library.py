@@ -19,6 +19,7 @@ import hashlib
 import os
 import shutil
 import tempfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -115,6 +116,7 @@ def _plan_decoy(name, base):
 def _plan_fast(name, base):
     data = copy.deepcopy(base)
     data['sensor']['exposure_time'] = 0.03
+    data['sensor']['max_blur_subframes'] = 16   # ~1.5 px per sub-frame at the image rim
     trajectory = Trajectory(EXPERIMENTS['experiment1'], speed=1.0, max_yaw_rate=2.0)
     return BagPlan(name, 'experiment 1 driven at 1 m/s and up to 2 rad/s with a 30 ms exposure '
                    '(motion blur)', Scene(data), trajectory, list(range(trajectory.frame_count)))
@@ -140,33 +142,47 @@ def _plan_dropped(name, base):
                    dropped=sorted(dropped))
 
 
+def _seeded_scene(base, run):
+    """The base scene with a noise seed of its own per run (a full run and its committed excerpt
+    share one, so their common frames are byte-identical)."""
+    data = copy.deepcopy(base)
+    data['sensor']['seed'] = (int(data['sensor'].get('seed', 0)) + zlib.crc32(run.encode())) \
+        % (2 ** 31 - 1)
+    return data
+
+
 def _trajectory_plans(base):
+    def seeded(run):
+        return _seeded_scene(base, run)
     e1, e2 = EXPERIMENTS['experiment1'], EXPERIMENTS['experiment2']
     return {
         'experiment1': lambda: _plan_experiment(
-            'experiment1', base, e1, 'paper experiment 1 (Table 1), full run at 10 Hz'),
+            'experiment1', seeded('experiment1'), e1,
+            'paper experiment 1 (Table 1), full run at 10 Hz'),
         'experiment2': lambda: _plan_experiment(
-            'experiment2', base, e2, 'paper experiment 2 (Table 2), full run at 10 Hz'),
+            'experiment2', seeded('experiment2'), e2,
+            'paper experiment 2 (Table 2), full run at 10 Hz'),
         'experiment1_mirrored': lambda: _plan_experiment(
-            'experiment1_mirrored', base, mirrored(e1),
+            'experiment1_mirrored', seeded('experiment1_mirrored'), mirrored(e1),
             'experiment 1 reflected in the AB line (y < 0, heading negated)'),
         'experiment2_mirrored': lambda: _plan_experiment(
-            'experiment2_mirrored', base, mirrored(e2),
+            'experiment2_mirrored', seeded('experiment2_mirrored'), mirrored(e2),
             'experiment 2 reflected in the AB line (y < 0, heading negated)'),
         'experiment1_waypoints': lambda: _plan_experiment(
-            'experiment1_waypoints', base, e1, 'only the 8 waypoint frames of experiment 1',
-            only_waypoints=True),
+            'experiment1_waypoints', seeded('experiment1'), e1,
+            'only the 8 waypoint frames of experiment 1', only_waypoints=True),
         'stress_occlusion': lambda: _plan_occlusion(
-            'stress_occlusion', base, range(STRESS_FRAMES), 3.0, 4.0,
+            'stress_occlusion', seeded('stress_occlusion'), range(STRESS_FRAMES), 3.0, 4.0,
             'beacon A hidden by a moving disc for 1 s (3.0-4.0 s), sliding in/out over 0.3 s'),
         'stress_occlusion_short': lambda: _plan_occlusion(
-            'stress_occlusion_short', base, range(28, 38), 3.0, 3.5,
+            'stress_occlusion_short', seeded('stress_occlusion'), range(28, 38), 3.0, 3.5,
             '1 s excerpt (2.8-3.7 s): beacon A hidden for 0.5 s (3.0-3.5 s), sliding in/out '
             'over 0.2 s', ramp=0.2),
-        'stress_decoy': lambda: _plan_decoy('stress_decoy', base),
-        'stress_fast_blur': lambda: _plan_fast('stress_fast_blur', base),
-        'stress_lighting': lambda: _plan_lighting('stress_lighting', base),
-        'stress_dropped_frames': lambda: _plan_dropped('stress_dropped_frames', base),
+        'stress_decoy': lambda: _plan_decoy('stress_decoy', seeded('stress_decoy')),
+        'stress_fast_blur': lambda: _plan_fast('stress_fast_blur', seeded('stress_fast_blur')),
+        'stress_lighting': lambda: _plan_lighting('stress_lighting', seeded('stress_lighting')),
+        'stress_dropped_frames': lambda: _plan_dropped('stress_dropped_frames',
+                                                       seeded('stress_dropped_frames')),
     }
 
 
@@ -220,6 +236,8 @@ def _plain(value):
         return [_plain(v) for v in value]
     if isinstance(value, np.ndarray):
         return _plain(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
     if isinstance(value, (np.floating, float)):
         return float(value)
     if isinstance(value, (np.integer, int)) and not isinstance(value, bool):
@@ -442,13 +460,18 @@ def verify_bag(path):
 
 # ------------------------------------------------------------------------------ cache
 def _source_files():
-    import omni_calib.fisheye_model
-    import omni_common.bag_io
-    import omni_common.image_codec
+    """Everything whose change can change a bag's bytes: this package, the camera model, the
+    calibration targets the calibration scenes draw, the bag writer and the image codec."""
+    import importlib
     package = Path(__file__).resolve().parent
-    files = sorted(package.glob('*.py'))
-    files += [Path(m.__file__).resolve() for m in (omni_calib.fisheye_model,
-                                                   omni_common.bag_io, omni_common.image_codec)]
+    # Node modules (*_node.py) only wire topics; they cannot change a bag's bytes.
+    files = sorted(f for f in package.glob('*.py') if not f.name.endswith('_node.py'))
+    for module in ('omni_calib.fisheye_model', 'omni_calib.targets', 'omni_common.bag_io',
+                   'omni_common.image_codec'):
+        try:
+            files.append(Path(importlib.import_module(module).__file__).resolve())
+        except ImportError:
+            continue
     return files
 
 

@@ -61,6 +61,13 @@ def _default_out(args):
     return root / 'generated' if args.set in ('full', 'all') else root
 
 
+def _is_library_bag(path):
+    """Only a folder holding metadata.yaml + truth.yaml and no sub-folders may be replaced."""
+    return (path.is_dir() and (path / 'metadata.yaml').is_file()
+            and (path / bag_library.TRUTH_FILE).is_file()
+            and not any(entry.is_dir() for entry in path.iterdir()))
+
+
 def generate(names, out, scene=None, overwrite=False, progress=True):
     """Render ``names`` into ``out``; returns {name: verify summary}."""
     out = Path(out)
@@ -70,6 +77,10 @@ def generate(names, out, scene=None, overwrite=False, progress=True):
     if existing and not overwrite:
         raise LibraryError('%s already exist(s) in %s; not overwriting (pass --overwrite)'
                            % (', '.join(existing), out))
+    foreign = [n for n in existing if not _is_library_bag(out / n)]
+    if foreign:
+        raise LibraryError('%s in %s is not a bag this tool wrote (no truth.yaml, or it holds '
+                           'folders); refusing to replace it' % (', '.join(foreign), out))
     summaries = {}
     for name in names:
         target = out / name

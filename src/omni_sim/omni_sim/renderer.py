@@ -93,11 +93,8 @@ class Renderer:
         self._ray_x = rays[..., 0].astype(np.float32)
         self._ray_y = rays[..., 1].astype(np.float32)
         self._ray_z = rays[..., 2].astype(np.float32)
-        with np.errstate(divide='ignore'):
-            self._t_ceiling = np.where(up, rise / z_safe, np.inf).astype(np.float32)
         vignette = 1.0 - scene.vignetting * (omega / model.max_incidence) ** 2
         self._vignette = np.where(self.field, vignette, 0.0).astype(np.float32)
-        self._outside = ~self.field
         self._field_u8 = self.field.astype(np.uint8)[None]
         self._up = up & self.field
         self._up_f32 = self._up.astype(np.float32)

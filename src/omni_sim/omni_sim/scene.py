@@ -113,12 +113,37 @@ def _colour(data, key, where):
     return _vector(data, key, where, 3, 0.0, 255.0)
 
 
+_KNOWN_KEYS = {
+    'scene': {'camera', 'lens_height', 'room', 'ceiling', 'beacons', 'decoys', 'occluders',
+              'sensor'},
+    'room': {'x_range', 'y_range', 'ceiling_height', 'wall_colour', 'skirting_colour',
+             'skirting_height', 'floor_colour'},
+    'ceiling': {'tile_size', 'tile_offset', 'tile_colour', 'grout_colour', 'grout_width',
+                'panel_colour', 'light_panels', 'fixture_colour', 'fixtures'},
+    'sensor': {'noise_sigma', 'vignetting', 'exposure_time', 'motion_blur', 'blur_step_px',
+               'max_blur_subframes', 'exposure_gain', 'seed'},
+}
+
+
+def _reject_unknown(data, section):
+    # A misspelt key would otherwise be ignored silently and its default used.
+    unknown = sorted(set(data) - _KNOWN_KEYS[section])
+    if unknown:
+        raise SceneError('unknown key(s) %s in %s (known: %s)'
+                         % (', '.join(map(str, unknown)), section,
+                            ', '.join(sorted(_KNOWN_KEYS[section]))))
+
+
 class Scene:
     """Validated scene. Attributes are numpy arrays / floats; see config/paper_room.yaml."""
 
     def __init__(self, data):
         if not isinstance(data, dict):
             raise SceneError('scene must be a mapping at the top level')
+        _reject_unknown(data, 'scene')
+        for section in ('room', 'ceiling', 'sensor'):
+            if isinstance(data.get(section), dict):
+                _reject_unknown(data[section], section)
         self._data = copy.deepcopy(data)
         try:
             self.model = FisheyeModel.from_dict(_mapping(data, 'camera', 'scene'))

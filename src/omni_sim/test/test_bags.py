@@ -11,7 +11,7 @@ from omni_sim.bag_library import (BEACON_PIXELS_TOPIC, COMMITTED, IMAGE_TOPIC, P
                                   WAYPOINT_TOPIC, LibraryError)
 from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene
-from omni_sim.trajectories import EXPERIMENT_1
+from omni_sim.trajectories import EXPERIMENT_1, Trajectory
 
 BAGS = bag_library.bags_root()
 
@@ -98,6 +98,24 @@ def test_experiment_waypoint_bag_carries_the_paper_table_and_exact_beacon_pixels
     assert truth['camera']['cx'] == 403.7 and truth['camera']['k'] == [0.018, -0.0021]
 
 
+def test_bag_images_are_what_the_live_renderer_draws_for_the_truth_pose():
+    from omni_common.image_codec import image_to_bgr
+    path = _committed('experiment1_waypoints')
+    truth = bag_library.load_truth(path)
+    renderer = Renderer(Scene(truth['scene']))
+    waypoint = truth['waypoints'][3]
+    for topic, stamp, msg in _decoded(path, [IMAGE_TOPIC]):
+        if stamp == waypoint['stamp_ns']:
+            t = waypoint['frame'] / truth['rate_hz']
+            state = Trajectory(EXPERIMENT_1).sample(t)
+            assert math.isclose(float(state.x[0]), waypoint['x'], abs_tol=1e-12)
+            live = renderer.render(state.x[0], state.y[0], state.yaw[0], t,
+                                   (state.vx[0], state.vy[0], state.yaw_rate[0]))
+            assert live.tobytes() == image_to_bgr(msg).tobytes()
+            return
+    pytest.fail('waypoint 4 frame not found')
+
+
 def test_occlusion_bag_truth_shows_beacon_a_hidden_then_back():
     path = _committed('stress_occlusion_short')
     truth = bag_library.load_truth(path)
@@ -149,6 +167,11 @@ def test_generate_bags_refuses_to_overwrite_and_reports_one_line(tmp_path, capsy
                                '--no-progress']) == 2
     err = capsys.readouterr().err.strip()
     assert 'not overwriting' in err and len(err.splitlines()) == 1
+    (tmp_path / 'experiment1_waypoints' / 'my_notes.txt').write_text('keep me')
+    assert generate_bags.main(['--bags', 'experiment1_waypoints', '--out', str(tmp_path),
+                               '--overwrite', '--no-progress']) == 2
+    assert 'refusing to replace' in capsys.readouterr().err
+    assert (tmp_path / 'experiment1_waypoints' / 'my_notes.txt').read_text() == 'keep me'
     assert generate_bags.main(['--bags', 'bogus', '--out', str(tmp_path)]) == 2
     assert 'unknown bag' in capsys.readouterr().err
     assert generate_bags.main(['--out', str(tmp_path / 'missing'), '--set', 'committed']) == 2

@@ -209,6 +209,25 @@ def test_bad_scene_files_raise_one_clear_error(tmp_path, scene):
         Scene(data)
 
 
+def test_misspelt_scene_keys_are_reported(scene):
+    data = scene.to_dict()
+    data['sensor']['noise_sigam'] = 3.0
+    with pytest.raises(SceneError, match='unknown key.*noise_sigam.*sensor'):
+        Scene(data)
+
+
+def test_image_size_comes_from_the_scene(scene):
+    data = scene.to_dict()
+    data['camera'].update(f=118.0, cx=201.85, cy=198.1, width=400, height=400)
+    small = Renderer(Scene(data))
+    image = small.render(0.8, 1.2, 0.3, noise=False)
+    assert image.shape == (400, 400, 3)
+    truth = small.beacon_truth(0.8, 1.2, 0.3)
+    centroid, _ = measured_centroid(image, scene.beacons[BEACON_A].colour, truth[BEACON_A, :2],
+                                    half=12)
+    assert np.linalg.norm(centroid - truth[BEACON_A, :2]) < 0.25
+
+
 def test_bad_pose_is_rejected(renderer):
     with pytest.raises(ValueError):
         renderer.render(math.nan, 0.0, 0.0)

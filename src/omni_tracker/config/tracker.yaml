@@ -15,6 +15,21 @@ beacon_detector:
     min_score: 0.3
     prior_sigma: 60.0
     status_timeout: 1.0
+    use_geometry: true                 # candidates must fit the beacon map (decoy rejection)
+    require_geometry: true
+    beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]      # m, x y z per beacon
+    lens_height: 0.88
+    calibration_file: ''               # empty: the camera_* values below
+    camera_f: 236.0
+    camera_cx: 403.7
+    camera_cy: 396.2
+    camera_k: [0.018, -0.0021]
+    image_width: 800
+    image_height: 800
+    geometry_pixel_sigma: 1.5
+    geometry_distance_sigma: 0.05
+    geometry_gate: 3.0
+    anchor_max_age: 0.5
 
 beacon_tracker_a:
   ros__parameters:

@@ -27,6 +27,9 @@ class TrackerConfig:
     refine_window: float = 2.0       # search half-size, in beacon radii
     refine_max_offset: float = 1.0   # accept a measurement within this many radii of the PF mean
     refine_feedback: float = 0.5     # fraction of (measurement - PF mean) applied to the cloud
+    velocity_feedback: float = 0.3   # fraction of (measurement - PF mean) / dt applied to its velocities
+    reinit_max_gap: float = 0.5      # s: a re-detection this soon after the last track inherits
+                                     # the velocity implied by the two positions
     nominal_dt: float = 0.1          # s, used when stamps go backwards or jump
     max_dt: float = 1.0              # s
 
@@ -37,6 +40,10 @@ class TrackerConfig:
             raise ValueError('lost_after_frames must be >= 1')
         if not 0 <= self.refine_feedback <= 1:
             raise ValueError('refine_feedback must be in [0, 1]')
+        if not 0 <= self.velocity_feedback <= 1:
+            raise ValueError('velocity_feedback must be in [0, 1]')
+        if not self.reinit_max_gap >= 0:
+            raise ValueError('reinit_max_gap must be >= 0')
         if not 0 < self.nominal_dt <= self.max_dt:
             raise ValueError('need 0 < nominal_dt <= max_dt')
         return self
@@ -70,17 +77,32 @@ class BeaconTracker:
         self.state = WAITING
         self.last_stamp = None
         self.last_output = None
+        self.last_good = None            # (stamp, u, v) of the last on-target estimate
         self.misses = 0
 
     def initialise(self, bgr, stamp, u, v, radius):
-        """(Re)start on a detection at (u, v, radius) in the frame stamped ``stamp`` (s)."""
-        self.filter.initialise(bgr, u, v, radius)
+        """(Re)start on a detection at (u, v, radius) in the frame stamped ``stamp`` (s).
+
+        A re-detection shortly after the track was lost starts with the velocity the jump from the
+        last good estimate implies: a beacon lost because it accelerated (fast turns) would
+        otherwise be lost again on the next frame.
+        """
+        velocity = (0.0, 0.0)
+        if self.last_good is not None:
+            gap = stamp - self.last_good[0]
+            if 0 < gap <= self.config.reinit_max_gap:
+                limit = self.filter.config.max_speed
+                velocity = tuple(float(np.clip((new - old) / gap, -limit, limit))
+                                 for new, old in zip((u, v), self.last_good[1:]))
+        self.filter.initialise(bgr, u, v, radius, velocity=velocity)
         self.state = TRACKING
         self.last_stamp = stamp
         self.misses = 0
         self.last_output = TrackOutput(state=TRACKING, u=u, v=v, radius=radius,
+                                       du=velocity[0], dv=velocity[1],
                                        covariance=np.eye(2) * 0.25, confidence=1.0,
                                        ess=float(self.filter.config.n_particles))
+        self.last_good = (stamp, u, v)
         return self.last_output
 
     def update(self, bgr, stamp):
@@ -101,13 +123,16 @@ class BeaconTracker:
             m = measure_centre(bgr, self.appearance, u, v, search_radius=cfg.refine_window * radius + 2)
             if m is not None and np.hypot(m.u - u, m.v - v) <= cfg.refine_max_offset * radius + 1.0:
                 refined = True
-                self.filter.shift(cfg.refine_feedback * (m.u - u), cfg.refine_feedback * (m.v - v))
+                self.filter.shift(cfg.refine_feedback * (m.u - u), cfg.refine_feedback * (m.v - v),
+                                  cfg.velocity_feedback * (m.u - u) / dt, cfg.velocity_feedback * (m.v - v) / dt)
                 u, v, radius = m.u, m.v, m.radius
                 covariance = m.covariance
         height, width = bgr.shape[:2]
         in_image = 0 <= u < width and 0 <= v < height
         confidence = float(np.clip(est.rho, 0.0, 1.0)) if in_image else 0.0
-        if confidence < cfg.lost_confidence:
+        # A blob measured where the filter says vouches for a histogram that looks off (motion
+        # blur smears the colour), down to half the threshold.
+        if confidence < (0.5 * cfg.lost_confidence if refined else cfg.lost_confidence):
             self.misses += 1
         else:
             self.misses = 0
@@ -123,6 +148,8 @@ class BeaconTracker:
                                        covariance=np.asarray(covariance, float),
                                        radius_variance=float(est.covariance[4, 4] * self.filter.base_radius ** 2),
                                        confidence=confidence, ess=est.ess, refined=refined)
+        if confidence >= cfg.lost_confidence:
+            self.last_good = (stamp, float(u), float(v))
         return self.last_output
 
     def particles(self):

@@ -22,6 +22,7 @@ import time
 import cv2
 import numpy as np
 
+import omni_tracker.bag_evaluation
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker
 from omni_tracker.detector import BeaconDetector
@@ -86,18 +87,7 @@ def synthetic_frames(name):
 
 def bag_frames(path):
     """(image, stamp s, truth {name: (u, v, visible)}) from a simulator bag, paired by stamp."""
-    from omni_common.bag_io import BagReader
-    from omni_common.image_codec import image_to_bgr
-    truth_by_stamp = {}
-    with BagReader(path) as reader:
-        for _, _, msg in reader.decoded(['/ground_truth/beacon_pixels']):
-            key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
-            truth_by_stamp[key] = {a.name: (p.position.x, p.position.y, p.position.z)
-                                   for a, p in zip(APPEARANCES, msg.poses)}
-        for _, _, msg in reader.decoded(['/omni/image_raw']):
-            key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
-            if key in truth_by_stamp:
-                yield np.ascontiguousarray(image_to_bgr(msg)), key * 1e-9, truth_by_stamp[key]
+    return omni_tracker.bag_evaluation.bag_frames(path, [a.name for a in APPEARANCES])
 
 
 def evaluate(frames, tracker_names, seed=0, progress=None):

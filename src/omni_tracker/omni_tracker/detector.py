@@ -5,7 +5,15 @@ the union of the beacons' colour-membership masks and the CHT is cv2.HoughCircle
 given the identity of the beacon colour that fills it best. Near the rim of the fisheye image a
 sphere images as an ellipse that the CHT can miss, so every colour blob the CHT did not hit is a
 candidate too (scored lower); either way the centre is the soft-membership centroid of the blob
-(appearance.measure_centre), which is exact for ellipses as well. No rclpy here.
+(appearance.measure_centre), which is exact for ellipses as well.
+
+Choosing among candidates (several per colour when a same-hue decoy is in view) is a cost
+minimisation: -2 log(score), plus (distance to the last known position / prior_sigma)^2 when
+there is one, plus the squared normalised mismatch between the beacon spacing the candidates imply
+and the map's (beacon_geometry.PairConsistency) when the detector knows the map. Both beacons
+wanted: the best consistent (A, B) pair, over all pairs at once. One wanted while the other is
+tracked: its candidates are checked against the other's current track ("anchor"). Candidates
+beyond the geometric gate are never reported. No rclpy here.
 """
 from dataclasses import dataclass
 
@@ -25,6 +33,7 @@ class Detection:
     covariance: np.ndarray    # 2x2 px^2
     radius_variance: float    # px^2
     hough: bool               # found by the CHT (False: colour blob only, e.g. a rim ellipse)
+    geometry_error: float = float('nan')   # normalised spacing mismatch; NaN = not checked
 
 
 @dataclass
@@ -37,12 +46,13 @@ class DetectorConfig:
     min_score: float = 0.3
     blob_only_penalty: float = 0.8   # score factor for candidates without CHT support
     prior_sigma: float = 60.0        # px: how strongly a last-known position is preferred
+    require_geometry: bool = True    # no consistent pair -> report neither (False: each its best)
 
 
 class BeaconDetector:
     """Finds each configured beacon (appearance.BeaconAppearance) in a BGR frame."""
 
-    def __init__(self, appearances, config=None):
+    def __init__(self, appearances, config=None, geometry=None):
         self.appearances = list(appearances)
         if not self.appearances:
             raise ValueError('at least one beacon appearance is needed')
@@ -50,6 +60,7 @@ class BeaconDetector:
         if len(set(names)) != len(names):
             raise ValueError('beacon names must be unique, got %r' % names)
         self.config = config or DetectorConfig()
+        self.geometry = geometry          # beacon_geometry.PairConsistency or None
         if not 0 < self.config.min_radius < self.config.max_radius:
             raise ValueError('need 0 < min_radius < max_radius')
 
@@ -106,26 +117,74 @@ class BeaconDetector:
                     found.append(det)
         return found
 
-    def detect(self, bgr, priors=None, names=None):
+    def detect(self, bgr, priors=None, names=None, anchors=None):
         """Best detection per beacon name -> Detection (names without one are absent).
 
         ``priors`` maps a name to a last-known (u, v): candidates near it are preferred, which is
         how a lost tracker is re-acquired on its own beacon rather than on a same-hue decoy.
+        ``anchors`` maps names of beacons tracked right now to their current (u, v): with the
+        map known, a wanted beacon's candidates must be consistent with them.
         """
-        priors = priors or {}
         wanted = set(names) if names is not None else {a.name for a in self.appearances}
-        best = {}
-        for det in self.candidates(bgr):
-            if det.name not in wanted or det.score < self.config.min_score:
-                continue
-            rank = det.score
-            prior = priors.get(det.name)
+        pool = [d for d in self.candidates(bgr) if d.name in wanted and d.score >= self.config.min_score]
+        return self.choose(pool, priors, anchors)
+
+    def choose(self, candidates, priors=None, anchors=None):
+        """The best candidate per name (see the module doc for the cost); -> {name: Detection}."""
+        priors = priors or {}
+        geometry = self.geometry
+        anchors = {n: a for n, a in (anchors or {}).items() if np.all(np.isfinite(a))}
+        by_name = {}
+        for det in candidates:
+            by_name.setdefault(det.name, []).append(det)
+        order = [a.name for a in self.appearances if a.name in by_name]
+        costs = {}
+        for name in order:
+            dets = by_name[name]
+            cost = -2.0 * np.log(np.maximum([d.score for d in dets], 1e-12))
+            prior = priors.get(name)
             if prior is not None and np.all(np.isfinite(prior)):
-                d2 = (det.u - prior[0]) ** 2 + (det.v - prior[1]) ** 2
-                rank *= np.exp(-0.5 * d2 / self.config.prior_sigma ** 2)
-            if det.name not in best or rank > best[det.name][0]:
-                best[det.name] = (rank, det)
-        return {name: det for name, (rank, det) in best.items()}
+                d2 = np.array([(d.u - prior[0]) ** 2 + (d.v - prior[1]) ** 2 for d in dets])
+                cost = cost + d2 / self.config.prior_sigma ** 2
+            if geometry is not None and geometry.knows(name):
+                # Consistency with every beacon tracked right now (not itself being re-detected).
+                pixels = np.array([(d.u, d.v) for d in dets])
+                checked = np.zeros(len(dets), bool)
+                worst = np.zeros(len(dets))
+                for other, (au, av) in anchors.items():
+                    if other == name or other in by_name or not geometry.knows(other):
+                        continue
+                    err = geometry.normalised_errors(name, pixels, other, [(au, av)])[:, 0]
+                    cost = cost + err ** 2
+                    worst = np.maximum(worst, err)
+                    checked[:] = True
+                cost = np.where(checked & ~geometry.consistent(worst), np.inf, cost)
+                for d, c, e in zip(dets, checked, worst):
+                    d.geometry_error = float(e) if c else float('nan')
+            costs[name] = cost
+        chosen = {}
+        if geometry is not None:
+            pairable = [n for n in order if geometry.knows(n)]
+            if len(pairable) >= 2:
+                first, second = pairable[:2]
+                err = geometry.normalised_errors(
+                    first, [(d.u, d.v) for d in by_name[first]],
+                    second, [(d.u, d.v) for d in by_name[second]])
+                total = costs[first][:, None] + costs[second][None, :] + err ** 2
+                total = np.where(geometry.consistent(err), total, np.inf)
+                if np.isfinite(total).any():
+                    i, j = np.unravel_index(int(np.argmin(total)), total.shape)
+                    for name, k in ((first, i), (second, j)):
+                        chosen[name] = by_name[name][k]
+                        chosen[name].geometry_error = float(err[i, j])
+                elif self.config.require_geometry:
+                    # Every pairing contradicts the map: at least one is a decoy, not knowable which.
+                    costs[first] = costs[second] = np.full(1, np.inf)
+        for name in order:
+            if name in chosen or not np.isfinite(costs[name]).any():
+                continue
+            chosen[name] = by_name[name][int(np.argmin(costs[name]))]
+        return chosen
 
     def _refined(self, bgr, k, cu, cv, radius, hough):
         cfg = self.config

@@ -3,7 +3,10 @@
 Subscribes /omni/image_raw and each tracker's status and track; on a frame, beacons whose tracker
 reported waiting/lost (or has said nothing for status_timeout seconds, e.g. it is not up yet or
 was restarted) are detected (omni_tracker.detector) near their last known position and published
-on /omni/beacon_<name>/detection with the image's header.
+on /omni/beacon_<name>/detection with the image's header. With use_geometry (default) candidates
+must fit the beacon map seen through the camera model (omni_tracker.beacon_geometry): the best
+consistent pair when both are wanted, or consistency with the other beacon's current track
+(extrapolated to the image stamp with its pixel velocity) when one is re-detected.
 """
 import copy
 import math
@@ -19,7 +22,10 @@ from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
 from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_calib.calibration_file import load_camera_model
+from omni_calib.fisheye_model import FisheyeModel
 from omni_tracker.appearance import BeaconAppearance
+from omni_tracker.beacon_geometry import BeaconMap, PairConsistency
 from omni_tracker.detector import BeaconDetector, DetectorConfig
 from omni_tracker.messages import detection_message, parse_status
 
@@ -40,7 +46,52 @@ PARAMS = [
     ParamSpec('prior_sigma', 60.0, 'px scale over which a last known position is preferred', 1.0, 2000.0),
     ParamSpec('status_timeout', 1.0, 's without a tracker status after which its beacon is detected anyway',
               0.05, 60.0),
+    ParamSpec('use_geometry', True, 'choose candidates consistent with the beacon map through the '
+              'camera model (rejects same-hue decoys); false: colour and last position only'),
+    ParamSpec('require_geometry', True, 'when every (A, B) pairing contradicts the map, detect neither '
+              '(false: each its best candidate anyway)'),
+    ParamSpec('beacon_positions', [0.0, 0.0, 2.43, 1.67, 0.0, 2.46],
+              'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0, 1000.0),
+    ParamSpec('lens_height', 0.88, 'height of the lens above the floor, m', 0.05, 10.0),
+    ParamSpec('calibration_file', '',
+              'camera calibration YAML (omni_calib calibrate); empty: use the camera_* parameters'),
+    ParamSpec('camera_f', 236.0, 'fisheye focal length, px/rad', 10.0, 5000.0),
+    ParamSpec('camera_cx', 403.7, 'principal point u, px', 0.0, 10000.0),
+    ParamSpec('camera_cy', 396.2, 'principal point v, px', 0.0, 10000.0),
+    ParamSpec('camera_k', [0.018, -0.0021], 'odd-polynomial radial distortion coefficients k1, k2, ...',
+              -10.0, 10.0),
+    ParamSpec('image_width', 800, 'image width, px', 1, 100000),
+    ParamSpec('image_height', 800, 'image height, px', 1, 100000),
+    ParamSpec('geometry_pixel_sigma', 1.5, 'pixel error assumed along the image radius when checking '
+              'the beacon spacing (detection + calibration), px', 0.01, 50.0),
+    ParamSpec('geometry_distance_sigma', 0.05, 'spacing error assumed besides the pixel error '
+              '(beacon positions, lens height), m', 0.001, 5.0),
+    ParamSpec('geometry_gate', 3.0, 'spacing mismatch, in sigmas, beyond which a pairing is rejected',
+              0.5, 100.0),
+    ParamSpec('anchor_max_age', 0.5, 'a track older than this (s, image stamps) is not used to check '
+              'another beacon\'s re-detection', 0.0, 60.0),
 ]
+
+
+def build_geometry(p, names):
+    """PairConsistency from the parameters, or None when use_geometry is off."""
+    if not p.use_geometry:
+        return None
+    if len(p.beacon_positions) != 3 * len(names):
+        raise ParameterError("parameter 'beacon_positions' needs 3 values per beacon (%d names, %d values)"
+                             % (len(names), len(p.beacon_positions)))
+    try:
+        if p.calibration_file:
+            model = load_camera_model(p.calibration_file)
+        else:
+            model = FisheyeModel(p.camera_f, p.camera_cx, p.camera_cy, p.camera_k,
+                                 p.image_width, p.image_height)
+        beacon_map = BeaconMap({n: p.beacon_positions[3 * i:3 * i + 3] for i, n in enumerate(names)},
+                               p.lens_height)
+        return PairConsistency(model, beacon_map, p.geometry_pixel_sigma, p.geometry_distance_sigma,
+                               p.geometry_gate)
+    except ValueError as exc:   # CalibrationFileError is a ValueError too
+        raise ParameterError('beacon geometry: %s' % exc) from None
 
 
 class BeaconDetectorNode(Node):
@@ -61,13 +112,18 @@ class BeaconDetectorNode(Node):
             self.detector = BeaconDetector(appearances, DetectorConfig(
                 min_radius=p.min_radius, max_radius=p.max_radius, mask_threshold=p.mask_threshold,
                 hough_accumulator=p.hough_accumulator, hough_canny=p.hough_canny,
-                min_score=p.min_score, prior_sigma=p.prior_sigma))
+                min_score=p.min_score, prior_sigma=p.prior_sigma, require_geometry=p.require_geometry),
+                geometry=build_geometry(p, names))
+        except ParameterError:
+            raise
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self.names = names
         self.status_timeout = p.status_timeout
         self.last_status = {n: None for n in names}     # (state, monotonic time)
+        self.anchor_max_age = p.anchor_max_age
         self.last_known = {}
+        self.last_track = {}                           # name -> (stamp ns, u, v, du, dv)
         for i, n in enumerate(names):
             if len(p.initial_pixels) == 2 * len(names) and min(p.initial_pixels[2 * i:2 * i + 2]) >= 0:
                 self.last_known[n] = tuple(p.initial_pixels[2 * i:2 * i + 2])
@@ -99,8 +155,22 @@ class BeaconDetectorNode(Node):
 
     def on_track(self, name, msg):
         u, v = msg.pose.pose.position.x, msg.pose.pose.position.y
+        du, dv = msg.twist.twist.linear.x, msg.twist.twist.linear.y
         if math.isfinite(u) and math.isfinite(v):
             self.last_known[name] = (u, v)
+            velocity_ok = math.isfinite(du) and math.isfinite(dv)
+            self.last_track[name] = (_stamp_ns(msg.header.stamp), u, v,
+                                     du if velocity_ok else 0.0, dv if velocity_ok else 0.0)
+
+    def anchors(self, stamp_ns, wanted):
+        """Current pixel of every tracked beacon not being re-detected, moved to ``stamp_ns``."""
+        anchors = {}
+        for name, (track_ns, u, v, du, dv) in self.last_track.items():
+            dt = (stamp_ns - track_ns) * 1e-9
+            if name in wanted or abs(dt) > self.anchor_max_age:
+                continue
+            anchors[name] = (u + du * dt, v + dv * dt)
+        return anchors
 
     def wanted(self):
         now = time.monotonic()
@@ -116,7 +186,8 @@ class BeaconDetectorNode(Node):
         except ImageDecodeError as exc:
             self.diagnostics.bad_input(str(exc))
             return
-        detections = self.detector.detect(bgr, priors=self.last_known, names=wanted)
+        anchors = self.anchors(_stamp_ns(msg.header.stamp), wanted)
+        detections = self.detector.detect(bgr, priors=self.last_known, names=wanted, anchors=anchors)
         for name, det in detections.items():
             self.publishers_[name].publish(detection_message(msg.header, det))
             self.detections_published += 1
@@ -125,6 +196,10 @@ class BeaconDetectorNode(Node):
                              'not found: %s' % ', '.join(missing) if missing else 'detected %s' % ', '.join(sorted(detections)),
                              detections_published=self.detections_published,
                              last_scores=' '.join('%s=%.2f' % (n, d.score) for n, d in sorted(detections.items())))
+
+
+def _stamp_ns(stamp):
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def main(args=None):

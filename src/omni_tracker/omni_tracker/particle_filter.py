@@ -23,7 +23,7 @@ import numpy as np
 class ParticleFilterConfig:
     n_particles: int = 500
     sigma_position: float = 1.0        # px per frame: diffusion on (u, v)
-    sigma_acceleration: float = 150.0  # px/s^2: constant-velocity model's white acceleration
+    sigma_acceleration: float = 500.0  # px/s^2: constant-velocity model's white acceleration
     sigma_scale: float = 0.03          # log-scale diffusion per frame
     min_scale: float = 0.5
     max_scale: float = 2.0
@@ -226,7 +226,12 @@ class ColourParticleFilter:
         self.particles = self.particles[index]
         self.weights = np.full(n, 1.0 / n)
 
-    def shift(self, du, dv):
-        """Move the whole cloud (used to pull it onto a sub-pixel measurement)."""
+    def shift(self, du, dv, dvel_u=0.0, dvel_v=0.0):
+        """Move the whole cloud (used to pull it onto a sub-pixel measurement), and optionally its
+        velocities (px/s) as well."""
         self.particles[:, 0] += du
         self.particles[:, 1] += dv
+        if dvel_u or dvel_v:
+            cfg = self.config
+            self.particles[:, 2] = np.clip(self.particles[:, 2] + dvel_u, -cfg.max_speed, cfg.max_speed)
+            self.particles[:, 3] = np.clip(self.particles[:, 3] + dvel_v, -cfg.max_speed, cfg.max_speed)

@@ -88,7 +88,8 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
         assert all(graph.status[n][ns]['state'] == 'waiting' for n in 'ab')
         assert not graph.tracks['a'] and not graph.tracks['b']
 
-    detector = node_processes.start('omni_tracker', 'beacon_detector')
+    # The synthetic frames do not follow the beacon map: colour and last positions only.
+    detector = node_processes.start('omni_tracker', 'beacon_detector', params={'use_geometry': False})
     assert wait_for_node(ros_node, '/beacon_detector', 20.0), node_processes.dump_logs()
     assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 3, 10.0)
 

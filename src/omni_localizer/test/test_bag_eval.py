@@ -1,0 +1,106 @@
+"""bag_eval on the simulator's committed bags: geometry-only, offline and the live graph."""
+import json
+import os
+import subprocess
+
+import pytest
+import yaml
+
+from omni_localizer import bag_eval
+
+BAGS = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags'))
+
+
+def bag(name):
+    path = os.path.join(BAGS, name)
+    if not os.path.isdir(path):
+        pytest.skip('bag %s not present' % path)
+    return path
+
+
+def test_geometry_only_on_the_waypoint_bag_is_exact(tmp_path, capsys):
+    out_json, out_png = tmp_path / 'summary.json', tmp_path / 'plot.png'
+    code = bag_eval.main([bag('experiment1_waypoints'), '--geometry-only', '--paper-experiment', '1',
+                          '--json', str(out_json), '--plot', str(out_png), '--quiet'])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert 'Actual Coordinates' in printed and 'Paper localization' in printed
+    assert '(1.31, 1.35, 45°)' in printed and '(1.47, 1.33, 43°)' in printed
+    summary = json.loads(out_json.read_text())
+    for key in ('position_error_mean_m', 'position_error_max_m', 'heading_error_mean_deg',
+                'heading_error_max_deg', 'frames', 'poses'):
+        assert key in summary
+    assert summary['frames'] == summary['poses'] == 8
+    assert summary['position_error_max_m'] < 1e-6 and summary['heading_error_max_deg'] < 1e-4
+    assert len(summary['waypoints']) == 8
+    assert out_png.read_bytes()[:4] == b'\x89PNG'
+    # outputs are not replaced silently
+    assert bag_eval.main([bag('experiment1_waypoints'), '--geometry-only', '--json', str(out_json)]) == 1
+    assert 'not overwriting' in capsys.readouterr().err
+
+
+def test_offline_pipeline_on_the_occlusion_bag(capsys):
+    code = bag_eval.main([bag('stress_occlusion_short'), '--offline', '--quiet'])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert 'no waypoint marks' in printed and 'frames replayed 10' in printed
+    ground_truth = bag_eval.read_ground_truth(bag('stress_occlusion_short'))
+    values = bag_eval.localizer_values({})
+    estimates = bag_eval.run_offline(bag('stress_occlusion_short'), values,
+                                     bag_eval.beacon_colours({}, ['a', 'b']), progress=False)
+    summary, _ = bag_eval.report(bag('stress_occlusion_short'), ground_truth, estimates, None, 'offline')
+    # beacon A is hidden for half of this excerpt: poses only where both are tracked, all accurate
+    assert summary['poses'] >= 4 and summary['rejected'].get('too_few_beacons', 0) >= 4
+    assert summary['position_error_max_m'] < 0.03 and summary['heading_error_max_deg'] < 1.0
+
+
+def test_live_graph_on_the_occlusion_bag(tmp_path):
+    """bag_eval starts detector, trackers and localizer as separate processes and replays."""
+    from omni_testing.processes import find_executable
+    out_json = tmp_path / 'live.json'
+    result = subprocess.run([find_executable('omni_localizer', 'bag_eval'), bag('stress_occlusion_short'),
+                             '--json', str(out_json), '--quiet', '--log-dir', str(tmp_path / 'logs')],
+                            capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads(out_json.read_text())
+    assert summary['mode'].startswith('live')
+    assert summary['frames'] == 10 and summary['poses'] >= 4, result.stdout
+    assert summary['position_error_max_m'] < 0.03 and summary['heading_error_max_deg'] < 1.0
+    assert summary['latency_mean_s'] > 0
+
+
+def test_bad_inputs_give_one_line_and_a_non_zero_exit(tmp_path):
+    from omni_testing.processes import find_executable
+    exe = find_executable('omni_localizer', 'bag_eval')
+    bad_params = tmp_path / 'graph.yaml'
+    bad_params.write_text('localizer: [1, 2]\n')
+    cases = [
+        ([str(tmp_path / 'missing')], 'no such file'),
+        ([str(tmp_path)], 'not a rosbag2 bag'),
+        ([bag('experiment1_waypoints'), '--params', str(bad_params)], 'ros__parameters'),
+        ([bag('experiment1_waypoints'), '--params', str(tmp_path / 'nope.yaml')], 'cannot read'),
+        ([bag('experiment1_waypoints'), '--calibration', str(tmp_path / 'nope.yaml')], 'cannot read'),
+    ]
+    for args, message in cases:
+        result = subprocess.run([exe] + args + ['--geometry-only'], capture_output=True, text=True, timeout=60)
+        assert result.returncode == 1, (args, result.stdout, result.stderr)
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0] and 'Traceback' not in result.stderr, result.stderr
+
+
+def test_graph_parameter_file_is_validated(tmp_path):
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump({
+        '/**': {'ros__parameters': {'lens_height': 0.9}},
+        'localizer': {'ros__parameters': {'lens_height': 1, 'beacon_names': ['a', 'b']}},
+        'beacon_detector': {'ros__parameters': {'beacon_colours': [1.0, 2.0, 250.0, 250.0, 2.0, 1.0]}}}))
+    graph = bag_eval.load_graph_params(str(path))
+    values = bag_eval.localizer_values(graph, calibration='/x.yaml')
+    assert values.lens_height == 1.0 and values.calibration_file == '/x.yaml'
+    assert bag_eval.beacon_colours(graph, ['a', 'b']) == [(1.0, 2.0, 250.0), (250.0, 2.0, 1.0)]
+    with pytest.raises(bag_eval.EvalError, match='below its minimum'):
+        bag_eval.localizer_values({'localizer': {'lens_height': -1.0}})
+    with pytest.raises(bag_eval.EvalError, match='must be a float'):
+        bag_eval.localizer_values({'localizer': {'lens_height': 'high'}})
+    with pytest.raises(bag_eval.EvalError, match='no colour'):
+        bag_eval.beacon_colours({}, ['a', 'c'])

@@ -1,0 +1,119 @@
+"""Score the detector + trackers pipeline on a simulator bag against /ground_truth/beacon_pixels.
+
+Per beacon, over the frames that carry an image:
+  centre RMS / max (px)  frames where the beacon is >= ``visible_min`` visible and tracked on target,
+  frames lost            visible frames without a track (occluded frames are not counted),
+  identity swaps         times a track went from on target to confidently elsewhere (more than
+                         radius + ``swap_margin`` px off: a decoy, the occluder, the other beacon),
+  occlusion events       for every stretch where the beacon is less than ``hidden_below`` visible:
+                         frames from its start until the tracker said lost, and frames from the
+                         beacon's return (>= ``visible_min``) until it was tracked again.
+No rclpy here (the bag is read with omni_common.bag_io).
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from omni_tracker.pipeline import track_frames
+
+BEACON_PIXELS_TOPIC = '/ground_truth/beacon_pixels'
+IMAGE_TOPIC = '/omni/image_raw'
+
+
+def bag_frames(path, names=('a', 'b')):
+    """(image, stamp s, truth {name: (u, v, visible)}) per image of a simulator bag, by stamp."""
+    from omni_common.bag_io import BagReader
+    from omni_common.image_codec import image_to_bgr
+    truth_by_stamp = {}
+    with BagReader(path) as reader:
+        for _, _, msg in reader.decoded([BEACON_PIXELS_TOPIC]):
+            key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+            truth_by_stamp[key] = {n: (p.position.x, p.position.y, p.position.z)
+                                   for n, p in zip(names, msg.poses)}
+        for _, _, msg in reader.decoded([IMAGE_TOPIC]):
+            key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+            if key in truth_by_stamp:
+                yield np.ascontiguousarray(image_to_bgr(msg)), key * 1e-9, truth_by_stamp[key]
+
+
+@dataclass
+class BeaconScore:
+    name: str
+    frames: int
+    visible_frames: int
+    rms: float
+    max_error: float
+    lost: int
+    swaps: int
+    states: str                                    # one letter per frame: t(racking) l(ost) w(aiting)
+    occlusions: list = field(default_factory=list)  # (frames to 'lost', frames to re-acquire)
+
+    def row(self, bag):
+        occl = ' '.join('%s/%s' % (_fmt(a), _fmt(b)) for a, b in self.occlusions) or '-'
+        return '| %s | %s | %d | %.3f | %.3f | %d | %d | %s |' % (
+            bag, self.name, self.visible_frames, self.rms, self.max_error, self.lost, self.swaps, occl)
+
+
+def _fmt(value):
+    return '-' if value is None else str(value)
+
+
+def score(outputs, truths, visible_min=0.5, hidden_below=0.05, swap_margin=3.0):
+    """outputs: per-frame {name: TrackOutput}; truths: per-frame {name: (u, v, visible)}."""
+    scores = {}
+    for name in truths[0]:
+        errors, lost, swaps, on_target, states = [], 0, 0, True, []
+        visible = np.array([t[name][2] if math.isfinite(t[name][0]) else 0.0 for t in truths])
+        for out, truth in zip(outputs, truths):
+            o = out[name]
+            states.append(o.state[0])
+            u, v, vis = truth[name]
+            if not (math.isfinite(u) and vis >= visible_min):
+                continue
+            if not o.tracking:
+                lost += 1
+                continue
+            error = math.hypot(o.u - u, o.v - v)
+            if error <= o.radius + swap_margin:
+                errors.append(error)
+                on_target = True
+            else:
+                swaps += on_target
+                on_target = False
+        occlusions = []
+        hidden = visible < hidden_below
+        k = 0
+        while k < len(hidden):
+            if not hidden[k] or (k > 0 and hidden[k - 1]):
+                k += 1
+                continue
+            start = k
+            while k < len(hidden) and visible[k] < visible_min:
+                k += 1
+            back = k
+            declared = next((j - start for j in range(start, back) if states[j] != 't'), None)
+            if back < len(hidden):
+                reacquired = next((j - back for j in range(back, len(states)) if states[j] == 't'), None)
+            else:
+                reacquired = None
+            occlusions.append((declared, reacquired))
+        scores[name] = BeaconScore(
+            name=name, frames=len(truths), visible_frames=int(np.sum(visible >= visible_min)),
+            rms=float(np.sqrt(np.mean(np.square(errors)))) if errors else math.nan,
+            max_error=float(np.max(errors)) if errors else math.nan, lost=lost, swaps=int(swaps),
+            states=''.join(states), occlusions=occlusions)
+    return scores
+
+
+def evaluate_bag(path, appearances, seed=0, **score_options):
+    """Run omni_tracker.pipeline.track_frames over a bag and score it -> {name: BeaconScore}."""
+    frames = list(bag_frames(path, [a.name for a in appearances]))
+    if not frames:
+        raise ValueError('%s has no images with beacon truth' % path)
+    outputs = list(track_frames(((image, stamp) for image, stamp, _ in frames), appearances, seed=seed))
+    return score(outputs, [truth for _, _, truth in frames], **score_options)
+
+
+TABLE_HEADER = ('| bag | beacon | visible frames | centre RMS (px) | max (px) | frames lost | identity swaps '
+                '| occlusions: frames to lost / to re-acquired |\n|---|---|---|---|---|---|---|---|')
