@@ -99,7 +99,9 @@ def waypoint_rows(waypoint_stamps, waypoint_truths, estimate_stamps, estimates, 
 def _cell(pose, decimals):
     if not np.all(np.isfinite(pose)):
         return '(no pose)'
-    return '(%.*f, %.*f, %.0f°)' % (decimals, pose[0], decimals, pose[1], pose[2])
+    # + 0.0 turns a rounded -0.00 into 0.00
+    x, y = round(float(pose[0]), decimals) + 0.0, round(float(pose[1]), decimals) + 0.0
+    return '(%.*f, %.*f, %.0f°)' % (decimals, x, decimals, y, round(float(pose[2])) % 360)
 
 
 def format_paper_table(actual, localized, title, extra_rows=(), columns=4, decimals=2):
@@ -164,8 +166,9 @@ def write_json(path, summary, overwrite=True):
 
 def plot_trajectory(path, truth, estimates, beacons, waypoints=None, title='', truth_stamps=None,
                     estimate_stamps=None):
-    """PNG like the paper's Fig. 12: left the path (ground truth line, localized points, beacons,
-    waypoints), right the heading over time. truth / estimates (K, 3) / (M, 3) of (x, y, yaw rad)."""
+    """PNG like the paper's Fig. 12: the path (ground truth line, localized points, beacons,
+    waypoints), the heading over time and, with stamps, the errors over time.
+    truth / estimates (K, 3) / (M, 3) of (x, y, yaw rad)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -173,7 +176,9 @@ def plot_trajectory(path, truth, estimates, beacons, waypoints=None, title='', t
     truth = np.asarray(truth, dtype=float).reshape(-1, 3)
     estimates = np.asarray(estimates, dtype=float).reshape(-1, 3)
     beacons = np.asarray(beacons, dtype=float).reshape(-1, 3)
-    figure, (path_axes, heading_axes) = plt.subplots(1, 2, figsize=(12, 5.2))
+    with_errors = truth_stamps is not None and estimate_stamps is not None and len(estimates) > 0
+    figure, axes = plt.subplots(1, 3 if with_errors else 2, figsize=(18 if with_errors else 12, 5.2))
+    path_axes, heading_axes = axes[0], axes[1]
     path_axes.plot(truth[:, 0], truth[:, 1], '-', color='0.4', lw=1.5, label='ground truth')
     path_axes.plot(estimates[:, 0], estimates[:, 1], '.', color='tab:red', ms=3, label='localized')
     path_axes.plot(beacons[:, 0], beacons[:, 1], '*', color='tab:blue', ms=14, label='beacons')
@@ -203,6 +208,19 @@ def plot_trajectory(path, truth, estimates, beacons, waypoints=None, title='', t
     heading_axes.grid(True, alpha=0.3)
     heading_axes.legend(loc='best', fontsize=8)
     heading_axes.set_title('orientation')
+    if with_errors:
+        est_index, truth_index = match_by_stamp(estimate_stamps, truth_stamps)
+        position, heading = pose_errors(estimates[est_index], truth[truth_index])
+        error_axes = axes[2]
+        error_axes.plot(t_est[est_index], 100.0 * position, '.', color='tab:red', ms=3,
+                        label='position error (cm)')
+        error_axes.set_xlabel('time (s)')
+        error_axes.set_ylabel('position error (cm)', color='tab:red')
+        error_axes.grid(True, alpha=0.3)
+        heading_error_axes = error_axes.twinx()
+        heading_error_axes.plot(t_est[est_index], heading, '.', color='tab:blue', ms=3)
+        heading_error_axes.set_ylabel('heading error (deg)', color='tab:blue')
+        error_axes.set_title('errors against ground truth')
     if title:
         figure.suptitle(title)
     figure.tight_layout()

@@ -7,7 +7,7 @@ goes to a throttled log line and /diagnostics.
 """
 import math
 import time
-from collections import Counter, deque
+from collections import Counter, OrderedDict, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -123,6 +123,9 @@ class LocalizerNode(Node):
         self.diagnostics = DiagnosticsReporter(self, 'localizer')
         self.poses_published = 0
         self.rejections = Counter()
+        # a rejected frame can still be solved when a late track re-opens it; then it is no
+        # longer counted as rejected
+        self.rejected_frames = OrderedDict()
         for name in self.names:
             self.create_subscription(Odometry, '/omni/beacon_%s/track' % name,
                                      lambda msg, name=name: self.on_track(name, msg), RELIABLE_QOS)
@@ -168,15 +171,19 @@ class LocalizerNode(Node):
                                          frame.valid[None], self.values.pixel_sigma_floor)
         result = batch.frame(0)
         stamp = _stamp_msg(frame.stamp_ns)
+        self._forget_rejection(frame.stamp_ns)
         if not result.ok:
             key = REASON_KEYS[result.reason]
             self.rejections[key] += 1
+            self.rejected_frames[frame.stamp_ns] = key
+            while len(self.rejected_frames) > 1000:
+                self.rejected_frames.popitem(last=False)
             self.get_logger().warning(
-                'no pose for frame %d.%09d: %s (%d beacons tracked)' % (
+                'no pose (yet) for frame %d.%09d: %s (%d beacons tracked)' % (
                     frame.stamp_ns // 10**9, frame.stamp_ns % 10**9, REASONS[result.reason],
                     int(frame.valid.sum())), throttle_duration_sec=5.0)
             self.diagnostics.set(WARN, 'last frame rejected: %s' % REASONS[result.reason],
-                                 **{'rejected_' + key: count for key, count in self.rejections.items()})
+                                 **self._rejection_values())
             return
         self.sync.mark_solved(frame.stamp_ns)
         pose = pose_message(result, stamp, self.values.map_frame)
@@ -196,12 +203,21 @@ class LocalizerNode(Node):
                              x=result.x, y=result.y, yaw_deg=math.degrees(result.yaw),
                              std_x=std[0], std_y=std[1], std_yaw_deg=math.degrees(std[2]),
                              chi2=result.chi2, beacons_used=int(result.used.sum()),
-                             late_messages=self.sync.late_messages, reopened_frames=self.sync.reopened)
+                             late_messages=self.sync.late_messages, reopened_frames=self.sync.reopened,
+                             **self._rejection_values())
 
+
+    def _forget_rejection(self, stamp_ns):
+        key = self.rejected_frames.pop(stamp_ns, None)
+        if key is not None:
+            self.rejections[key] -= 1
+
+    def _rejection_values(self):
+        return {'rejected_' + key: count for key, count in self.rejections.items()}
 
     def close(self):
         """Called by run_node at shutdown: one line of what this run did."""
-        rejected = ', '.join('%s %d' % item for item in sorted(self.rejections.items())) or 'none'
+        rejected = ', '.join('%s %d' % item for item in sorted(self.rejections.items()) if item[1]) or 'none'
         self.get_logger().info('localizer stopping: %d poses published; frames rejected: %s; '
                                'late track messages %d; bad inputs %d' % (
                                    self.poses_published, rejected, self.sync.late_messages,

@@ -126,3 +126,33 @@ def test_bad_parameters_exit_with_one_clear_line(node_processes):
     assert proc.popen.wait(20) == 2
     log = proc.log()
     assert 'beacon_positions must hold x, y, z' in log and 'Traceback' not in log
+
+
+def test_three_beacons_from_parameters(node_processes, ros_node):
+    beacons = np.array([[0.0, 0.0, 2.43], [1.67, 0.0, 2.46], [0.4, 2.5, 2.8]])
+    proc = node_processes.start('omni_localizer', 'localizer', params={
+        'beacon_names': ['a', 'b', 'c'], 'beacon_positions': [float(v) for v in beacons.ravel()],
+        'sync_timeout': 2.0})
+    assert wait_for_node(ros_node, '/localizer'), proc.log()
+    poses = []
+    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', poses.append, RELIABLE_QOS)
+    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n, RELIABLE_QOS) for n in 'abc'}
+    statuses = {n: ros_node.create_publisher(DiagnosticArray, '/omni/beacon_%s/status' % n, RELIABLE_QOS)
+                for n in 'abc'}
+    assert spin_until(ros_node, lambda: all(p.get_subscription_count() > 0 for p in
+                                            list(tracks.values()) + list(statuses.values())), 15.0)
+    truth = np.array([[1.0, -1.5, 2.0], [0.5, 1.2, -0.7]])
+    pixels = render_pixels(lens_model(), truth, beacons)
+    # frame 1: all three beacons; frame 2: c lost -> released at once (no 2 s wait) from a and b
+    first, second = Time(sec=300), Time(sec=301)
+    for index, name in enumerate('abc'):
+        tracks[name].publish(_track(first, name, pixels[0, index]))
+    tracks['a'].publish(_track(second, 'a', pixels[1, 0]))
+    tracks['b'].publish(_track(second, 'b', pixels[1, 1]))
+    statuses['c'].publish(_status(second, 'c', 'lost'))
+    assert spin_until(ros_node, lambda: len(poses) >= 2, 1.5), proc.log()
+    for pose in poses:
+        expected = truth[0] if pose.header.stamp.sec == 300 else truth[1]
+        assert math.hypot(pose.pose.pose.position.x - expected[0], pose.pose.pose.position.y - expected[1]) < 1e-6
+        assert abs(wrap_angle(quaternion_to_yaw(pose.pose.pose.orientation) - expected[2])) < 1e-6
+    assert sorted(p.header.stamp.sec for p in poses) == [300, 301]

@@ -173,8 +173,8 @@ def run(args):
     waypoints = rectangle(args.x0, args.y0, args.width, args.height)
     obstacle = None
     if args.obstacle:
-        # On the second side, halfway: the robot meets it heading +Y.
-        obstacle = (args.x0 + args.width, args.y0 + 0.5 * args.height + 0.15, 0.1)
+        # On the second side, three quarters along: the robot meets it heading +Y.
+        obstacle = (args.x0 + args.width, args.y0 + 0.75 * args.height, 0.1)
     specs = graph_specs(workdir, waypoints, args.speed, args.camera_rate, obstacle, args.seed)
     processes = NodeProcesses(log_dir=workdir)
     node, context, executor = make_probe_node('closed_loop_probe')
@@ -201,7 +201,8 @@ def run(args):
                 segment = int(monitor.navigator.get('segment', 0) or 0)
                 progress = min(100, int(100 * np.hypot(*np.diff(waypoints[:segment + 1], axis=0).T).sum()
                                         / length)) if segment else 0
-                bar.update(max(0, progress - bar.n))
+                if progress > bar.n:
+                    bar.update(progress - bar.n)
                 if obstacle is not None and not placed and segment == 1:
                     call_set_bool(node, '/obstacle_sim/place', True)
                     placed, placed_at = True, time.monotonic()
@@ -247,7 +248,7 @@ def main(argv=None):
     parser.add_argument('--speed', type=float, default=0.3, help='cruise speed (m/s)')
     parser.add_argument('--camera-rate', type=float, default=10.0, help='camera frame rate (Hz)')
     parser.add_argument('--obstacle', action='store_true', help='place an obstacle on side 2, then clear it')
-    parser.add_argument('--obstacle-hold', type=float, default=4.0, help='seconds the obstacle stays')
+    parser.add_argument('--obstacle-hold', type=float, default=8.0, help='seconds the obstacle stays')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--timeout', type=float, default=120.0, help='give up after this long (s)')
     parser.add_argument('--startup-timeout', type=float, default=60.0)

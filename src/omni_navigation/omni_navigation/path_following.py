@@ -253,6 +253,9 @@ class PathFollower:
             # Fades to zero at the turn-in-place angle
             # (full speed below half of it), so the robot does not drift sideways leaving a corner.
             v *= min(1.0, 2.0 * (1.0 - abs(steer_error) / c.turn_in_place_angle))
+        # The ramp keeps the unscaled speed: feeding the scaled one back would compound the
+        # scale with the ramp and stop the robot far outside stop_distance.
+        nominal_v = v
         scale = obstacle_speed_scale(obstacle_distance, c.stop_distance, c.slowdown_distance)
         v *= scale
         # Near the stop range the scaled speed only creeps asymptotically: call it a stop.
@@ -274,6 +277,6 @@ class PathFollower:
         w = float(np.clip(w, -c.max_angular_speed, c.max_angular_speed))
         if blocked:
             w = 0.0  # a blocked robot holds still: turning on the spot can sweep into the obstacle
-        self._last_v = v
+        self._last_v = nominal_v
         return FollowCommand(v, w, cross_track=cross, heading_error=heading_error,
                              segment=self.segment, blocked=blocked, speed_scale=scale)

@@ -103,8 +103,13 @@ def render_cylinder(model, seed=0, supersample=3, rig=None, jpeg_quality=None):
     on_wall = (rho > 0) & (wall_z <= rig['top']) & (wall_z >= rig['bottom'])
     phi = np.arctan2(y, x)
     half_angle = 0.5 * rig['line_width'] / rig['radius']
-    gap = np.abs((phi[..., None] - azimuths.astype(np.float32) + np.pi) % (2 * np.pi) - np.pi)
-    on_line = np.any(gap < half_angle, axis=-1)
+    # Angular distance to the nearest line: its neighbours in the sorted, wrapped azimuth list.
+    ordered = np.sort(azimuths)
+    ordered = np.concatenate([ordered[-1:] - 2 * np.pi, ordered, ordered[:1] + 2 * np.pi]).astype(np.float32)
+    phi_wrapped = phi % np.float32(2 * np.pi)
+    index = np.searchsorted(ordered, phi_wrapped)
+    gap = np.minimum(phi_wrapped - ordered[index - 1], ordered[np.minimum(index, len(ordered) - 1)] - phi_wrapped)
+    on_line = gap < half_angle
     intensity = np.where(on_wall, np.where(on_line, _DARK, _LIGHT - 25.0 * np.abs(wall_z)), 240.0)
     image = _finish(intensity.astype(np.float32), inside, seed, jpeg_quality=jpeg_quality)
     truth = {'principal_point': [model.cx, model.cy],

@@ -106,13 +106,24 @@ def score(outputs, truths, visible_min=0.5, hidden_below=0.05, swap_margin=3.0):
     return scores
 
 
-def evaluate_bag(path, appearances, seed=0, **score_options):
-    """Run omni_tracker.pipeline.track_frames over a bag and score it -> {name: BeaconScore}."""
-    frames = list(bag_frames(path, [a.name for a in appearances]))
-    if not frames:
+def evaluate_bag(path, appearances, seed=0, detector=None, progress=False, **score_options):
+    """Run omni_tracker.pipeline.track_frames over a bag and score it -> {name: BeaconScore}.
+
+    Frames are streamed (a full run decoded at once would take over half a GB).
+    """
+    from tqdm import tqdm
+    truths = []
+
+    def images():
+        for image, stamp, truth in tqdm(bag_frames(path, [a.name for a in appearances]), desc='frames',
+                                        unit='frame', disable=not progress, leave=False):
+            truths.append(truth)
+            yield image, stamp
+
+    outputs = list(track_frames(images(), appearances, seed=seed, detector=detector))
+    if not outputs:
         raise ValueError('%s has no images with beacon truth' % path)
-    outputs = list(track_frames(((image, stamp) for image, stamp, _ in frames), appearances, seed=seed))
-    return score(outputs, [truth for _, _, truth in frames], **score_options)
+    return score(outputs, truths, **score_options)
 
 
 TABLE_HEADER = ('| bag | beacon | visible frames | centre RMS (px) | max (px) | frames lost | identity swaps '

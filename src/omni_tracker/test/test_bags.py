@@ -1,27 +1,57 @@
-"""Detector and trackers on the simulator's committed bags, against /ground_truth/beacon_pixels."""
+"""Detector and trackers on the simulator's bags, against /ground_truth/beacon_pixels.
+
+The committed short bags are read from the workspace's bags/; the full runs come from
+omni_sim.bag_library.ensure_bag (rendered once into bags/generated/<hash>/, then cached). The
+pipeline is driven offline (omni_tracker.pipeline: what the nodes do, without DDS), so the
+figures are deterministic. Each bag is tracked once per session (module-scoped cache).
+"""
 import math
 import os
 
 import numpy as np
 import pytest
 
-from omni_tracker.compare_trackers import APPEARANCES, bag_frames
+from omni_tracker.bag_evaluation import bag_frames, evaluate_bag
+from omni_tracker.beacon_geometry import paper_consistency
+from omni_tracker.compare_trackers import APPEARANCES
 from omni_tracker.detector import BeaconDetector
-from omni_tracker.pipeline import track_frames
 
 BAGS = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags'))
 
 
-def load(name):
+def committed(name):
     path = os.path.join(BAGS, name)
     if not os.path.isdir(path):
         pytest.skip('bag %s not present' % path)
-    return list(bag_frames(path))
+    return path
+
+
+def generated(name):
+    bag_library = pytest.importorskip('omni_sim.bag_library')
+    return bag_library.ensure_bag(name, progress=False)
+
+
+@pytest.fixture(scope='module')
+def scores():
+    cache = {}
+
+    def get(name, path=None):
+        if name not in cache:
+            cache[name] = evaluate_bag(path or generated(name), APPEARANCES)
+        return cache[name]
+    return get
+
+
+def assert_clean(result, bag):
+    for name, s in result.items():
+        assert s.visible_frames > 0, (bag, name)
+        assert s.lost == 0, (bag, name, s.states)
+        assert s.swaps == 0, (bag, name, s.states)
 
 
 def test_detector_on_experiment_waypoint_frames_is_subpixel():
-    frames = load('experiment1_waypoints')
-    detector = BeaconDetector(APPEARANCES)
+    frames = bag_frames(committed('experiment1_waypoints'))
+    detector = BeaconDetector(APPEARANCES, geometry=paper_consistency())
     errors = []
     for image, _, truth in frames:
         # Waypoint frames are seconds apart: each is a cold start (no prior), like the first frame.
@@ -34,20 +64,61 @@ def test_detector_on_experiment_waypoint_frames_is_subpixel():
     assert float(np.sqrt(np.mean(np.square(errors)))) <= 0.5, errors
 
 
-def test_occlusion_bag_lost_within_3_and_reacquired_within_5():
-    frames = load('stress_occlusion_short')
-    outputs = list(track_frames(((img, t) for img, t, _ in frames), APPEARANCES))
-    for name in ('a', 'b'):
-        visible = [truth[name][2] for _, _, truth in frames]
-        states = [o[name].state for o in outputs]
-        hidden = [k for k, vis in enumerate(visible) if vis < 0.5]
-        errors = [math.hypot(o[name].u - t[name][0], o[name].v - t[name][1])
-                  for o, (_, _, t) in zip(outputs, frames) if o[name].tracking and t[name][2] >= 0.5]
-        assert float(np.sqrt(np.mean(np.square(errors)))) <= 0.5, (name, errors)
-        if not hidden:
-            assert all(s == 'tracking' for s in states), name
+@pytest.mark.parametrize('bag', ['experiment1', 'experiment2', 'experiment1_mirrored'])
+def test_experiment_bags_subpixel_no_loss_no_swap(scores, bag):
+    result = scores(bag)
+    assert_clean(result, bag)
+    for name, s in result.items():
+        assert s.rms <= 0.5, (bag, name, s.rms)
+
+
+def occlusion_checks(result, bag, occluded='a'):
+    s = result[occluded]
+    assert s.occlusions, (bag, s.states)
+    for to_lost, to_reacquired in s.occlusions:
+        assert to_lost is not None and to_lost < 3, (bag, s.occlusions, s.states)
+        assert to_reacquired is not None and to_reacquired < 5, (bag, s.occlusions, s.states)
+    assert s.swaps == 0
+    # Partly hidden frames shift the visible blob's centroid off the sphere's centre; the
+    # fully visible ones are sub-pixel.
+    other = result['b' if occluded == 'a' else 'a']
+    assert other.lost == 0 and other.swaps == 0 and other.rms <= 0.5 and not other.occlusions
+
+
+def test_occlusion_bag_lost_within_3_and_reacquired_within_5(scores):
+    occlusion_checks(scores('stress_occlusion'), 'stress_occlusion')
+
+
+def test_committed_short_occlusion_bag(scores):
+    result = scores('stress_occlusion_short', committed('stress_occlusion_short'))
+    occlusion_checks(result, 'stress_occlusion_short')
+    assert result['a'].rms <= 0.5
+
+
+@pytest.mark.parametrize('bag', ['stress_decoy', 'stress_fast_blur', 'stress_lighting',
+                                 'stress_dropped_frames'])
+def test_stress_bags_no_loss_no_swap(scores, bag):
+    result = scores(bag)
+    assert_clean(result, bag)
+    for name, s in result.items():
+        assert s.rms <= 0.5, (bag, name, s.rms)
+
+
+def test_first_frame_decoy_is_rejected_by_the_beacon_map():
+    """Cold starts (no prior) on the decoy bag: colour alone takes the decoy for beacon A; the
+    beacon-spacing check through the camera model takes the real one on every frame."""
+    plain = BeaconDetector(APPEARANCES)
+    geometric = BeaconDetector(APPEARANCES, geometry=paper_consistency())
+    plain_wrong = checked = 0
+    for k, (image, _, truth) in enumerate(bag_frames(generated('stress_decoy'))):
+        if k % 8:
             continue
-        first, back = hidden[0], hidden[-1] + 1
-        assert 'lost' in states[first:first + 3], (name, states)
-        if back < len(frames):
-            assert 'tracking' in states[back:back + 5], (name, states)
+        checked += 1
+        det = geometric.detect(image)
+        for name in 'ab':
+            assert name in det, (k, name)
+            assert math.hypot(det[name].u - truth[name][0], det[name].v - truth[name][1]) < 0.5, (k, name)
+        naive = plain.detect(image)
+        plain_wrong += 'a' in naive and math.hypot(naive['a'].u - truth['a'][0], naive['a'].v - truth['a'][1]) > 5
+    assert checked >= 10
+    assert plain_wrong >= checked // 2, 'the decoy should fool colour alone, or the test proves nothing'
