@@ -2,7 +2,8 @@
 
 ``FirmwareModel`` is what the microcontroller does: it answers host messages, runs two speed-
 controlled wheel motors (first-order lag with an acceleration cap), counts encoder ticks, drains a
-battery, measures ultrasonic ranges to the walls of a rectangular room, and stops the motors when
+battery, measures ultrasonic ranges to the walls of a rectangular room and to round obstacles
+(discs), closes its bumpers on contact, and stops the motors when
 no wheel command arrived for ``cmd_timeout`` (200 ms, like linorobot2). It also integrates the
 robot's true pose, which a real controller cannot know: that is the simulator's ground truth.
 
@@ -51,7 +52,12 @@ class FirmwareConfig:
     range_min: float = 0.02
     range_max: float = 4.0
     range_noise: float = 0.003  # m, 1 sigma
+    range_field_of_view: float = 0.5  # rad, full cone angle in which an obstacle echoes
     bumper_travel: float = 0.01  # m: bumper closes when its sensor is this close to a wall
+    bumper_width: float = 0.40  # m, front/rear bumper bars, centred on the front/rear sensors
+    # Obstacle discs (x, y, radius rows, in the same frame as the true pose); radius 0 = empty slot.
+    # They echo and press bumpers but are not solid: the model never stops the wheels itself.
+    obstacles: tuple = ()
     servo_count: int = 2
     servo_limit: float = 0.5 * math.pi  # rad
     servo_rate: float = 3.0  # rad/s slew
@@ -79,6 +85,69 @@ def ranges_to_walls(x, y, yaw, mounts, room):
         tx = np.where(dx > 0, (x_max - px) / dx, np.where(dx < 0, (x_min - px) / dx, np.inf))
         ty = np.where(dy > 0, (y_max - py) / dy, np.where(dy < 0, (y_min - py) / dy, np.inf))
     return np.maximum(np.minimum(tx, ty), 0.0)
+
+
+def sensor_poses(x, y, yaw, mounts):
+    """World x, y, heading of each sensor (mount x, y, yaw rows in base_link) on the robot at pose."""
+    mounts = np.asarray(mounts, dtype=float).reshape(-1, 3)
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (x + c * mounts[:, 0] - s * mounts[:, 1], y + s * mounts[:, 0] + c * mounts[:, 1],
+            yaw + mounts[:, 2])
+
+
+def obstacle_array(obstacles):
+    """(N, 3) float array of x, y, radius from rows or a flat x, y, r, ... list; radius <= 0 rows
+    (empty slots) dropped. Raises ValueError unless the length is a multiple of 3 and finite."""
+    flat = np.asarray(obstacles if obstacles is not None else (), dtype=float).ravel()
+    if flat.size % 3:
+        raise ValueError('obstacles must be x, y, radius per disc (got %d numbers)' % flat.size)
+    if not np.all(np.isfinite(flat)):
+        raise ValueError('obstacles must be finite')
+    discs = flat.reshape(-1, 3)
+    return discs[discs[:, 2] > 0.0]
+
+
+def ranges_to_discs(x, y, yaw, mounts, field_of_view, discs):
+    """Distance from each sensor to the nearest point of any disc inside its cone (vectorised over
+    sensors x discs); +inf where no disc intersects the cone. An ultrasonic's first echo is the
+    nearest reflecting point anywhere in its beam, not only on the axis."""
+    discs = obstacle_array(discs)
+    px, py, heading = sensor_poses(x, y, yaw, mounts)
+    if not len(discs):
+        return np.full(px.shape, np.inf)
+    dx = discs[None, :, 0] - px[:, None]
+    dy = discs[None, :, 1] - py[:, None]
+    r = discs[None, :, 2]
+    centre = np.hypot(dx, dy)
+    half = 0.5 * field_of_view
+    off_axis = np.abs((np.arctan2(dy, dx) - heading[:, None] + math.pi) % TWO_PI - math.pi)
+    # Centre inside the cone: the nearest point lies on the line to the centre.
+    inside = np.maximum(centre - r, 0.0)
+    # Centre outside: the nearest point in the cone is where the nearer edge ray enters the disc.
+    beyond = off_axis - half
+    along = centre * np.cos(beyond)
+    across = centre * np.sin(beyond)
+    enters = (along > 0.0) & (across <= r)
+    edge = np.where(enters, along - np.sqrt(np.maximum(r * r - across * across, 0.0)), np.inf)
+    distance = np.where(centre <= r, 0.0, np.where(off_axis <= half, inside, edge))
+    return distance.min(axis=1)
+
+
+def bumper_contacts(x, y, yaw, bumper_mounts, width, travel, discs):
+    """True per bumper (mount x, y, yaw rows: bar centre and outward normal) when a disc comes
+    within ``travel`` of the bar (a segment ``width`` long across the normal)."""
+    discs = obstacle_array(discs)
+    px, py, heading = sensor_poses(x, y, yaw, bumper_mounts)
+    if not len(discs):
+        return np.zeros(px.shape, dtype=bool)
+    dx = discs[None, :, 0] - px[:, None]
+    dy = discs[None, :, 1] - py[:, None]
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    ahead = c * dx + s * dy
+    lateral = np.clip(-s * dx + c * dy, -0.5 * width, 0.5 * width)
+    gap = np.hypot(ahead, -s * dx + c * dy - lateral) - discs[None, :, 2]
+    # Only obstacles in front of the bar (or through it) press it.
+    return ((gap < travel) & (ahead > -discs[None, :, 2])).any(axis=1)
 
 
 @dataclass
@@ -112,6 +181,7 @@ class FirmwareModel:
                                    servo_target=np.zeros(c.servo_count),
                                    servo_angle=np.zeros(c.servo_count))
         self.state.x, self.state.y, self.state.yaw = c.initial_pose
+        self.obstacles = obstacle_array(c.obstacles)
         self._next_due = {p.Encoders: 0.0, p.Status: 0.0, p.Ranges: 0.0}
         self._periods = {p.Encoders: c.encoder_period, p.Status: c.status_period,
                          p.Ranges: c.ranges_period}
@@ -144,6 +214,10 @@ class FirmwareModel:
         elif isinstance(message, p.VersionRequest):
             return [self.version()]
         return []
+
+    def set_obstacles(self, obstacles):
+        """Replace the obstacle discs (rows or flat x, y, r, ...); ValueError if malformed."""
+        self.obstacles = obstacle_array(obstacles)
 
     def count_rx_error(self, n=1):
         self.state.rx_errors += n
@@ -235,9 +309,15 @@ class FirmwareModel:
 
     def ranges(self):
         st, c = self.state, self.config
-        distance = ranges_to_walls(st.x, st.y, st.yaw, c.sensor_mounts, c.room)
-        bumper_hit = distance < c.bumper_travel
-        bumpers = int(bumper_hit[0]) | (int(bumper_hit[3]) << 1)  # front, rear
+        walls = ranges_to_walls(st.x, st.y, st.yaw, c.sensor_mounts, c.room)
+        discs = ranges_to_discs(st.x, st.y, st.yaw, c.sensor_mounts, c.range_field_of_view,
+                                self.obstacles)
+        distance = np.minimum(walls, discs)
+        bumper_mounts = np.asarray(c.sensor_mounts, dtype=float)[[0, 3]]  # front, rear
+        bumper_hit = walls[[0, 3]] < c.bumper_travel
+        bumper_hit |= bumper_contacts(st.x, st.y, st.yaw, bumper_mounts, c.bumper_width,
+                                      c.bumper_travel, self.obstacles)
+        bumpers = int(bumper_hit[0]) | (int(bumper_hit[1]) << 1)  # front, rear
         measured = distance + self.rng.normal(0.0, c.range_noise, distance.shape)
         mm = np.where((measured < c.range_min) | (measured > c.range_max), p.NO_ECHO_MM,
                       np.clip(np.round(measured * 1000.0), 0, p.NO_ECHO_MM - 1)).astype(int)

@@ -48,7 +48,7 @@ def bag_images(path, topic, limit=None):
             return images, names
         for index, (_, _, msg) in enumerate(reader.decoded([topic])):
             images.append(np.array(image_to_bgr(msg)))
-            names.append('%s#%d' % (topic, index))
+            names.append('%s#%d' % (topic.strip('/').split('/')[1 if topic.count('/') > 2 else 0], index))
             if limit and len(images) >= limit:
                 break
     return images, names

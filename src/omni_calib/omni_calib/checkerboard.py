@@ -5,8 +5,8 @@ Model: our FisheyeModel, r = f * omega * (1 + k1 w^2 + ... + k4 w^8) with omega 
 unlike cv2.fisheye, stays valid past 90 degrees because omega comes from atan2, not atan(r).
 
 Steps
-1. Corners: ``cv2.findChessboardCornersSBWithMeta`` with CALIB_CB_LARGER on a small sub-pattern,
-   so boards cut by the image circle still give their visible inner-corner grid (any visible
+1. Corners: ``cv2.findChessboardCornersSB`` for the whole board; failing that,
+   ``cv2.findChessboardCornersSBWithMeta`` with CALIB_CB_LARGER on a small sub-pattern, so boards cut by the image circle still give their visible inner-corner grid (any visible
    sub-grid of a checkerboard is itself a planar grid of known spacing; its offset on the board
    does not matter for calibration). Views where no board is found are recorded and skipped.
 2. Initial lens: equidistant, filling the image circle. Initial board poses: corners unprojected
@@ -50,14 +50,19 @@ def detect_board(image, board, square, name='', min_pattern=(4, 3)):
         view.status = 'unreadable or empty image'
         return view
     try:
-        ok, corners, meta = cv2.findChessboardCornersSBWithMeta(gray, tuple(min_pattern), flags=DETECT_FLAGS)
+        # The whole board first (most reliable labelling); the visible sub-grid only if that fails.
+        ok, corners = cv2.findChessboardCornersSB(gray, tuple(board), flags=DETECT_FLAGS & ~cv2.CALIB_CB_LARGER)
+        if ok and corners is not None:
+            rows, cols = board[1], board[0]
+        else:
+            ok, corners, meta = cv2.findChessboardCornersSBWithMeta(gray, tuple(min_pattern), flags=DETECT_FLAGS)
+            if not ok or corners is None or meta is None:
+                view.status = 'board not found'
+                return view
+            rows, cols = meta.shape[:2]
     except cv2.error as exc:
         view.status = 'corner detector failed: %s' % str(exc).strip().splitlines()[-1][:80]
         return view
-    if not ok or corners is None or meta is None:
-        view.status = 'board not found'
-        return view
-    rows, cols = meta.shape[:2]
     if rows * cols != len(corners):
         view.status = 'inconsistent detection'
         return view

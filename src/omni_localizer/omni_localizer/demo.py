@@ -42,7 +42,7 @@ def comparison_table(results):
 
         def deg(key):
             value = summary.get(key)
-            return 'n/a' if value is None else '%.2f°' % value
+            return 'n/a' if value is None else '%.3f°' % value
         lines.append('%-12s | %-26s | %-26s | %-22s | %-22s | %d/%d' % (
             experiment, '%s / %.1f cm' % (cm('position_error_mean_m'), 100 * paper[0]),
             '%s / %.1f cm' % (cm('position_error_max_m'), 100 * paper[1]),

@@ -114,5 +114,5 @@ def test_demo_comparison_table():
                'waypoint_heading_error_mean_deg': 0.05, 'waypoint_heading_error_max_deg': 0.1}
     text = comparison_table([(1, summary), (2, dict(summary, position_error_mean_m=None))])
     assert '0.40 cm / 12.7 cm' in text and '1.20 cm / 32.4 cm' in text and '320/320' in text
-    assert 'n/a / 6.0 cm' in text and '0.40° / 5.0°' in text
+    assert 'n/a / 6.0 cm' in text and '0.400° / 5.0°' in text
     assert 'experiment 1 at its 8 waypoints only' in text

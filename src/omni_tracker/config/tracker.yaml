@@ -41,7 +41,7 @@ beacon_tracker_a:
     seed: 0
     n_particles: 500
     sigma_position: 1.0
-    sigma_acceleration: 150.0
+    sigma_acceleration: 500.0
     sigma_scale: 0.03
     max_speed: 600.0
     likelihood_sigma: 0.12
@@ -52,6 +52,8 @@ beacon_tracker_a:
     lost_after_frames: 2
     refine: true
     refine_feedback: 0.5
+    velocity_feedback: 0.3
+    reinit_max_gap: 0.5
     nominal_dt: 0.1
     max_dt: 1.0
 
@@ -65,7 +67,7 @@ beacon_tracker_b:
     seed: 1
     n_particles: 500
     sigma_position: 1.0
-    sigma_acceleration: 150.0
+    sigma_acceleration: 500.0
     sigma_scale: 0.03
     max_speed: 600.0
     likelihood_sigma: 0.12
@@ -76,5 +78,7 @@ beacon_tracker_b:
     lost_after_frames: 2
     refine: true
     refine_feedback: 0.5
+    velocity_feedback: 0.3
+    reinit_max_gap: 0.5
     nominal_dt: 0.1
     max_dt: 1.0

@@ -128,3 +128,40 @@ def evaluate_bag(path, appearances, seed=0, detector=None, progress=False, **sco
 
 TABLE_HEADER = ('| bag | beacon | visible frames | centre RMS (px) | max (px) | frames lost | identity swaps '
                 '| occlusions: frames to lost / to re-acquired |\n|---|---|---|---|---|---|---|---|')
+
+
+def main(argv=None):
+    """evaluate_tracking BAG_OR_LIBRARY_NAME ...: the pipeline's figures per bag, as a table."""
+    import argparse
+    import os
+    import sys
+    from omni_tracker.compare_trackers import APPEARANCES
+    parser = argparse.ArgumentParser(description='score detector + trackers on simulator bags')
+    parser.add_argument('bags', nargs='+', help='bag folders or omni_sim.bag_library names')
+    args = parser.parse_args(argv)
+    rows = [TABLE_HEADER]
+    for bag in args.bags:
+        try:
+            if os.path.isdir(bag):
+                path, label = bag, os.path.basename(os.path.normpath(bag))
+            else:
+                from omni_sim.bag_library import ensure_bag
+                path, label = ensure_bag(bag), bag
+            scores = evaluate_bag(path, APPEARANCES, progress=True)
+        except Exception as exc:   # one line for the user, not a traceback
+            from omni_common.bag_io import BagError
+            try:
+                from omni_sim.bag_library import LibraryError
+            except ImportError:
+                LibraryError = BagError
+            if isinstance(exc, (BagError, LibraryError, OSError, ValueError)):
+                print('evaluate_tracking: cannot use %s: %s' % (bag, exc), file=sys.stderr)
+                return 1
+            raise
+        rows += [s.row(label) for s in scores.values()]
+    print('\n'.join(rows))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

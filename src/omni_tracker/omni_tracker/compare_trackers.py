@@ -26,6 +26,7 @@ import omni_tracker.bag_evaluation
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker
 from omni_tracker.detector import BeaconDetector
+from omni_tracker.pipeline import default_detector
 from omni_tracker.synthetic_scene import BEACON_A_BGR, BEACON_B_BGR, NAMED_SEQUENCES, make_sequence
 
 APPEARANCES = [BeaconAppearance('a', BEACON_A_BGR), BeaconAppearance('b', BEACON_B_BGR)]
@@ -90,11 +91,15 @@ def bag_frames(path):
     return omni_tracker.bag_evaluation.bag_frames(path, [a.name for a in APPEARANCES])
 
 
-def evaluate(frames, tracker_names, seed=0, progress=None):
-    """Run every tracker on one sequence; -> {tracker: {beacon: metrics dict}}."""
+def evaluate(frames, tracker_names, seed=0, progress=None, detector=None):
+    """Run every tracker on one sequence; -> {tracker: {beacon: metrics dict}}.
+
+    ``detector`` makes the shared first detection (default: colour only, for the synthetic runs,
+    whose beacons do not follow the beacon map).
+    """
     frames = list(frames)
     first_image, first_stamp, first_truth = frames[0]
-    detector = BeaconDetector(APPEARANCES)
+    detector = detector or BeaconDetector(APPEARANCES)
     priors = {n: t[:2] for n, t in first_truth.items() if np.all(np.isfinite(t[:2]))}
     detections = detector.detect(first_image, priors=priors)
     results = {}
@@ -151,7 +156,10 @@ def format_table(all_results):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--bag', action='append', default=[], help='simulator bag(s) to run on')
+    parser.add_argument('--bag', action='append', default=[], help='simulator bag folder(s) to run on')
+    parser.add_argument('--library', nargs='*', default=[],
+                        help='simulator bag-library names (omni_sim.bag_library.ensure_bag renders '
+                             'them once if missing), e.g. experiment1 stress_decoy')
     parser.add_argument('--sequences', nargs='*', default=None,
                         help='synthetic sequences (default: all when no --bag): %s' % ', '.join(NAMED_SEQUENCES))
     parser.add_argument('--trackers', nargs='*', default=['PF', 'MIL', 'KCF', 'CSRT'])
@@ -160,19 +168,29 @@ def main(argv=None):
     if unknown:
         print('compare_trackers: unknown tracker(s) %s' % ', '.join(unknown), file=sys.stderr)
         return 2
-    sequences = args.sequences if args.sequences is not None else ([] if args.bag else list(NAMED_SEQUENCES))
+    sequences = args.sequences if args.sequences is not None else (
+        [] if args.bag or args.library else list(NAMED_SEQUENCES))
     bad = [s for s in sequences if s not in NAMED_SEQUENCES]
     if bad:
         print('compare_trackers: unknown sequence(s) %s' % ', '.join(bad), file=sys.stderr)
         return 2
     from tqdm import tqdm
-    runs = [(s, lambda s=s: synthetic_frames(s)) for s in sequences] + \
-           [(p, lambda p=p: bag_frames(p)) for p in args.bag]
+    bags = [(p, p) for p in args.bag]
+    if args.library:
+        try:
+            from omni_sim.bag_library import LibraryError, ensure_bag
+            bags += [('bag:%s' % n, ensure_bag(n)) for n in args.library]
+        except (ImportError, LibraryError) as exc:
+            print('compare_trackers: cannot get library bags: %s' % exc, file=sys.stderr)
+            return 1
+    # Bags follow the paper's beacon map: the first detection uses it (no same-hue decoy wins).
+    runs = [(s, lambda s=s: synthetic_frames(s), None) for s in sequences] + \
+           [(n, lambda p=p: bag_frames(p), default_detector(APPEARANCES)) for n, p in bags]
     all_results = {}
     with tqdm(total=len(runs) * len(args.trackers) * len(APPEARANCES), desc='trackers', file=sys.stderr) as bar:
-        for name, frames in runs:
+        for name, frames, detector in runs:
             try:
-                all_results[name] = evaluate(frames(), args.trackers, progress=bar)
+                all_results[name] = evaluate(frames(), args.trackers, progress=bar, detector=detector)
             except Exception as exc:  # a bad bag must end in one line, not a traceback
                 from omni_common.bag_io import BagError
                 if isinstance(exc, (BagError, OSError, ValueError, IndexError)):

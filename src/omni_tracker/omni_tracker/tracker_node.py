@@ -32,7 +32,7 @@ PARAMS = [
     ParamSpec('seed', 0, 'random seed of the particle filter', 0, 2 ** 31 - 1),
     ParamSpec('n_particles', 500, 'number of particles', 10, 100000),
     ParamSpec('sigma_position', 1.0, 'position diffusion per frame (px)', 0.0, 100.0),
-    ParamSpec('sigma_acceleration', 150.0, 'white acceleration of the constant-velocity model (px/s^2)',
+    ParamSpec('sigma_acceleration', 500.0, 'white acceleration of the constant-velocity model (px/s^2)',
               0.0, 1.0e5),
     ParamSpec('sigma_scale', 0.03, 'log-scale diffusion per frame', 0.0, 1.0),
     ParamSpec('max_speed', 600.0, 'largest beacon image speed (px/s)', 1.0, 1.0e5),
@@ -45,6 +45,10 @@ PARAMS = [
     ParamSpec('lost_after_frames', 2, 'consecutive misses before the tracker declares itself lost', 1, 100),
     ParamSpec('refine', True, 'refine each estimate with a sub-pixel colour-blob centroid'),
     ParamSpec('refine_feedback', 0.5, 'fraction of the refinement offset applied to the particles', 0.0, 1.0),
+    ParamSpec('velocity_feedback', 0.3, "fraction of the refinement offset / dt applied to the particles' "
+              'velocities (follows accelerating beacons in fast turns)', 0.0, 1.0),
+    ParamSpec('reinit_max_gap', 0.5, 'a re-detection within this many s of the last good estimate '
+              'starts with the velocity the two positions imply', 0.0, 60.0),
     ParamSpec('nominal_dt', 0.1, 'frame interval assumed when stamps go backwards or jump (s)', 0.001, 10.0),
     ParamSpec('max_dt', 1.0, 'largest frame interval taken from stamps (s)', 0.001, 60.0),
 ]
@@ -74,6 +78,7 @@ class BeaconTrackerNode(Node):
                                      adapt_threshold=p.adapt_threshold),
                 TrackerConfig(lost_confidence=p.lost_confidence, lost_after_frames=p.lost_after_frames,
                               refine=p.refine, refine_feedback=p.refine_feedback,
+                              velocity_feedback=p.velocity_feedback, reinit_max_gap=p.reinit_max_gap,
                               nominal_dt=p.nominal_dt, max_dt=p.max_dt),
                 seed=p.seed)
         except ValueError as exc:

@@ -38,3 +38,12 @@ def test_bench_detector(benchmark):
     detector = BeaconDetector([APPEARANCE, BeaconAppearance('b', BEACON_B_BGR)])
     result = benchmark.pedantic(detector.detect, args=(FRAMES[0].image,), rounds=5, iterations=1)
     assert set(result) == {'a', 'b'}
+
+
+def test_bench_beacon_map_check_20x20_pairs(benchmark):
+    from omni_tracker.beacon_geometry import paper_consistency
+    consistency = paper_consistency()
+    rng = np.random.default_rng(0)
+    a, b = rng.uniform(100, 700, (20, 2)), rng.uniform(100, 700, (20, 2))
+    errors = benchmark.pedantic(consistency.normalised_errors, args=('a', a, 'b', b), rounds=50, iterations=1)
+    assert errors.shape == (20, 20)

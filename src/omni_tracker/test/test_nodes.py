@@ -148,3 +148,53 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
         assert rms <= 0.5, (n, rms, errors[n])
     for proc in list(procs.values()) + [detector]:
         assert proc.alive(), node_processes.dump_logs()
+
+
+def bag_path(name):
+    import os
+    path = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags', name))
+    if not os.path.isdir(path):
+        pytest.skip('bag %s not present' % path)
+    return path
+
+
+@pytest.mark.timeout(180) if hasattr(pytest.mark, 'timeout') else (lambda f: f)
+def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_node):
+    """Detector (beacon map on, the default) + two trackers on the committed occlusion bag: B is
+    tracked on every frame, A is declared lost behind the occluder and re-detected (checked
+    against B's live track) when it comes back; no track is ever off its beacon."""
+    from omni_tracker.bag_evaluation import bag_frames
+    frames = list(bag_frames(bag_path('stress_occlusion_short')))
+    for n in 'ab':
+        node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS[n],
+                             node_name='beacon_tracker_%s' % n)
+    node_processes.start('omni_tracker', 'beacon_detector')
+    graph = Graph(ros_node)
+    for name in ('/beacon_tracker_a', '/beacon_tracker_b', '/beacon_detector'):
+        assert wait_for_node(ros_node, name, 20.0), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 3 and all(
+        ros_node.count_subscribers('/omni/beacon_%s/detection' % n) >= 1 for n in 'ab'), 10.0)
+    spin_for(ros_node, 1.0)   # let the detector <-> tracker endpoints match
+    stamps = []
+    for image, stamp, truth in frames:
+        ns = int(round(stamp * 1e9))
+        stamps.append(ns)
+        graph.pub.publish(bgr_to_image(image, stamp_of(ns), 'omni_camera_optical_frame'))
+        assert spin_until(ros_node, lambda: all(ns in graph.status[n] for n in 'ab'), 8.0), \
+            node_processes.dump_logs()
+        spin_for(ros_node, 0.1)
+    spin_for(ros_node, 0.5)
+    for n in 'ab':
+        for ns, (_, _, truth) in zip(stamps, frames):
+            if ns in graph.tracks[n]:
+                u, v, visible = truth[n]
+                # Coasting through the first hidden frame (lost needs two misses) stays near it.
+                limit = 1.0 if visible >= 0.5 else 8.0
+                assert error(graph.tracks[n][ns], truth[n]) < limit, (n, ns, visible)
+    # B: a track for every frame after the first detection (frame 0, or 1 if it raced).
+    assert all(ns in graph.tracks['b'] for ns in stamps[1:]), node_processes.dump_logs()
+    states_a = [graph.status['a'][ns]['state'] for ns in stamps]
+    hidden = [k for k, (_, _, t) in enumerate(frames) if t['a'][2] < 0.05]
+    assert hidden and 'lost' in states_a[hidden[0]:hidden[0] + 3], states_a
+    back = hidden[-1] + 1
+    assert any(stamps[k] in graph.tracks['a'] for k in range(back, len(frames))), states_a
