@@ -13,7 +13,7 @@ COLCON_FLAGS := --base-paths src --event-handlers console_cohesion- summary+
 PYTEST_FLAGS ?= -W ignore::DeprecationWarning --benchmark-max-time=0.2 --benchmark-min-rounds=3 \
   --benchmark-columns=min,median,mean,max,rounds --benchmark-sort=name
 
-.PHONY: test build unit graph-tests env lock clean bench
+.PHONY: test demo sim bags build unit graph-tests env lock clean bench
 
 # Environment: rebuilt only when the lock file changes (the stamp carries the lock's hash).
 env: $(STAMP)
@@ -45,6 +45,20 @@ graph-tests: build
 	$(RUN) python -m pytest test -q -p no:cacheprovider $(PYTEST_FLAGS)
 
 test: unit graph-tests
+
+# Experiments 1 and 2 through the live graph, next to the paper's Tables 1-2 (renders the bags once).
+DEMO_OUT ?= demo_results
+demo: build
+	$(RUN) install/omni_localizer/lib/omni_localizer/demo --out $(DEMO_OUT)
+
+# Closed loop: camera simulator, firmware simulator, base driver and the whole graph drive a rectangle.
+SIM_OUT ?= sim_results
+sim: build
+	$(RUN) install/omni_navigation/lib/omni_navigation/closed_loop --obstacle --output-dir $(SIM_OUT)
+
+# Re-render the committed bags and compare them with bags/MANIFEST.sha256.
+bags: build
+	$(RUN) install/omni_sim/lib/omni_sim/generate_bags --check --out bags
 
 bench: build
 	$(RUN) python -m pytest src test -q -p no:cacheprovider -W ignore::DeprecationWarning \

@@ -6,6 +6,9 @@ tests compare against:
   /firmware_sim/wheels         sensor_msgs/JointState  wheel angles (rad) and true speeds (rad/s)
   /firmware_sim/wheel_command  sensor_msgs/JointState  the set-points the firmware is applying
 Faults are live parameters (fault.*, plugged); ~/unplug and ~/replug (std_srvs/Trigger) too.
+Obstacles: the live parameter `obstacles` (x, y, radius per disc in map, radius 0 = empty slot)
+places discs the ultrasonic sensors and bumpers see; ~/clear_obstacles (std_srvs/Trigger)
+removes them all.
 """
 import argparse
 import math
@@ -16,10 +19,12 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from agv_base_driver.firmware_model import FirmwareConfig, FirmwareEndpoint, LinkFaults
+from agv_base_driver.firmware_model import (FirmwareConfig, FirmwareEndpoint, LinkFaults,
+                                            obstacle_array)
 from agv_base_driver.kinematics import wheel_speeds_to_twist
 from agv_base_driver.pty_port import LinkPathError, PtyPort
 from omni_common.params import ParamSpec, ParameterError, declare_parameters, run_node
@@ -55,6 +60,10 @@ SPECS = [
     ParamSpec('range_min', 0.02, 'ultrasonic minimum range (m)', 0.0, 10.0),
     ParamSpec('range_max', 4.0, 'ultrasonic maximum range (m)', 0.05, 60.0),
     ParamSpec('range_noise', 0.003, 'ultrasonic noise, 1 sigma (m)', 0.0, 1.0),
+    ParamSpec('range_field_of_view', 0.5, 'ultrasonic cone full angle in which obstacles echo (rad)', 0.01, 3.14),
+    ParamSpec('bumper_width', 0.40, 'length of the front/rear bumper bars, centred on the front/rear sensors (m)', 0.0, 5.0),
+    # A ROS parameter cannot default to an empty list, so one radius-0 disc means "no obstacle".
+    ParamSpec('obstacles', [0.0, 0.0, 0.0], 'obstacle discs in map seen by the ultrasonics and bumpers: x, y, radius per disc (m; radius 0 = empty slot); live', -1000.0, 1000.0, read_only=False),
     ParamSpec('servo_count', 2, 'number of servo channels', 0, 16),
     ParamSpec('initial_pose', [0.0, 0.0, 0.0], 'true start pose x (m), y (m), yaw (rad) in map', -1000.0, 1000.0),
     # Live fault injection (change with a parameter client at run time).
@@ -92,6 +101,8 @@ class FirmwareSimNode(Node):
             battery_low_voltage=prm.battery_low_voltage,
             battery_critical_voltage=prm.battery_critical_voltage, room=tuple(prm.room),
             range_min=prm.range_min, range_max=prm.range_max, range_noise=prm.range_noise,
+            range_field_of_view=prm.range_field_of_view, bumper_width=prm.bumper_width,
+            obstacles=tuple(self._checked_obstacles(prm.obstacles)),
             servo_count=prm.servo_count, encoder_period=1.0 / prm.encoder_rate,
             status_period=1.0 / prm.status_rate, ranges_period=1.0 / prm.ranges_rate,
             initial_pose=tuple(prm.initial_pose), seed=prm.seed)
@@ -112,6 +123,7 @@ class FirmwareSimNode(Node):
         self.command_pub = self.create_publisher(JointState, '/firmware_sim/wheel_command', RELIABLE_QOS)
         self.create_service(Trigger, '~/unplug', self._on_unplug)
         self.create_service(Trigger, '~/replug', self._on_replug)
+        self.create_service(Trigger, '~/clear_obstacles', self._on_clear_obstacles)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._last_tick = time.monotonic()
         self.create_timer(1.0 / prm.loop_rate, self._tick)
@@ -142,6 +154,25 @@ class FirmwareSimNode(Node):
     def _plug_path(self):
         return self.port.plug() if not self.port.plugged else self.port.slave_path
 
+    @staticmethod
+    def _checked_obstacles(value):
+        """Flat x, y, r list -> discs; ParameterError (with the reason) if malformed."""
+        flat = list(value) if value is not None else []  # `obstacles: []` in YAML arrives unset
+        try:
+            discs = obstacle_array(flat)
+        except ValueError as exc:
+            raise ParameterError("parameter 'obstacles': %s" % exc) from None
+        if np.any(np.abs(discs) > 1000.0) or np.any(np.asarray(flat[2::3], dtype=float) < 0.0):
+            raise ParameterError("parameter 'obstacles': coordinates within +-1000 m, radii >= 0")
+        return discs.ravel()
+
+    def _on_clear_obstacles(self, request, response):
+        result = self.set_parameters([Parameter('obstacles', Parameter.Type.DOUBLE_ARRAY, [])])[0]
+        response.success = result.successful
+        response.message = 'obstacles cleared' if result.successful else result.reason
+        self.get_logger().info(response.message)
+        return response
+
     def _apply_faults(self, values):
         f, st = self.faults, self.endpoint.model.state
         for name, value in values.items():
@@ -162,6 +193,15 @@ class FirmwareSimNode(Node):
 
     def _on_set_parameters(self, params):
         values = {prm.name: prm.value for prm in params}
+        if 'obstacles' in values:
+            try:
+                discs = self._checked_obstacles(values['obstacles'])
+            except ParameterError as exc:
+                self.get_logger().warning(str(exc))
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.endpoint.model.set_obstacles(discs)
+            self.get_logger().info('obstacles: %s' % (
+                ', '.join('(%.3f, %.3f, r %.3f)' % tuple(d) for d in discs.reshape(-1, 3)) or 'none'))
         self._apply_faults(values)
         if 'plugged' in values:
             self.want_plugged = bool(values['plugged'])

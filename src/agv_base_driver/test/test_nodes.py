@@ -223,3 +223,48 @@ def test_out_of_range_parameter_refused_with_a_clear_reason(node_processes, exec
     log = proc.log()
     assert "parameter '%s'" % name in log and 'out of range' in log, log
     assert len(log.strip().splitlines()) == 1 and 'Traceback' not in log  # one clear line
+
+
+def _set_obstacles(node, values):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    client = node.create_client(SetParameters, '/firmware_sim/set_parameters')
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(
+        name='obstacles', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                               double_array_value=[float(v) for v in values]))]))
+    assert spin_until(node, future.done, 5.0)
+    return future.result().results[0]
+
+
+def test_obstacle_placed_live_reaches_range_and_bumper_topics(node_processes, tmp_path, ros_node):
+    """An obstacle set on firmware_sim travels the wire (Ranges frame) to base_driver's topics."""
+    sim, driver = _start_pair(node_processes, tmp_path, ros_node, sim_params={'range_noise': 0.0})
+    graph = Graph(ros_node)
+    bumper = {}
+    ros_node.create_subscription(Range, '/bumper/front', lambda m: bumper.__setitem__('front', m),
+                                 SENSOR_QOS)
+    wall = 4.0 - 0.25  # default room, robot at the origin facing +X
+    assert spin_until(ros_node, lambda: 'front' in graph.ranges and 'front' in bumper, 15.0), \
+        node_processes.dump_logs()
+    assert graph.ranges['front'].range == pytest.approx(wall, abs=0.002)
+
+    def front_becomes(expected, timeout=3.0):
+        graph.ranges.clear()
+        return spin_until(ros_node, lambda: 'front' in graph.ranges and abs(
+            graph.ranges['front'].range - expected) < 0.002, timeout)
+
+    assert _set_obstacles(ros_node, [1.25, 0.0, 0.1]).successful
+    assert front_becomes(0.9), graph.ranges
+    assert bumper['front'].range == math.inf
+    assert _set_obstacles(ros_node, [1.25, 0.0, 0.1, 0.355, 0.0, 0.1]).successful  # touching
+    assert spin_until(ros_node, lambda: bumper['front'].range == -math.inf, 3.0)
+    result = _set_obstacles(ros_node, [1.0, 2.0])  # malformed: refused with the reason
+    assert not result.successful and 'x, y, radius' in result.reason
+    clear = ros_node.create_client(Trigger, '/firmware_sim/clear_obstacles')
+    assert clear.wait_for_service(timeout_sec=10.0)
+    future = clear.call_async(Trigger.Request())
+    assert spin_until(ros_node, future.done, 5.0) and future.result().success
+    assert front_becomes(wall), graph.ranges
+    assert spin_until(ros_node, lambda: bumper['front'].range == math.inf, 3.0)
+    assert sim.alive() and driver.alive() and 'Traceback' not in sim.log()

@@ -14,16 +14,16 @@ FRONT = ((0.25, 0.0, 0.0),)
 BUMPERS = np.asarray(DEFAULT_SENSOR_MOUNTS)[[0, 3]]
 
 
-def brute_force_range(sensor, heading, fov, disc, samples=4001, step=2e-4):
-    """Nearest disc point inside the cone by sampling rays and marching along them."""
+def brute_force_range(sensor, heading, fov, disc, samples=20001):
+    """Nearest disc point inside the cone: the first hit of many sampled rays across the beam."""
     angles = heading + np.linspace(-0.5 * fov, 0.5 * fov, samples)
-    t = np.arange(0.0, 6.0, step)
-    px = sensor[0] + np.cos(angles)[:, None] * t
-    py = sensor[1] + np.sin(angles)[:, None] * t
-    hit = np.hypot(px - disc[0], py - disc[1]) <= disc[2]
-    if not hit.any():
+    dx, dy = disc[0] - sensor[0], disc[1] - sensor[1]
+    along = np.cos(angles) * dx + np.sin(angles) * dy
+    across = -np.sin(angles) * dx + np.cos(angles) * dy
+    hits = (along > 0) & (np.abs(across) <= disc[2])
+    if not hits.any():
         return math.inf
-    return float(t[np.argmax(hit.any(axis=0))])
+    return max(0.0, float((along - np.sqrt(np.maximum(disc[2] ** 2 - across ** 2, 0.0)))[hits].min()))
 
 
 def test_disc_on_axis_and_rotated_robot():
@@ -81,7 +81,7 @@ def test_cone_range_matches_brute_force_ray_marching(bearing, centre, radius, he
         # Only a grazing disc (tangent within the sampling resolution) may differ.
         assert math.isinf(d) or abs(abs(bearing) - 0.25 - math.asin(min(1.0, radius / centre))) < 1e-3
     else:
-        assert d == pytest.approx(truth, abs=2e-3)
+        assert d == pytest.approx(truth, abs=1e-4)
 
 
 def test_bumper_contact_front_rear_and_clear():
@@ -110,7 +110,8 @@ def test_firmware_ranges_message_sees_obstacles_live():
     assert ranges.front_mm == 900 and ranges.bumpers == 0
     model.set_obstacles([0.355, 0.0, 0.1])  # touching the front bumper
     ranges = model.ranges()
-    assert ranges.bumpers == 1 and ranges.front_mm == 5
+    assert ranges.bumpers == 1  # 5 mm: inside the sensor's blind zone, so no echo; the bumper tells
+    assert ranges.front_mm == p.NO_ECHO_MM
     model.set_obstacles([])
     assert model.ranges().front_mm == p.NO_ECHO_MM and model.ranges().bumpers == 0
     with pytest.raises(ValueError):

@@ -86,6 +86,17 @@ def parse_board(text):
     return cols, rows
 
 
+def _json_safe(value):
+    """NaN / inf (e.g. the RMS of a rejected view) -> null, so the file is strict JSON."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog='calibrate', description=__doc__.split('\n\n')[0])
     parser.add_argument('--cylinder', help='cylinder image (lens centre, paper §2)')
@@ -285,7 +296,7 @@ def run(args):
     print('wrote %s' % args.out)
     if args.json:
         with open(args.json, 'w') as stream:
-            json.dump(_plain(summary), stream, indent=2, allow_nan=True)
+            json.dump(_json_safe(_plain(summary)), stream, indent=2, allow_nan=False)
         print('wrote %s' % args.json)
     if args.plots:
         for path in _plots(args.plots, grid_result, checker_result, model):

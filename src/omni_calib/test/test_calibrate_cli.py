@@ -61,7 +61,7 @@ def test_checkerboard_folder_run(image_files, tmp_path):
     assert data['rms_px'] <= 0.2
     names = {view['name']: view for view in data['views']}
     assert 'broken.png' in names and names['broken.png']['status'] != 'detected'
-    assert sum(1 for v in data['views'] if v['rms_px'] == v['rms_px']) >= 6   # per-view figures
+    assert sum(1 for v in data['views'] if v['rms_px'] is not None) >= 6   # per-view figures
     assert 'overall reprojection RMS' in result.stdout
     assert load_calibration(str(out)).svr is None
 

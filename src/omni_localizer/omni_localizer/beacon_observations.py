@@ -6,6 +6,7 @@ beacon's bearing in the robot frame. Only the camera model's ``pixel_to_ray`` is
 ideal FisheyeModel and a calibrated model with the same API are interchangeable; the Jacobian
 d(omega, alpha)/d(u, v) comes from central differences through it, in one vectorised call.
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,3 +97,165 @@ def observe_pixels(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floo
         cov=np.where(ok[..., None, None], angle_cov, np.nan), valid=ok,
         tangent=np.where(tangent_ok[..., None], tangent_all[..., 0, :], np.nan),
         tangent_cov=np.where(tangent_ok[..., None, None], tangent_cov, np.nan))
+
+
+# ---------------------------------------------------------------- one frame, plain floats
+# The localizer node solves one frame at a time; for 2..N beacons numpy's per-call overhead is
+# ~20x the arithmetic. This path computes the same quantities as observe_pixels (same central
+# differences, same gates) with the math module, so the two agree to rounding.
+
+@dataclass
+class FrameObservations:
+    """One frame's beacons as plain lists (length N): omega, alpha (rad); cov as (a, b, c, d) =
+    row-major 2x2 over (omega, alpha); valid bools; tangent (tx, ty) and tangent_cov 4-tuples or
+    None per beacon (None for the whole field when unknown). NaN where not valid."""
+    omega: list
+    alpha: list
+    cov: list
+    valid: list
+    tangent: list = None
+    tangent_cov: list = None
+
+    @classmethod
+    def from_batch(cls, obs, index=0):
+        """Frame ``index`` of BeaconObservations (P, N) - or (N,) arrays - as plain lists."""
+        omega = np.asarray(obs.omega, dtype=float)
+        squeeze = omega.ndim == 1
+
+        def pick(array, width):
+            array = np.asarray(array, dtype=float)
+            array = array if squeeze else array[index]
+            return [tuple(row) for row in array.reshape(-1, width).tolist()]
+        tangent = tangent_cov = None
+        if obs.tangent is not None and obs.tangent_cov is not None:
+            tangent, tangent_cov = pick(obs.tangent, 2), pick(obs.tangent_cov, 4)
+        alpha, valid = np.asarray(obs.alpha, dtype=float), np.asarray(obs.valid, dtype=bool)
+        if not squeeze:
+            omega, alpha, valid = omega[index], alpha[index], valid[index]
+        return cls(omega=omega.tolist(), alpha=alpha.tolist(), cov=pick(obs.cov, 4),
+                   valid=valid.tolist(), tangent=tangent, tangent_cov=tangent_cov)
+
+
+class ScalarLens:
+    """FisheyeModel.pixel_to_ray for one pixel at a time (math module, warm-started Newton).
+
+    Only for the plain FisheyeModel: another model class may map pixels differently, and then
+    observe_frame goes through its vectorised pixel_to_ray instead."""
+
+    def __init__(self, model):
+        self.f, self.cx, self.cy = float(model.f), float(model.cx), float(model.cy)
+        self.k = tuple(float(c) for c in model.k)
+        self.derivative_k = tuple((2 * i + 1) * c for i, c in enumerate(self.k, start=1))
+
+    @staticmethod
+    def for_model(model):
+        from omni_calib.fisheye_model import FisheyeModel
+        return ScalarLens(model) if type(model) is FisheyeModel else None
+
+    def incidence(self, radius, start=None):
+        """Same Newton iteration as FisheyeModel.incidence_from_radius, on one float."""
+        target = radius / self.f
+        omega = target if start is None else start
+        k, dk = self.k, self.derivative_k
+        for _ in range(50):
+            w2 = omega * omega
+            poly = derivative = power = 1.0
+            for c, d in zip(k, dk):
+                power *= w2
+                poly += c * power
+                derivative += d * power
+            step = (omega * poly - target) / derivative
+            omega -= step
+            if abs(step) < 1e-15:
+                break
+        return omega
+
+    def base_ray(self, u, v, start=None):
+        """Pixel -> (ray x, y, z in base_link, incidence) for one pixel."""
+        du, dv = u - self.cx, v - self.cy
+        radius = math.hypot(du, dv)
+        omega = self.incidence(radius, start)
+        sin_omega = math.sin(omega)
+        if radius > 0:
+            x_opt, y_opt = sin_omega * (du / radius), sin_omega * (dv / radius)
+        else:
+            x_opt = y_opt = 0.0
+        # optical -> base_link: x_base = -y_opt, y_base = x_opt
+        return -y_opt, x_opt, math.cos(omega), omega
+
+
+def _angles(ray):
+    x, y, z = ray[0], ray[1], ray[2]
+    return math.atan2(math.hypot(x, y), z), math.atan2(y, x)
+
+
+def _wrap(angle):
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _sandwich(j, c):
+    """J C J^T for 2x2 row-major 4-tuples."""
+    j00, j01, j10, j11 = j
+    c00, c01, c10, c11 = c
+    a00, a01 = j00 * c00 + j01 * c10, j00 * c01 + j01 * c11
+    a10, a11 = j10 * c00 + j11 * c10, j10 * c01 + j11 * c11
+    return (a00 * j00 + a01 * j01, a00 * j10 + a01 * j11,
+            a10 * j00 + a11 * j01, a10 * j10 + a11 * j11)
+
+
+_NAN4 = (math.nan,) * 4
+
+
+def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor=0.0, lens=None):
+    """observe_pixels for one frame -> FrameObservations. pixels (N, 2), pixel_cov (N, 2, 2),
+    valid (N,) optional. ``lens`` = ScalarLens.for_model(camera_model), cached by the caller."""
+    if lens is None:
+        lens = ScalarLens.for_model(camera_model)
+    if lens is None:
+        return FrameObservations.from_batch(
+            observe_pixels(camera_model, pixels, pixel_cov, valid, pixel_sigma_floor))
+    pixel_rows = np.asarray(pixels, dtype=float).reshape(-1, 2).tolist()
+    cov_rows = np.asarray(pixel_cov, dtype=float).reshape(-1, 4).tolist()
+    flags = [True] * len(pixel_rows) if valid is None else [bool(v) for v in valid]
+    floor2 = pixel_sigma_floor * pixel_sigma_floor
+    isfinite = math.isfinite
+    omegas, alphas, covs, oks, tangents, tangent_covs = [], [], [], [], [], []
+    span = 2.0 * _PIXEL_STEP
+    for (u, v), (c00, c01, c10, c11), ok in zip(pixel_rows, cov_rows, flags):
+        sym = 0.5 * (c01 + c10)
+        cov = (c00 + floor2, sym, sym, c11 + floor2)
+        ok = ok and isfinite(u) and isfinite(v) and all(isfinite(c) for c in cov) \
+            and cov[0] > 0 and cov[0] * cov[3] - sym * sym > 0
+        result = None
+        if ok:
+            centre = lens.base_ray(u, v)
+            start = centre[3]
+            probes = (centre, lens.base_ray(u + _PIXEL_STEP, v, start),
+                      lens.base_ray(u - _PIXEL_STEP, v, start),
+                      lens.base_ray(u, v + _PIXEL_STEP, start), lens.base_ray(u, v - _PIXEL_STEP, start))
+            angles = [_angles(p) for p in probes]
+            if all(isfinite(w) and isfinite(a) for w, a in angles):
+                result = centre, probes, angles
+        if result is None:
+            omegas.append(math.nan), alphas.append(math.nan), covs.append(_NAN4), oks.append(False)
+            tangents.append((math.nan, math.nan)), tangent_covs.append(_NAN4)
+            continue
+        centre, probes, angles = result
+        jac = ((angles[1][0] - angles[2][0]) / span, (angles[3][0] - angles[4][0]) / span,
+               _wrap(angles[1][1] - angles[2][1]) / span, _wrap(angles[3][1] - angles[4][1]) / span)
+        angle_cov = _sandwich(jac, cov)
+        if not all(isfinite(c) for c in angle_cov):
+            omegas.append(math.nan), alphas.append(math.nan), covs.append(_NAN4), oks.append(False)
+            tangents.append((math.nan, math.nan)), tangent_covs.append(_NAN4)
+            continue
+        omegas.append(angles[0][0]), alphas.append(angles[0][1]), covs.append(angle_cov), oks.append(True)
+        tangent, tangent_cov = (math.nan, math.nan), _NAN4
+        if centre[2] > 0 and all(p[2] != 0 for p in probes):
+            t = [(p[0] / p[2], p[1] / p[2]) for p in probes]
+            tangent_jac = ((t[1][0] - t[2][0]) / span, (t[3][0] - t[4][0]) / span,
+                           (t[1][1] - t[2][1]) / span, (t[3][1] - t[4][1]) / span)
+            candidate = _sandwich(tangent_jac, cov)
+            if all(isfinite(c) for c in candidate):
+                tangent, tangent_cov = t[0], candidate
+        tangents.append(tangent), tangent_covs.append(tangent_cov)
+    return FrameObservations(omegas, alphas, covs, oks, tangents, tangent_covs)

@@ -18,7 +18,9 @@ Paper §4.3, corrected (../shared/paper/NOTES.md) and extended:
   Beacons near the zenith (azimuth meaningless) lose their bearing and beacons near the horizon
   lose their range; both are flagged per frame.
 
-Everything is vectorised over P frames x N beacons; ``solve`` is the one-frame wrapper.
+Everything is vectorised over P frames x N beacons (``solve_batch``). One frame at a time (the
+node's case) numpy's call overhead dominates, so ``solve_frame`` runs the same algorithm on plain
+floats; the two agree to rounding (tested).
 """
 import math
 from dataclasses import dataclass, field
@@ -26,7 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2 as chi2_distribution
 
-from omni_localizer.beacon_observations import BeaconObservations, observe_pixels, wrap_angle
+from omni_localizer.beacon_observations import (BeaconObservations, FrameObservations, observe_frame,
+                                                observe_pixels, wrap_angle)
 
 OK = 0
 TOO_FEW_BEACONS = 1
@@ -159,6 +162,11 @@ class PoseSolver:
         else:
             self._chi2_limit = np.full(len(dofs), np.inf)
 
+        # plain-float copies for solve_frame
+        self._beacon_rows = [(float(px), float(py), float(h)) for (px, py, _), h
+                             in zip(positions.tolist(), self.heights.tolist())]
+        self._chi2_limit_list = self._chi2_limit.tolist()
+
     @property
     def beacon_count(self):
         return len(self.positions)
@@ -171,10 +179,27 @@ class PoseSolver:
 
     def solve(self, observations):
         """One frame: BeaconObservations with P == 1 (or (N,) arrays) -> PoseResult."""
-        obs = observations
-        if np.ndim(obs.omega) == 1:
-            obs = BeaconObservations(obs.omega[None], obs.alpha[None], obs.cov[None], obs.valid[None])
-        return self.solve_batch(obs).frame(0)
+        return self.solve_frame(FrameObservations.from_batch(observations))
+
+    def solve_pixels_frame(self, camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor=0.0,
+                           lens=None):
+        """One frame from pixels (N, 2) + covariance (N, 2, 2) -> PoseResult, the scalar path.
+        ``lens``: ScalarLens.for_model(camera_model), cached by a caller solving many frames."""
+        return self.solve_frame(observe_frame(camera_model, pixels, pixel_cov, valid,
+                                              pixel_sigma_floor, lens))
+
+    def solve_frame(self, obs):
+        """FrameObservations -> PoseResult: the batch algorithm in plain floats (same gates,
+        same iterations, same results to rounding) at a few percent of numpy's call overhead."""
+        if len(obs.omega) != self.beacon_count:
+            raise ValueError('observations have %d beacons, the map has %d'
+                             % (len(obs.omega), self.beacon_count))
+        try:
+            return self._solve_frame(obs)
+        except (ValueError, OverflowError, ZeroDivisionError):
+            # only for pathological numbers (an infinite angle into math.sin, ...): numpy's
+            # IEEE semantics then decide, exactly as for a batch
+            return self.solve_batch(_batch_of_one(obs)).frame(0)
 
     def solve_batch(self, obs):
         """BeaconObservations over P frames -> PoseBatch."""
@@ -283,6 +308,163 @@ class PoseSolver:
         return PoseBatch(x=state[:, 0] + nan, y=state[:, 1] + nan, yaw=state[:, 2] + nan,
                          cov=pose_cov + nan[:, None, None], ok=ok, reason=reason, chi2=chi2, dof=dof,
                          used=range_ok | bearing_ok | zenith, zenith=zenith, horizon=horizon)
+
+    def _solve_frame(self, obs):
+        """solve_batch for P == 1, line by line (see the comments there); loops run over the
+        few beacons and the Gauss-Newton iterations only."""
+        cfg = self.config
+        beacons = self._beacon_rows
+        n = len(beacons)
+        isfinite = math.isfinite
+        omega, alpha, cov, valid = [0.5] * n, [0.0] * n, [(1.0, 0.0, 0.0, 1.0)] * n, [False] * n
+        for i in range(n):
+            w, a, c = obs.omega[i], obs.alpha[i], tuple(obs.cov[i])
+            if obs.valid[i] and isfinite(w) and isfinite(a) and all(isfinite(v) for v in c):
+                omega[i], alpha[i], cov[i], valid[i] = w, a, c, True
+        zenith = [False] * n
+        tangent, tangent_cov = [None] * n, [None] * n
+        for i in range(n):
+            if valid[i] and omega[i] < cfg.min_incidence:
+                if obs.tangent is not None and obs.tangent_cov is not None:
+                    t, tc = tuple(obs.tangent[i]), tuple(obs.tangent_cov[i])
+                else:
+                    t, tc = _tangent_from_angles(omega[i], alpha[i], cov[i])
+                if all(isfinite(v) for v in t) and all(isfinite(v) for v in tc):
+                    zenith[i], tangent[i], tangent_cov[i] = True, t, tc
+                else:
+                    valid[i] = False
+        horizon = [valid[i] and omega[i] > cfg.max_incidence for i in range(n)]
+        range_ok = [valid[i] and not horizon[i] and not zenith[i] for i in range(n)]
+        bearing_ok = [valid[i] and not zenith[i] for i in range(n)]
+        reason = OK
+
+        info = []
+        for i in range(n):
+            c = cov[i]
+            if zenith[i]:
+                info.append(_inverse_2x2_scalar(tangent_cov[i]))
+            elif range_ok[i] and bearing_ok[i]:
+                inverse = _inverse_2x2_scalar(c)
+                info.append((inverse[0], inverse[1], inverse[1], inverse[3]))
+            else:
+                info.append((1.0 / c[0] if range_ok[i] and c[0] > 0 else 0.0, 0.0, 0.0,
+                             1.0 / c[3] if bearing_ok[i] and c[3] > 0 else 0.0))
+
+        has_range = [range_ok[i] or zenith[i] for i in range(n)]
+        if sum(has_range) < 2:
+            reason = TOO_FEW_BEACONS
+        elif sum(bearing_ok) + sum(zenith) == 0:
+            reason = UNDERDETERMINED
+        order = [i for i in range(n) if has_range[i]] + [i for i in range(n) if not has_range[i]]
+        first, second = order[0], order[1 % n]
+        rho, rho_sigma = [], []
+        for i in (first, second):
+            clipped = min(omega[i], cfg.max_incidence)
+            cos = math.cos(clipped)
+            rho.append(beacons[i][2] * math.tan(clipped))
+            rho_sigma.append(beacons[i][2] / (cos * cos) * _sqrt(cov[i][0]))
+        x, y, gap, gap_sigma = _two_range_intersection_scalar(
+            beacons[first], beacons[second], rho[0], rho[1], alpha[first], alpha[second],
+            rho_sigma[0], rho_sigma[1])
+        if reason == OK and gap > cfg.range_gap_tolerance + cfg.range_gap_sigmas * gap_sigma:
+            reason = RANGES_DO_NOT_INTERSECT
+        sin_sum = cos_sum = 0.0
+        for i in range(n):
+            weight = (1.0 if bearing_ok[i] else 0.0) + (1e-3 if zenith[i] else 0.0)
+            heading = _wrap(math.atan2(beacons[i][1] - y, beacons[i][0] - x) - alpha[i])
+            sin_sum += weight * math.sin(heading)
+            cos_sum += weight * math.cos(heading)
+        yaw = math.atan2(sin_sum, cos_sum)
+        state = [v if isfinite(v) else 0.0 for v in (x, y, yaw)]
+
+        # ---- weighted Gauss-Newton
+        pending = reason == OK
+        step_norm = math.inf
+        for _ in range(cfg.max_iterations):
+            normal, gradient, residual_terms = self._normal_equations_frame(
+                state, omega, alpha, tangent, zenith, info)
+            inverse = _invert_3x3_scalar(normal)
+            delta = [inverse[k][0] * gradient[0] + inverse[k][1] * gradient[1]
+                     + inverse[k][2] * gradient[2] for k in range(3)]
+            state = [state[k] + delta[k] for k in range(3)]
+            step_norm = _nan_max(abs(d) for d in delta)
+            if not pending or step_norm < cfg.convergence_step:
+                break
+        state[2] = _wrap(state[2])
+        pose_cov = inverse
+        chi2 = residual_terms - (gradient[0] * delta[0] + gradient[1] * delta[1] + gradient[2] * delta[2])
+        chi2 = chi2 if not chi2 < 0.0 else 0.0
+        dof = sum(range_ok) + sum(bearing_ok) + 2 * sum(zenith) - 3
+
+        # ---- gates
+        if reason == OK and not (all(isfinite(v) for v in state)
+                                 and all(isfinite(v) for row in pose_cov for v in row)):
+            reason = UNDERDETERMINED
+        limit = self._chi2_limit_list[min(max(dof, 0), len(self._chi2_limit_list) - 1)]
+        if reason == OK and dof > 0 and not chi2 <= limit:
+            reason = INCONSISTENT
+        if reason == OK and not step_norm < max(cfg.convergence_step, 1e-6):
+            reason = NOT_CONVERGED
+        half_trace = 0.5 * (pose_cov[0][0] + pose_cov[1][1])
+        half_difference = 0.5 * (pose_cov[0][0] - pose_cov[1][1])
+        position_std = _sqrt(_nan_max0(half_trace + math.hypot(half_difference, pose_cov[0][1])))
+        yaw_std = _sqrt(_nan_max0(pose_cov[2][2]))
+        if reason == OK and position_std > 1e3:
+            reason = UNDERDETERMINED
+        if reason == OK and not (position_std <= cfg.max_position_std and yaw_std <= cfg.max_yaw_std):
+            reason = UNCERTAIN
+        used = np.array([range_ok[i] or bearing_ok[i] or zenith[i] for i in range(n)])
+        if reason != OK:
+            return PoseResult(ok=False, reason=reason, cov=np.full((3, 3), np.nan), chi2=chi2, dof=dof,
+                              used=used, zenith=np.array(zenith), horizon=np.array(horizon))
+        return PoseResult(ok=True, reason=OK, x=state[0], y=state[1], yaw=state[2],
+                          cov=np.array(pose_cov), chi2=chi2, dof=dof, used=used,
+                          zenith=np.array(zenith), horizon=np.array(horizon))
+
+    def _normal_equations_frame(self, state, omega, alpha, tangent, zenith, info):
+        """J'WJ + regulariser, J'Wr and r'Wr over the beacons at ``state`` (see _residuals)."""
+        x, y, yaw = state
+        n00 = n01 = n02 = n10 = n11 = n12 = n20 = n21 = n22 = 0.0
+        g0 = g1 = g2 = rwr = 0.0
+        cos_yaw = sin_yaw = None
+        for i, (px, py, height) in enumerate(self._beacon_rows):
+            dx, dy = px - x, py - y
+            if zenith[i]:
+                if cos_yaw is None:
+                    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+                forward = (cos_yaw * dx + sin_yaw * dy) / height
+                left = (-sin_yaw * dx + cos_yaw * dy) / height
+                r0, r1 = tangent[i][0] - forward, tangent[i][1] - left
+                a0, a1, a2 = -cos_yaw / height, -sin_yaw / height, left
+                b0, b1, b2 = sin_yaw / height, -cos_yaw / height, -forward
+            else:
+                range2 = _nan_max_pair(dx * dx + dy * dy, _TINY_RANGE2)
+                horizontal = _sqrt(range2)
+                r0 = omega[i] - math.atan2(horizontal, height)
+                r1 = _wrap(alpha[i] - math.atan2(dy, dx) + yaw)
+                domega = height / (range2 + height * height) / horizontal
+                a0, a1, a2 = -domega * dx, -domega * dy, 0.0
+                b0, b1, b2 = dy / range2, -dx / range2, -1.0
+            i00, i01, i10, i11 = info[i]
+            # weighted = J' W, rows per state component
+            w00, w01 = a0 * i00 + b0 * i10, a0 * i01 + b0 * i11
+            w10, w11 = a1 * i00 + b1 * i10, a1 * i01 + b1 * i11
+            w20, w21 = a2 * i00 + b2 * i10, a2 * i01 + b2 * i11
+            n00 += w00 * a0 + w01 * b0
+            n01 += w00 * a1 + w01 * b1
+            n02 += w00 * a2 + w01 * b2
+            n10 += w10 * a0 + w11 * b0
+            n11 += w10 * a1 + w11 * b1
+            n12 += w10 * a2 + w11 * b2
+            n20 += w20 * a0 + w21 * b0
+            n21 += w20 * a1 + w21 * b1
+            n22 += w20 * a2 + w21 * b2
+            g0 += w00 * r0 + w01 * r1
+            g1 += w10 * r0 + w11 * r1
+            g2 += w20 * r0 + w21 * r1
+            rwr += r0 * (i00 * r0 + i01 * r1) + r1 * (i10 * r0 + i11 * r1)
+        return (((n00 + _REGULARISATION, n01, n02), (n10, n11 + _REGULARISATION, n12),
+                 (n20, n21, n22 + _REGULARISATION)), (g0, g1, g2), rwr)
 
     def predict_angles(self, x, y, yaw):
         """Noise-free (omega, alpha) (P, N) of every beacon seen from poses (P,) - for tests/sims."""
@@ -406,3 +588,89 @@ def _two_range_intersection(p_i, p_j, rho_i, rho_j, alpha_i, alpha_j, sigma_i, s
     side = np.where(np.sin(alpha_j - alpha_i) >= 0.0, 1.0, -1.0)
     point = p_i + along[:, None] * along_unit + (side * across)[:, None] * across_unit
     return point[:, 0], point[:, 1], gap, np.hypot(sigma_i, sigma_j)
+
+
+# ---------------------------------------------------------------- plain-float helpers (solve_frame)
+def _wrap(angle):
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _sqrt(value):
+    """numpy's sqrt: NaN (not an exception) below zero."""
+    return math.sqrt(value) if value >= 0.0 else math.nan
+
+
+def _nan_max_pair(a, b):
+    return a if (a != a or a >= b) else b
+
+
+def _nan_max0(value):
+    return value if (value != value or value >= 0.0) else 0.0
+
+
+def _nan_max(values):
+    best = -math.inf
+    for value in values:
+        if value != value:
+            return math.nan
+        best = value if value > best else best
+    return best
+
+
+def _inverse_2x2_scalar(m):
+    a, b, c, d = m
+    det = a * d - b * c
+    scale = 1.0 / det if math.isfinite(det) and det > 0 else 0.0
+    return d * scale, -b * scale, -c * scale, a * scale
+
+
+def _invert_3x3_scalar(m):
+    """Adjugate inverse; a singular or non-finite matrix gives NaN (-> underdetermined)."""
+    (a, b, c), (d, e, f), (g, h, i) = m
+    c00, c10, c20 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * c00 + b * c10 + c * c20
+    if not (math.isfinite(det) and det != 0.0):
+        return ((math.nan,) * 3,) * 3
+    s = 1.0 / det
+    return ((c00 * s, (c * h - b * i) * s, (b * f - c * e) * s),
+            (c10 * s, (a * i - c * g) * s, (c * d - a * f) * s),
+            (c20 * s, (b * g - a * h) * s, (a * e - b * d) * s))
+
+
+def _tangent_from_angles(omega, alpha, cov):
+    """_tangents' first-order form for one beacon: (tangent, tangent_cov) 2- and 4-tuples."""
+    tan, cos = math.tan(omega), math.cos(omega)
+    sec2 = 1.0 / (cos * cos)
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    j00, j01, j10, j11 = sec2 * ca, -tan * sa, sec2 * sa, tan * ca
+    c00, c01, c10, c11 = cov
+    a00, a01 = j00 * c00 + j01 * c10, j00 * c01 + j01 * c11
+    a10, a11 = j10 * c00 + j11 * c10, j10 * c01 + j11 * c11
+    return (tan * ca, tan * sa), (a00 * j00 + a01 * j01, a00 * j10 + a01 * j11,
+                                  a10 * j00 + a11 * j01, a10 * j10 + a11 * j11)
+
+
+def _two_range_intersection_scalar(beacon_i, beacon_j, rho_i, rho_j, alpha_i, alpha_j,
+                                   sigma_i, sigma_j):
+    """_two_range_intersection for one frame."""
+    xi, yi = beacon_i[0], beacon_i[1]
+    bx, by = beacon_j[0] - xi, beacon_j[1] - yi
+    spacing = math.hypot(bx, by)
+    ux, uy = bx / spacing, by / spacing
+    along = (rho_i * rho_i - rho_j * rho_j + spacing * spacing) / (2.0 * spacing)
+    gap = _nan_max((abs(rho_i - rho_j) - spacing, spacing - (rho_i + rho_j), 0.0))
+    across = _sqrt(_nan_max0(rho_i * rho_i - along * along))
+    side = 1.0 if math.sin(alpha_j - alpha_i) >= 0.0 else -1.0
+    return (xi + along * ux - side * across * uy, yi + along * uy + side * across * ux,
+            gap, math.hypot(sigma_i, sigma_j))
+
+
+def _batch_of_one(obs):
+    """FrameObservations -> BeaconObservations with P == 1."""
+    tangent = tangent_cov = None
+    if obs.tangent is not None and obs.tangent_cov is not None:
+        tangent = np.array(obs.tangent, dtype=float).reshape(1, -1, 2)
+        tangent_cov = np.array(obs.tangent_cov, dtype=float).reshape(1, -1, 2, 2)
+    return BeaconObservations(np.array(obs.omega, dtype=float)[None], np.array(obs.alpha, dtype=float)[None],
+                              np.array(obs.cov, dtype=float).reshape(1, -1, 2, 2),
+                              np.array(obs.valid, dtype=bool)[None], tangent, tangent_cov)

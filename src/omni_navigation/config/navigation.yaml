@@ -1,5 +1,5 @@
 # omni_navigation defaults (the paper's setup); each line: value  # description [range].
-#   navigator --ros-args --params-file config/navigation.yaml  (same for pose_fusion, obstacle_sim)
+#   navigator --ros-args --params-file config/navigation.yaml  (same for pose_fusion)
 pose_fusion:
   ros__parameters:
     odom_topic: /odom  # wheel odometry input (nav_msgs/Odometry, frame odom)
@@ -67,15 +67,3 @@ navigator:
     stop_hold_time: 0.3  # zero command held at least this long on a mode switch (s) [range 0.0 .. 10.0]
     stopped_speed: 0.02  # measured speed below which the robot counts as stopped (m/s, rad/s) [range 0.0 .. 1.0]
     max_stop_wait: 3.0  # longest wait for the robot to stop on a switch (s) [range 0.0 .. 60.0]
-
-obstacle_sim:
-  ros__parameters:
-    obstacles: [1.0, 0.6, 0.1]  # obstacle discs in map: x, y, radius per obstacle (m) [range -1000.0 .. 1000.0]
-    active: false  # obstacles present
-    truth_topic: /firmware_sim/true_odom  # true robot pose in map (nav_msgs/Odometry)
-    range_topic: /obstacle_sim/range_front  # simulated range output (sensor_msgs/Range)
-    mount: [0.25, 0.0, 0.0]  # sensor pose in base_link: x (m), y (m), yaw (rad) [range -10.0 .. 10.0]
-    field_of_view: 0.5  # sensor cone full angle (rad) [range 0.01 .. 3.14]
-    min_range: 0.02  # sensor minimum range (m) [range 0.0 .. 10.0]
-    max_range: 4.0  # sensor maximum range (m) [range 0.05 .. 60.0]
-    rate: 10.0  # measurement rate (Hz) [range 0.5 .. 200.0]

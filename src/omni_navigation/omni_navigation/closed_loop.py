@@ -3,7 +3,9 @@
 firmware_sim (true motion) <-pty-> base_driver (/odom, /cmd_vel) ; camera_sim renders
 /omni/image_raw from the true pose -> beacon_detector + beacon_tracker a/b -> localizer
 (/agv/pose) -> pose_fusion (/agv/pose_fused) -> navigator (autonomous, path_file) -> /cmd_vel.
-obstacle_sim optionally puts a disc on the path (front range sensor) to test the obstacle stop.
+--obstacle places a disc on the path in firmware_sim (its `obstacles` parameter): the firmware's
+ultrasonics see it, the Ranges frame carries it over the pty, base_driver publishes range/front
+and the navigator stops for it; ~/clear_obstacles removes it again.
 
 Prints the cross-track error of the TRUE pose against the path, writes a path-vs-truth PNG and
 a YAML of the figures. Exit code 0 when the loop was completed within the cross-track target.
@@ -25,14 +27,14 @@ from omni_navigation.tracking_eval import (format_summary, interpolate_truth, pl
 SCENE_ROOM = [-1.5, 3.0, -3.9, 3.9]  # omni_sim paper_room walls: what the ultrasonics see
 
 
-def graph_specs(workdir, waypoints, speed=0.3, camera_rate=10.0, obstacle=None, seed=0):
-    """(package, executable, kwargs) for every process of the closed loop, in start order."""
+def graph_specs(workdir, waypoints, speed=0.3, camera_rate=10.0, seed=0):
+    """(package, executable, kwargs) for every process of the closed loop, in start order.
+    Obstacles are placed later, live, with ``set_obstacles``."""
     link = os.path.join(workdir, 'ttyAGV')
     path_file = save_path(os.path.join(workdir, 'loop_path.yaml'), waypoints, overwrite=True)
     x0, y0 = waypoints[0][:2]
     heading = math.atan2(waypoints[1][1] - y0, waypoints[1][0] - x0)
     tracker = {'image_topic': '/omni/image_raw', 'publish_particles': False}
-    obstacles = list(obstacle) if obstacle is not None else [0.0, -100.0, 0.01]
     return [
         ('agv_base_driver', 'firmware_sim', dict(
             args=['--link', link],
@@ -49,11 +51,9 @@ def graph_specs(workdir, waypoints, speed=0.3, camera_rate=10.0, obstacle=None, 
             params=dict(tracker, beacon_name='b', beacon_colour=[220.0, 90.0, 30.0], seed=seed + 1))),
         ('omni_localizer', 'localizer', dict(params={})),
         ('omni_navigation', 'pose_fusion', dict(params={})),
-        ('omni_navigation', 'obstacle_sim', dict(params={'obstacles': [float(v) for v in obstacles]})),
         ('omni_navigation', 'navigator', dict(params={
             'path_file': path_file, 'max_linear_speed': float(speed),
-            'taught_path_file': os.path.join(workdir, 'taught_path.yaml'),
-            'front_range_topics': ['/range/front', '/obstacle_sim/range_front']})),
+            'taught_path_file': os.path.join(workdir, 'taught_path.yaml')})),  # ranges: base_driver's
     ]
 
 
@@ -64,10 +64,12 @@ class Monitor:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
         from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import Range
         from std_msgs.msg import String
-        from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
+        from omni_common.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
         self.node = node
         self.truth, self.fused, self.camera, self.commands = [], [], [], []
+        self.front_ranges, self.bumper_contacts = [], []  # (wall time, m); times of -inf
         self.mode = None
         self.navigator = {}
         node.create_subscription(Odometry, '/firmware_sim/true_odom', self._on_truth, RELIABLE_QOS)
@@ -82,6 +84,12 @@ class Monitor:
         node.create_subscription(String, '/navigator/mode', lambda m: setattr(self, 'mode', m.data),
                                  LATCHED_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE_QOS)
+        node.create_subscription(Range, '/range/front', lambda m: self.front_ranges.append(
+            (time.time(), m.range)), SENSOR_QOS)
+        for side in ('front', 'rear'):
+            node.create_subscription(Range, '/bumper/%s' % side, lambda m, side=side: (
+                self.bumper_contacts.append((time.time(), side)) if m.range == -math.inf else None),
+                SENSOR_QOS)
 
     @staticmethod
     def _pose_row(header, pose):
@@ -135,15 +143,26 @@ def call_trigger(node, service, timeout=10.0):
     return future.result()
 
 
-def call_set_bool(node, service, value, timeout=10.0):
-    from std_srvs.srv import SetBool
+def set_obstacles(node, discs, timeout=10.0):
+    """Place obstacle discs (x, y, radius rows, map) in firmware_sim through its live `obstacles`
+    parameter; returns the SetParametersResult or None when the service is not there."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
     from omni_testing.probe import spin_until
-    client = node.create_client(SetBool, service)
+    client = node.create_client(SetParameters, '/firmware_sim/set_parameters')
     if not spin_until(node, lambda: client.service_is_ready(), timeout):
         return None
-    future = client.call_async(SetBool.Request(data=bool(value)))
+    flat = [float(v) for disc in discs for v in disc]
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(
+        name='obstacles', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                               double_array_value=flat))]))
     spin_until(node, future.done, timeout)
-    return future.result()
+    return future.result().results[0] if future.done() else None
+
+
+def clear_obstacles(node, timeout=10.0):
+    """Remove every firmware_sim obstacle (std_srvs/Trigger); returns the response or None."""
+    return call_trigger(node, '/firmware_sim/clear_obstacles', timeout)
 
 
 def start_graph(processes, specs):
@@ -175,7 +194,7 @@ def run(args):
     if args.obstacle:
         # On the second side, three quarters along: the robot meets it heading +Y.
         obstacle = (args.x0 + args.width, args.y0 + 0.75 * args.height, 0.1)
-    specs = graph_specs(workdir, waypoints, args.speed, args.camera_rate, obstacle, args.seed)
+    specs = graph_specs(workdir, waypoints, args.speed, args.camera_rate, args.seed)
     processes = NodeProcesses(log_dir=workdir)
     node, context, executor = make_probe_node('closed_loop_probe')
     try:
@@ -204,11 +223,15 @@ def run(args):
                 if progress > bar.n:
                     bar.update(progress - bar.n)
                 if obstacle is not None and not placed and segment == 1:
-                    call_set_bool(node, '/obstacle_sim/place', True)
+                    result = set_obstacles(node, [obstacle])
+                    if result is None or not result.successful:
+                        print('closed_loop: error: firmware_sim refused the obstacle: %s'
+                              % (result.reason if result else 'no service'), file=sys.stderr)
+                        return 1
                     placed, placed_at = True, time.monotonic()
                     obstacle_span = [monitor.truth[-1][0], math.inf]
                 if placed and not cleared and time.monotonic() - placed_at > args.obstacle_hold:
-                    call_set_bool(node, '/obstacle_sim/place', False)
+                    clear_obstacles(node)
                     cleared = True
                     obstacle_span[1] = monitor.truth[-1][0]
             bar.update(100 - bar.n)
@@ -220,7 +243,15 @@ def run(args):
             ahead = truth[present]
             front = ahead[:, 1:3] + 0.25 * np.stack([np.cos(ahead[:, 3]), np.sin(ahead[:, 3])], axis=1)
             summary['obstacle_clearance'] = float((np.hypot(*(front - obstacle[:2]).T) - obstacle[2]).min())
+            ranges = np.array(monitor.front_ranges).reshape(-1, 2)
+            seen = ranges[(ranges[:, 0] >= obstacle_span[0]) & (ranges[:, 0] <= obstacle_span[1]), 1]
+            summary['obstacle_min_range'] = float(seen.min()) if len(seen) else None
+            summary['bumper_contacts'] = len(monitor.bumper_contacts)
         print(format_summary(summary))
+        if placed:
+            print('front range at the stop: %s, bumper contacts: %d' % (
+                '%.1f cm' % (100 * summary['obstacle_min_range'])
+                if summary['obstacle_min_range'] is not None else '-', summary['bumper_contacts']))
         png = plot_tracking(os.path.join(args.output_dir, 'closed_loop.png'), waypoints,
                             truth[truth[:, 0] >= started, 1:3], fused[:, 1:3], camera[:, 1:3],
                             obstacles=[obstacle] if obstacle else ())
@@ -229,7 +260,8 @@ def run(args):
             yaml.safe_dump({k: (float(v) if isinstance(v, (float, np.floating)) else v)
                             for k, v in summary.items()}, f, sort_keys=False)
         print('plot: %s\nfigures: %s' % (png, results))
-        ok = summary['loop_completed'] and summary['cross_track_rms'] <= args.target_rms
+        ok = summary['loop_completed'] and summary['cross_track_rms'] <= args.target_rms \
+            and not summary.get('bumper_contacts')
         return 0 if ok else 1
     finally:
         processes.stop_all()

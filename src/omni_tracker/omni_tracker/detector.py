@@ -61,6 +61,7 @@ class BeaconDetector:
             raise ValueError('beacon names must be unique, got %r' % names)
         self.config = config or DetectorConfig()
         self.geometry = geometry          # beacon_geometry.PairConsistency or None
+        self.geometry_rejections = []     # names whose candidates the last choose() rejected by geometry
         if not 0 < self.config.min_radius < self.config.max_radius:
             raise ValueError('need 0 < min_radius < max_radius')
 
@@ -138,6 +139,7 @@ class BeaconDetector:
         for det in candidates:
             by_name.setdefault(det.name, []).append(det)
         order = [a.name for a in self.appearances if a.name in by_name]
+        self.geometry_rejections = []
         costs = {}
         for name in order:
             dets = by_name[name]
@@ -159,6 +161,8 @@ class BeaconDetector:
                     worst = np.maximum(worst, err)
                     checked[:] = True
                 cost = np.where(checked & ~geometry.consistent(worst), np.inf, cost)
+                if checked.any() and not np.isfinite(cost).any():
+                    self.geometry_rejections.append(name)
                 for d, c, e in zip(dets, checked, worst):
                     d.geometry_error = float(e) if c else float('nan')
             costs[name] = cost
@@ -180,6 +184,7 @@ class BeaconDetector:
                 elif self.config.require_geometry:
                     # Every pairing contradicts the map: at least one is a decoy, not knowable which.
                     costs[first] = costs[second] = np.full(1, np.inf)
+                    self.geometry_rejections += [first, second]
         for name in order:
             if name in chosen or not np.isfinite(costs[name]).any():
                 continue

@@ -192,8 +192,11 @@ class BeaconDetectorNode(Node):
             self.publishers_[name].publish(detection_message(msg.header, det))
             self.detections_published += 1
         missing = sorted(set(wanted) - set(detections))
-        self.diagnostics.set(WARN if missing else OK,
-                             'not found: %s' % ', '.join(missing) if missing else 'detected %s' % ', '.join(sorted(detections)),
+        rejected = sorted(set(self.detector.geometry_rejections) & set(missing))
+        message = 'not found: %s' % ', '.join(missing) if missing else 'detected %s' % ', '.join(sorted(detections))
+        if rejected:
+            message += ' (candidates for %s contradict the beacon map)' % ', '.join(rejected)
+        self.diagnostics.set(WARN if missing else OK, message,
                              detections_published=self.detections_published,
                              last_scores=' '.join('%s=%.2f' % (n, d.score) for n, d in sorted(detections.items())))
 

@@ -122,6 +122,7 @@ def test_single_redetection_uses_the_other_beacons_track(consistency):
     u, v = (int(round(c)) for c in truth['a'])
     hidden[v - 12:v + 13, u - 12:u + 13] = 150
     assert geometric.detect(hidden, names=['a'], anchors={'b': truth['b']}) == {}
+    assert geometric.geometry_rejections == ['a']
     # Without the other beacon's track, the prior decides.
     det = geometric.detect(image, priors={'a': truth['a']}, names=['a'])
     assert np.hypot(det['a'].u - truth['a'][0], det['a'].v - truth['a'][1]) < 0.5
