@@ -196,9 +196,11 @@ def _graph_override_file(directory, graph, names, colours, calibration):
 
 def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibration, rate,
              progress=True, log_dir=None):
-    """Start the graph, replay the images, record /agv/pose. Returns (estimates, latencies)."""
+    """Start the graph, replay the images, record /agv/pose. Returns (estimates, latencies,
+    received): received = how many replayed frames every tracker processed (its status)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from tqdm import tqdm
     from omni_common.qos import RELIABLE_QOS
@@ -218,6 +220,7 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     processes = NodeProcesses(log_dir)
     received = []        # (stamp_ns, x, y, yaw, cov3x3, monotonic receive time)
     published_at = {}    # image stamp ns -> monotonic publish time
+    processed = {name: set() for name in names}     # image stamps each tracker processed
     context = None
     node = None
     executor = None
@@ -241,6 +244,11 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
                              msg.pose.pose.position.y, quaternion_to_yaw(msg.pose.pose.orientation),
                              c, time.monotonic()))
         node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', on_pose, RELIABLE_QOS)
+        # each tracker publishes one status per image it processed: which frames reached the graph
+        for name in names:
+            node.create_subscription(
+                DiagnosticArray, '/omni/beacon_%s/status' % name,
+                lambda msg, name=name: processed[name].add(stamp_to_ns(msg.header.stamp)), RELIABLE_QOS)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         spinner = threading.Thread(target=lambda: _spin(executor, stop), daemon=True)
@@ -296,13 +304,16 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
         if context is not None:
             context.try_shutdown()
         processes.stop_all()
+    replayed = {int(stamp) for stamp in list(published_at)}
+    frames_received = len(set.intersection(replayed, *processed.values()))
     if not received:
-        return offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), {}), []
+        return (offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), {}),
+                [], frames_received)
     stamps = np.array([r[0] for r in received], dtype=np.int64)
     poses = np.array([r[1:4] for r in received])
     covariances = np.array([r[4] for r in received])
     latencies = [r[5] - published_at[r[0]] for r in received if r[0] in published_at]
-    return offline_eval.OfflineEstimates(stamps, poses, covariances, {}), latencies
+    return offline_eval.OfflineEstimates(stamps, poses, covariances, {}), latencies, frames_received
 
 
 def _spin(executor, stop):
@@ -335,9 +346,13 @@ def _wait_for(predicate, timeout, processes):
 
 
 # ---------------------------------------------------------------- report
-def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=None):
+def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=None,
+           frames_received=None):
     summary, actual, localized = offline_eval.evaluate(ground_truth, estimates, latencies or None)
     summary.update({'bag': os.path.abspath(str(bag_path)), 'mode': mode})
+    if frames_received is not None:
+        # live: frames lost before the trackers (under load) are told apart from unsolved ones
+        summary['frames_received'] = int(frames_received)
     lines = []
     if len(actual):
         extra = []
@@ -360,6 +375,9 @@ def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=
         lines.append('(no waypoint marks in this bag: evaluated over all %d frames)\n'
                      % len(ground_truth.frame_stamps))
     lines.append(evaluation.format_summary(summary))
+    if frames_received is not None:
+        lines.append('frames processed by every tracker %d of %d replayed\n'
+                     % (frames_received, summary['frames']))
     if summary.get('rejected'):
         lines.append('frames without a pose by reason: %s\n' % ', '.join(
             '%s %d' % item for item in sorted(summary['rejected'].items())))
@@ -415,7 +433,7 @@ def main(argv=None):
         build_solver(values)
         build_camera_model(values)          # fail early on a bad calibration file
         ground_truth = read_ground_truth(args.bag)
-        latencies = None
+        latencies = frames_received = None
         if args.geometry_only:
             mode = 'geometry only'
             estimates = run_geometry_only(ground_truth, values)
@@ -425,10 +443,11 @@ def main(argv=None):
                                     progress=not args.quiet)
         else:
             mode = 'live graph, rate %g' % args.rate
-            estimates, latencies = run_live(args.bag, ground_truth, args.params, graph, values,
-                                            beacon_colours(graph, names), args.calibration, args.rate,
-                                            progress=not args.quiet, log_dir=args.log_dir)
-        summary, text = report(args.bag, ground_truth, estimates, latencies, mode, args.paper_experiment)
+            estimates, latencies, frames_received = run_live(
+                args.bag, ground_truth, args.params, graph, values, beacon_colours(graph, names),
+                args.calibration, args.rate, progress=not args.quiet, log_dir=args.log_dir)
+        summary, text = report(args.bag, ground_truth, estimates, latencies, mode, args.paper_experiment,
+                               frames_received)
         print(text, end='', flush=True)
         if args.json:
             evaluation.write_json(args.json, summary, overwrite=True)

@@ -170,6 +170,35 @@ class ScalarLens:
                 break
         return omega
 
+    def observe(self, u, v):
+        """(omega, alpha, d(omega, alpha)/d(u, v), base-frame ray z, tangent, d tangent/d(u, v))
+        of one pixel with the analytic Jacobian (2x2 row-major 4-tuples); None within
+        ANALYTIC_MIN_RADIUS of the principal point, where observe_frame uses differences."""
+        du, dv = u - self.cx, v - self.cy
+        radius = math.hypot(du, dv)
+        if not radius >= ANALYTIC_MIN_RADIUS:
+            return None
+        omega = self.incidence(radius)
+        w2 = omega * omega
+        derivative = power = 1.0
+        for d in self.derivative_k:
+            power *= w2
+            derivative += d * power
+        domega = 1.0 / (self.f * derivative)          # d omega / d radius
+        sin_omega, cos_omega = math.sin(omega), math.cos(omega)
+        cu, cv = du / radius, dv / radius
+        x, y = -sin_omega * cv, sin_omega * cu        # base_link ray (z = cos omega)
+        r2 = radius * radius
+        angles_jac = (domega * cu, domega * cv, -dv / r2, du / r2)
+        tangent = tangent_jac = None
+        if cos_omega > 0:
+            g = math.tan(omega) / radius              # tangent = g * (-dv, du)
+            dg = (domega / (cos_omega * cos_omega) - g) / radius
+            tangent = (x / cos_omega, y / cos_omega)
+            tangent_jac = (-dg * cu * dv, -dg * cv * dv - g, dg * cu * du + g, dg * cv * du)
+        return (math.atan2(math.hypot(x, y), cos_omega), math.atan2(y, x), angles_jac,
+                tangent, tangent_jac)
+
     def base_ray(self, u, v, start=None):
         """Pixel -> (ray x, y, z in base_link, incidence) for one pixel."""
         du, dv = u - self.cx, v - self.cy
@@ -204,6 +233,10 @@ def _sandwich(j, c):
 
 
 _NAN4 = (math.nan,) * 4
+# From this distance to the principal point on, observe_frame differentiates analytically: the
+# batch path's central differences (step 1e-3 px) are then exact to (1e-3 / 60)^2 ~ 3e-10 relative
+# or better, and far cheaper. Closer in (beacons near the zenith) it takes the same differences.
+ANALYTIC_MIN_RADIUS = 60.0
 
 
 def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor=0.0, lens=None):
@@ -227,6 +260,18 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
         ok = ok and isfinite(u) and isfinite(v) and all(isfinite(c) for c in cov) \
             and cov[0] > 0 and cov[0] * cov[3] - sym * sym > 0
         result = None
+        analytic = lens.observe(u, v) if ok else None
+        if analytic is not None:
+            omega, alpha, jac, tangent, tangent_jac = analytic
+            angle_cov = _sandwich(jac, cov)
+            tangent_cov = _NAN4 if tangent is None else _sandwich(tangent_jac, cov)
+            if isfinite(omega) and isfinite(alpha) and all(isfinite(c) for c in angle_cov):
+                if not all(isfinite(c) for c in tangent_cov):
+                    tangent, tangent_cov = (math.nan, math.nan), _NAN4
+                omegas.append(omega), alphas.append(alpha), covs.append(angle_cov), oks.append(True)
+                tangents.append(tangent), tangent_covs.append(tangent_cov)
+                continue
+            ok = False
         if ok:
             centre = lens.base_ray(u, v)
             start = centre[3]

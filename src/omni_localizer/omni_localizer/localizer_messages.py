@@ -88,8 +88,11 @@ def path_pose(pose_msg):
 
 
 def load_camera_model(path):
-    """FisheyeModel from a YAML calibration file: the model mapping at the top level or under
-    ``camera_model``. Raises ValueError with a clear reason."""
+    """The camera model of a calibration file. An omni_calib calibration file (it has
+    ``schema_version``) is read by omni_calib.calibration_file.load_camera_model, the one loader
+    the whole graph uses; a plain FisheyeModel mapping (at the top level or under
+    ``camera_model``, no schema_version) is still accepted. Raises ValueError with a clear reason."""
+    from omni_calib.calibration_file import load_camera_model as load_calibrated_model
     try:
         with open(path) as f:
             data = yaml.safe_load(f)
@@ -98,6 +101,8 @@ def load_camera_model(path):
     except yaml.YAMLError as exc:
         raise ValueError('calibration file %s is not valid YAML: %s'
                          % (path, ' '.join(str(exc).split()))) from None
+    if isinstance(data, dict) and 'schema_version' in data:
+        return load_calibrated_model(path)        # CalibrationFileError is a ValueError
     if isinstance(data, dict) and isinstance(data.get('camera_model'), dict):
         data = data['camera_model']
     try:

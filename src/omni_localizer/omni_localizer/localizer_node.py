@@ -19,7 +19,7 @@ from omni_calib.fisheye_model import FisheyeModel
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
-from omni_localizer.beacon_observations import observe_pixels
+from omni_localizer.beacon_observations import ScalarLens
 from omni_localizer.localizer_messages import (TrackError, load_camera_model, path_pose,
                                                pose_message, stamp_to_ns, status_state,
                                                track_measurement)
@@ -113,6 +113,7 @@ class LocalizerNode(Node):
         self.names, _ = beacon_positions(self.values)
         self.solver = build_solver(self.values)
         self.camera_model = build_camera_model(self.values)
+        self.lens = ScalarLens.for_model(self.camera_model)
         self.sync = TrackSynchronizer(self.names, self.values.sync_timeout, self.values.sync_max_pending)
         self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, '/agv/pose', RELIABLE_QOS)
         self.path_publisher = self.create_publisher(Path, '/agv/path', LATCHED_QOS)
@@ -167,9 +168,9 @@ class LocalizerNode(Node):
                 self.diagnostics.bad_input('frame %d: solver failed: %s' % (frame.stamp_ns, exc))
 
     def solve_frame(self, frame):
-        batch = self.solver.solve_pixels(self.camera_model, frame.pixels[None], frame.pixel_cov[None],
-                                         frame.valid[None], self.values.pixel_sigma_floor)
-        result = batch.frame(0)
+        # the scalar one-frame path: the batch path's results at a tenth of its cost
+        result = self.solver.solve_pixels_frame(self.camera_model, frame.pixels, frame.pixel_cov,
+                                                frame.valid, self.values.pixel_sigma_floor, self.lens)
         stamp = _stamp_msg(frame.stamp_ns)
         self._forget_rejection(frame.stamp_ns)
         if not result.ok:

@@ -56,6 +56,7 @@ REASON_KEYS = {OK: 'ok', TOO_FEW_BEACONS: 'too_few_beacons',
 _REGULARISATION = 1e-9
 _TINY_RANGE2 = 1e-12
 _EYE2 = np.eye(2)
+_NO_INFORMATION = (0.0, 0.0, 0.0, 0.0)
 _REGULARISER3 = _REGULARISATION * np.eye(3)
 
 
@@ -316,39 +317,37 @@ class PoseSolver:
         beacons = self._beacon_rows
         n = len(beacons)
         isfinite = math.isfinite
-        omega, alpha, cov, valid = [0.5] * n, [0.0] * n, [(1.0, 0.0, 0.0, 1.0)] * n, [False] * n
+        omega, alpha, cov = [0.5] * n, [0.0] * n, [(1.0, 0.0, 0.0, 1.0)] * n
+        valid, zenith, horizon = [False] * n, [False] * n, [False] * n
+        range_ok, bearing_ok, info = [False] * n, [False] * n, [_NO_INFORMATION] * n
+        tangent = [None] * n
+        has_tangents = obs.tangent is not None and obs.tangent_cov is not None
+        min_incidence, max_incidence = cfg.min_incidence, cfg.max_incidence
         for i in range(n):
             w, a, c = obs.omega[i], obs.alpha[i], tuple(obs.cov[i])
-            if obs.valid[i] and isfinite(w) and isfinite(a) and all(isfinite(v) for v in c):
-                omega[i], alpha[i], cov[i], valid[i] = w, a, c, True
-        zenith = [False] * n
-        tangent, tangent_cov = [None] * n, [None] * n
-        for i in range(n):
-            if valid[i] and omega[i] < cfg.min_incidence:
-                if obs.tangent is not None and obs.tangent_cov is not None:
+            if not (obs.valid[i] and isfinite(w) and isfinite(a) and isfinite(c[0]) and isfinite(c[1])
+                    and isfinite(c[2]) and isfinite(c[3])):
+                continue
+            omega[i], alpha[i], cov[i] = w, a, c
+            if w < min_incidence:
+                # overhead: the tangent replaces (omega, alpha), or the beacon is dropped
+                if has_tangents:
                     t, tc = tuple(obs.tangent[i]), tuple(obs.tangent_cov[i])
                 else:
-                    t, tc = _tangent_from_angles(omega[i], alpha[i], cov[i])
+                    t, tc = _tangent_from_angles(w, a, c)
                 if all(isfinite(v) for v in t) and all(isfinite(v) for v in tc):
-                    zenith[i], tangent[i], tangent_cov[i] = True, t, tc
-                else:
-                    valid[i] = False
-        horizon = [valid[i] and omega[i] > cfg.max_incidence for i in range(n)]
-        range_ok = [valid[i] and not horizon[i] and not zenith[i] for i in range(n)]
-        bearing_ok = [valid[i] and not zenith[i] for i in range(n)]
-        reason = OK
-
-        info = []
-        for i in range(n):
-            c = cov[i]
-            if zenith[i]:
-                info.append(_inverse_2x2_scalar(tangent_cov[i]))
-            elif range_ok[i] and bearing_ok[i]:
-                inverse = _inverse_2x2_scalar(c)
-                info.append((inverse[0], inverse[1], inverse[1], inverse[3]))
+                    valid[i] = zenith[i] = True
+                    tangent[i], info[i] = t, _inverse_2x2_scalar(tc)
+                continue
+            valid[i] = bearing_ok[i] = True
+            if w > max_incidence:
+                horizon[i] = True
+                info[i] = (0.0, 0.0, 0.0, 1.0 / c[3] if c[3] > 0 else 0.0)
             else:
-                info.append((1.0 / c[0] if range_ok[i] and c[0] > 0 else 0.0, 0.0, 0.0,
-                             1.0 / c[3] if bearing_ok[i] and c[3] > 0 else 0.0))
+                range_ok[i] = True
+                inverse = _inverse_2x2_scalar(c)
+                info[i] = (inverse[0], inverse[1], inverse[1], inverse[3])
+        reason = OK
 
         has_range = [range_ok[i] or zenith[i] for i in range(n)]
         if sum(has_range) < 2:
@@ -380,19 +379,23 @@ class PoseSolver:
         # ---- weighted Gauss-Newton
         pending = reason == OK
         step_norm = math.inf
+        convergence_step = cfg.convergence_step
         for _ in range(cfg.max_iterations):
             normal, gradient, residual_terms = self._normal_equations_frame(
                 state, omega, alpha, tangent, zenith, info)
             inverse = _invert_3x3_scalar(normal)
-            delta = [inverse[k][0] * gradient[0] + inverse[k][1] * gradient[1]
-                     + inverse[k][2] * gradient[2] for k in range(3)]
-            state = [state[k] + delta[k] for k in range(3)]
-            step_norm = _nan_max(abs(d) for d in delta)
-            if not pending or step_norm < cfg.convergence_step:
+            (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = inverse
+            g0, g1, g2 = gradient
+            d0 = m00 * g0 + m01 * g1 + m02 * g2
+            d1 = m10 * g0 + m11 * g1 + m12 * g2
+            d2 = m20 * g0 + m21 * g1 + m22 * g2
+            state = [state[0] + d0, state[1] + d1, state[2] + d2]
+            step_norm = _nan_max((abs(d0), abs(d1), abs(d2)))
+            if not pending or step_norm < convergence_step:
                 break
         state[2] = _wrap(state[2])
         pose_cov = inverse
-        chi2 = residual_terms - (gradient[0] * delta[0] + gradient[1] * delta[1] + gradient[2] * delta[2])
+        chi2 = residual_terms - (g0 * d0 + g1 * d1 + g2 * d2)
         chi2 = chi2 if not chi2 < 0.0 else 0.0
         dof = sum(range_ok) + sum(bearing_ok) + 2 * sum(zenith) - 3
 
@@ -424,7 +427,7 @@ class PoseSolver:
     def _normal_equations_frame(self, state, omega, alpha, tangent, zenith, info):
         """J'WJ + regulariser, J'Wr and r'Wr over the beacons at ``state`` (see _residuals)."""
         x, y, yaw = state
-        n00 = n01 = n02 = n10 = n11 = n12 = n20 = n21 = n22 = 0.0
+        n00 = n01 = n02 = n11 = n12 = n22 = 0.0
         g0 = g1 = g2 = rwr = 0.0
         cos_yaw = sin_yaw = None
         for i, (px, py, height) in enumerate(self._beacon_rows):
@@ -446,25 +449,22 @@ class PoseSolver:
                 a0, a1, a2 = -domega * dx, -domega * dy, 0.0
                 b0, b1, b2 = dy / range2, -dx / range2, -1.0
             i00, i01, i10, i11 = info[i]
-            # weighted = J' W, rows per state component
+            # weighted = J' W, one row per state component; J'WJ is symmetric (W is)
             w00, w01 = a0 * i00 + b0 * i10, a0 * i01 + b0 * i11
             w10, w11 = a1 * i00 + b1 * i10, a1 * i01 + b1 * i11
             w20, w21 = a2 * i00 + b2 * i10, a2 * i01 + b2 * i11
             n00 += w00 * a0 + w01 * b0
             n01 += w00 * a1 + w01 * b1
             n02 += w00 * a2 + w01 * b2
-            n10 += w10 * a0 + w11 * b0
             n11 += w10 * a1 + w11 * b1
             n12 += w10 * a2 + w11 * b2
-            n20 += w20 * a0 + w21 * b0
-            n21 += w20 * a1 + w21 * b1
             n22 += w20 * a2 + w21 * b2
             g0 += w00 * r0 + w01 * r1
             g1 += w10 * r0 + w11 * r1
             g2 += w20 * r0 + w21 * r1
             rwr += r0 * (i00 * r0 + i01 * r1) + r1 * (i10 * r0 + i11 * r1)
-        return (((n00 + _REGULARISATION, n01, n02), (n10, n11 + _REGULARISATION, n12),
-                 (n20, n21, n22 + _REGULARISATION)), (g0, g1, g2), rwr)
+        return (((n00 + _REGULARISATION, n01, n02), (n01, n11 + _REGULARISATION, n12),
+                 (n02, n12, n22 + _REGULARISATION)), (g0, g1, g2), rwr)
 
     def predict_angles(self, x, y, yaw):
         """Noise-free (omega, alpha) (P, N) of every beacon seen from poses (P,) - for tests/sims."""

@@ -1,8 +1,12 @@
-"""Solver cost (target: <= 50 us per pose). Results are asserted for correctness, never for time."""
+"""Solver cost (target: <= 50 us per pose). Results are asserted for correctness, never for time.
+
+pytest-benchmark prints the table (group pose_solver): the node's one-frame scalar path
+(observe_frame + solve_frame), the same frame through the numpy batch path, and a batch of 1000.
+"""
 import numpy as np
 import pytest
 
-from omni_localizer.beacon_observations import observe_pixels
+from omni_localizer.beacon_observations import FrameObservations, ScalarLens, observe_frame, observe_pixels
 from omni_localizer.pose_solver import PoseSolver
 from synthetic import LENS_HEIGHT, PAPER_BEACONS, isotropic_cov, lens_model, render_pixels
 
@@ -24,16 +28,34 @@ def setup():
 
 @pytest.mark.benchmark(group='pose_solver')
 def test_bench_single_pose_from_angles(benchmark, setup):
-    """One frame at a time, as the localizer node does it (angles already computed)."""
+    """One frame, angles already computed: the scalar solve_frame."""
     model, solver, poses, pixels, cov = setup
-    obs = observe_pixels(model, pixels[:1], cov[:1])
-    result = benchmark(solver.solve, obs)
+    obs = FrameObservations.from_batch(observe_pixels(model, pixels[:1], cov[:1]))
+    result = benchmark(solver.solve_frame, obs)
     assert result.ok and np.hypot(result.x - poses[0, 0], result.y - poses[0, 1]) < 0.05
 
 
 @pytest.mark.benchmark(group='pose_solver')
+def test_bench_single_frame_pixels_to_angles(benchmark, setup):
+    """One frame's pixel -> (omega, alpha) + covariance (10 warm-started scalar Newton inversions)."""
+    model, solver, poses, pixels, cov = setup
+    lens = ScalarLens.for_model(model)
+    obs = benchmark(observe_frame, model, pixels[0], cov[0], None, 0.1, lens)
+    assert all(obs.valid)
+
+
+@pytest.mark.benchmark(group='pose_solver')
 def test_bench_single_pose_from_pixels(benchmark, setup):
-    """One frame including the pixel -> angle conversion through the camera model."""
+    """One frame from pixels, as the localizer node does it: observe_frame + solve_frame."""
+    model, solver, poses, pixels, cov = setup
+    lens = ScalarLens.for_model(model)
+    result = benchmark(solver.solve_pixels_frame, model, pixels[0], cov[0], None, 0.0, lens)
+    assert result.ok and np.hypot(result.x - poses[0, 0], result.y - poses[0, 1]) < 0.05
+
+
+@pytest.mark.benchmark(group='pose_solver')
+def test_bench_single_pose_from_pixels_through_numpy_batch(benchmark, setup):
+    """The same frame through the vectorised path (P = 1): what the node did before."""
     model, solver, poses, pixels, cov = setup
     batch = benchmark(solver.solve_pixels, model, pixels[:1], cov[:1])
     assert batch.ok[0]

@@ -126,3 +126,17 @@ def test_load_camera_model(tmp_path):
         lm.load_camera_model(str(path))
     with pytest.raises(ValueError, match='cannot read'):
         lm.load_camera_model(str(tmp_path / 'missing.yaml'))
+
+
+def test_load_camera_model_reads_omni_calib_calibration_files(tmp_path):
+    from omni_calib.calibration_file import save_calibration
+    from omni_calib.fisheye_model import FisheyeModel
+    model = FisheyeModel(231.5, 401.0, 398.5, [0.02, -0.002])
+    path = str(tmp_path / 'calibration.yaml')
+    save_calibration(path, model, figures={'rms_px': 0.05})
+    assert lm.load_camera_model(path).to_dict() == model.to_dict()
+    # omni_calib's validation applies to its own files
+    text = open(path).read().replace('odd_polynomial_equidistant', 'pinhole')
+    open(path, 'w').write(text)
+    with pytest.raises(ValueError, match='model must be'):
+        lm.load_camera_model(path)

@@ -1,0 +1,37 @@
+"""The camera-model parameters every image-geometry node declares, and the model they give.
+
+One table so the rectifier, the detector and the localizer agree on names, ranges and defaults
+(the simulator's true lens) and a whole-graph parameter file can set them once under ``/**``.
+"""
+import math
+
+from omni_common.params import ParameterError, ParamSpec
+
+from omni_calib.calibration_file import load_camera_model
+from omni_calib.fisheye_model import FULL_FIELD_DEG, FisheyeModel
+
+CAMERA_PARAMETERS = [
+    ParamSpec('calibration_file', '',
+              'camera calibration YAML written by `calibrate`; empty: use the camera_* parameters'),
+    ParamSpec('camera_f', 236.0, 'nominal lens focal length, px/rad', 10.0, 10000.0),
+    ParamSpec('camera_cx', 403.7, 'nominal principal point u, px', 0.0, 20000.0),
+    ParamSpec('camera_cy', 396.2, 'nominal principal point v, px', 0.0, 20000.0),
+    ParamSpec('camera_k', [0.018, -0.0021],
+              'nominal radial coefficients k1.. of r = f w (1 + k1 w^2 + k2 w^4 + ...)', -10.0, 10.0),
+    ParamSpec('image_width', 800, 'image width the lens model describes, px', 16, 20000),
+    ParamSpec('image_height', 800, 'image height the lens model describes, px', 16, 20000),
+    ParamSpec('camera_max_incidence_deg', FULL_FIELD_DEG / 2.0,
+              'half field of view of the nominal lens, deg', 10.0, 179.0),
+]
+
+
+def camera_model_from_parameters(values):
+    """The FisheyeModel of a calibration file, or the nominal one; ParameterError on failure."""
+    try:
+        if values.calibration_file:
+            return load_camera_model(values.calibration_file)
+        return FisheyeModel(values.camera_f, values.camera_cx, values.camera_cy, values.camera_k,
+                            values.image_width, values.image_height,
+                            math.radians(values.camera_max_incidence_deg))
+    except (OSError, ValueError) as exc:
+        raise ParameterError('camera model: %s' % ' '.join(str(exc).split())) from None
