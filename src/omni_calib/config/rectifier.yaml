@@ -1,15 +1,15 @@
 # Default parameters of the rectifier node (paper setup; the simulator's true lens as fallback).
 rectifier:
   ros__parameters:
-    calibration_file: ''          # calibration YAML from `calibrate`; empty = lens_* below
+    calibration_file: ''          # calibration YAML from `calibrate`; empty = camera_* below
     use_svr: false                # maps from the SVR mapping instead of the radius->angle model
-    lens_f: 236.0                 # px / rad
-    lens_cx: 403.7                # px
-    lens_cy: 396.2                # px
-    lens_k: [0.018, -0.0021]
-    lens_width: 800
-    lens_height: 800
-    lens_max_incidence_deg: 92.5
+    camera_f: 236.0               # px / rad
+    camera_cx: 403.7              # px
+    camera_cy: 396.2              # px
+    camera_k: [0.018, -0.0021]
+    image_width: 800
+    image_height: 800
+    camera_max_incidence_deg: 92.5
     rect_width: 640
     rect_height: 640
     rect_fov_deg: 120.0

@@ -4,13 +4,11 @@
 Bad frames (wrong encoding, size not matching the calibration, truncated data) are reported on
 /diagnostics with a throttled log line and skipped.
 """
-import math
-
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from omni_calib.calibration_file import CalibrationFileError, load_calibration
-from omni_calib.fisheye_model import FisheyeModel
+from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
 from omni_calib.rectify import camera_info_fields, panorama_maps, perspective_maps, remap
 from omni_common.diagnostics import OK, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, bgr_to_image, image_to_bgr
@@ -19,19 +17,9 @@ from omni_common.qos import SENSOR_QOS
 
 OPTICAL_FRAME = 'omni_camera_optical_frame'
 
-PARAMS = [
-    ParamSpec('calibration_file', '', 'calibration YAML written by `calibrate`; empty = use the '
-              'lens_* parameters below'),
+PARAMS = CAMERA_PARAMETERS + [
     ParamSpec('use_svr', False, 'build the maps from the SVR mapping in the calibration file '
               'instead of its radius->angle model'),
-    ParamSpec('lens_f', 236.0, 'fallback lens focal length, px per rad', 10.0, 10000.0),
-    ParamSpec('lens_cx', 403.7, 'fallback principal point u, px', 0.0, 20000.0),
-    ParamSpec('lens_cy', 396.2, 'fallback principal point v, px', 0.0, 20000.0),
-    ParamSpec('lens_k', [0.018, -0.0021], 'fallback radial coefficients k1.. of r = f w (1 + k1 w^2 + ...)',
-              -10.0, 10.0),
-    ParamSpec('lens_width', 800, 'fallback image width, px', 16, 20000),
-    ParamSpec('lens_height', 800, 'fallback image height, px', 16, 20000),
-    ParamSpec('lens_max_incidence_deg', 92.5, 'fallback half field of view, deg', 10.0, 179.0),
     ParamSpec('rect_width', 640, 'perspective image width, px', 16, 8000),
     ParamSpec('rect_height', 640, 'perspective image height, px', 16, 8000),
     ParamSpec('rect_fov_deg', 120.0, 'perspective horizontal field of view, deg', 1.0, 170.0),
@@ -71,22 +59,16 @@ class Rectifier(Node):
             self.model, self.p.rect_width, self.p.rect_height, self.p.panorama_width, self.p.panorama_height))
 
     def _load_model(self):
-        if self.p.calibration_file:
-            try:
-                calibration = load_calibration(self.p.calibration_file, load_svr=self.p.use_svr)
-            except CalibrationFileError as exc:
-                raise ParameterError('calibration_file: %s' % exc) from None
-            if self.p.use_svr and calibration.svr is None:
-                raise ParameterError('use_svr is set but %s has no SVR mapping' % self.p.calibration_file)
-            model = calibration.camera_model
-            return model, (calibration.svr.tabulated() if self.p.use_svr else model)
+        if not (self.p.calibration_file and self.p.use_svr):
+            model = camera_model_from_parameters(self.p)
+            return model, model
         try:
-            model = FisheyeModel(self.p.lens_f, self.p.lens_cx, self.p.lens_cy, k=list(self.p.lens_k),
-                                 width=self.p.lens_width, height=self.p.lens_height,
-                                 max_incidence=math.radians(self.p.lens_max_incidence_deg))
-        except ValueError as exc:
-            raise ParameterError('lens_* parameters: %s' % exc) from None
-        return model, model
+            calibration = load_calibration(self.p.calibration_file, load_svr=True)
+        except CalibrationFileError as exc:
+            raise ParameterError('calibration_file: %s' % exc) from None
+        if calibration.svr is None:
+            raise ParameterError('use_svr is set but %s has no SVR mapping' % self.p.calibration_file)
+        return calibration.camera_model, calibration.svr.tabulated()
 
     def on_image(self, msg):
         try:
