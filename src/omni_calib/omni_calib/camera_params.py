@@ -9,17 +9,18 @@ from omni_common.params import ParameterError, ParamSpec
 
 from omni_calib.calibration_file import load_camera_model
 from omni_calib.fisheye_model import FULL_FIELD_DEG, FisheyeModel
+NOMINAL_LENS = dict(f=236.0, cx=403.7, cy=396.2, k=(0.018, -0.0021), width=800, height=800)  # TEMP
 
 CAMERA_PARAMETERS = [
     ParamSpec('calibration_file', '',
               'camera calibration YAML written by `calibrate`; empty: use the camera_* parameters'),
-    ParamSpec('camera_f', 236.0, 'nominal lens focal length, px/rad', 10.0, 10000.0),
-    ParamSpec('camera_cx', 403.7, 'nominal principal point u, px', 0.0, 20000.0),
-    ParamSpec('camera_cy', 396.2, 'nominal principal point v, px', 0.0, 20000.0),
-    ParamSpec('camera_k', [0.018, -0.0021],
+    ParamSpec('camera_f', NOMINAL_LENS['f'], 'nominal lens focal length, px/rad', 10.0, 10000.0),
+    ParamSpec('camera_cx', NOMINAL_LENS['cx'], 'nominal principal point u, px', 0.0, 20000.0),
+    ParamSpec('camera_cy', NOMINAL_LENS['cy'], 'nominal principal point v, px', 0.0, 20000.0),
+    ParamSpec('camera_k', list(NOMINAL_LENS['k']),
               'nominal radial coefficients k1.. of r = f w (1 + k1 w^2 + k2 w^4 + ...)', -10.0, 10.0),
-    ParamSpec('image_width', 800, 'image width the lens model describes, px', 16, 20000),
-    ParamSpec('image_height', 800, 'image height the lens model describes, px', 16, 20000),
+    ParamSpec('image_width', NOMINAL_LENS['width'], 'image width the lens model describes, px', 16, 20000),
+    ParamSpec('image_height', NOMINAL_LENS['height'], 'image height the lens model describes, px', 16, 20000),
     ParamSpec('camera_max_incidence_deg', FULL_FIELD_DEG / 2.0,
               'half field of view of the nominal lens, deg', 10.0, 179.0),
 ]

@@ -19,15 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from omni_calib.fisheye_model import FisheyeModel
+NOMINAL_LENS = dict(f=236.0, cx=403.7, cy=396.2, k=(0.018, -0.0021), width=800, height=800)  # TEMP
+from omni_common.beacon_map import PAPER_BEACONS, PAPER_LENS_HEIGHT
 
-# The paper's lens as the simulator renders it (nominal; a calibration file replaces it).
-NOMINAL_LENS = dict(f=236.0, cx=403.7, cy=396.2, k=(0.018, -0.0021), width=800, height=800)
 # Rays this close to the horizon (or above it) cannot see a ceiling beacon with a finite range.
 MAX_USABLE_INCIDENCE = np.radians(88.0)
-
-
-PAPER_BEACONS = {'a': (0.0, 0.0, 2.43), 'b': (1.67, 0.0, 2.46)}
-PAPER_LENS_HEIGHT = 0.88
 
 
 def nominal_camera_model():

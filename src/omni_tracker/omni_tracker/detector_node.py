@@ -22,15 +22,14 @@ from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
 from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
-from omni_calib.calibration_file import load_camera_model
-from omni_calib.fisheye_model import FisheyeModel
+from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
+from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_geometry import BeaconMap, PairConsistency
 from omni_tracker.detector import BeaconDetector, DetectorConfig
 from omni_tracker.messages import detection_message, parse_status
 
-PARAMS = [
-    ParamSpec('beacon_names', ['a', 'b'], 'beacon identities, in beacon order'),
+PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
               'beacon colours, BGR 0..255, three values per beacon in beacon order', 0.0, 255.0),
     ParamSpec('initial_pixels', [-1.0, -1.0, -1.0, -1.0],
@@ -50,18 +49,6 @@ PARAMS = [
               'camera model (rejects same-hue decoys); false: colour and last position only'),
     ParamSpec('require_geometry', True, 'when every (A, B) pairing contradicts the map, detect neither '
               '(false: each its best candidate anyway)'),
-    ParamSpec('beacon_positions', [0.0, 0.0, 2.43, 1.67, 0.0, 2.46],
-              'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0, 1000.0),
-    ParamSpec('lens_height', 0.88, 'height of the lens above the floor, m', 0.05, 10.0),
-    ParamSpec('calibration_file', '',
-              'camera calibration YAML (omni_calib calibrate); empty: use the camera_* parameters'),
-    ParamSpec('camera_f', 236.0, 'fisheye focal length, px/rad', 10.0, 5000.0),
-    ParamSpec('camera_cx', 403.7, 'principal point u, px', 0.0, 10000.0),
-    ParamSpec('camera_cy', 396.2, 'principal point v, px', 0.0, 10000.0),
-    ParamSpec('camera_k', [0.018, -0.0021], 'odd-polynomial radial distortion coefficients k1, k2, ...',
-              -10.0, 10.0),
-    ParamSpec('image_width', 800, 'image width, px', 1, 100000),
-    ParamSpec('image_height', 800, 'image height, px', 1, 100000),
     ParamSpec('geometry_pixel_sigma', 1.5, 'pixel error assumed along the image radius when checking '
               'the beacon spacing (detection + calibration), px', 0.01, 50.0),
     ParamSpec('geometry_distance_sigma', 0.05, 'spacing error assumed besides the pixel error '
@@ -77,20 +64,14 @@ def build_geometry(p, names):
     """PairConsistency from the parameters, or None when use_geometry is off."""
     if not p.use_geometry:
         return None
-    if len(p.beacon_positions) != 3 * len(names):
-        raise ParameterError("parameter 'beacon_positions' needs 3 values per beacon (%d names, %d values)"
-                             % (len(names), len(p.beacon_positions)))
+    _, positions = beacon_map_from_parameters(p)
+    model = camera_model_from_parameters(p)
     try:
-        if p.calibration_file:
-            model = load_camera_model(p.calibration_file)
-        else:
-            model = FisheyeModel(p.camera_f, p.camera_cx, p.camera_cy, p.camera_k,
-                                 p.image_width, p.image_height)
-        beacon_map = BeaconMap({n: p.beacon_positions[3 * i:3 * i + 3] for i, n in enumerate(names)},
+        beacon_map = BeaconMap(dict(zip(names, positions.tolist())),
                                p.lens_height)
         return PairConsistency(model, beacon_map, p.geometry_pixel_sigma, p.geometry_distance_sigma,
                                p.geometry_gate)
-    except ValueError as exc:   # CalibrationFileError is a ValueError too
+    except ValueError as exc:
         raise ParameterError('beacon geometry: %s' % exc) from None
 
 

@@ -5,7 +5,8 @@ Trackers that are tracking are updated first; then a tracker that was not tracki
 detector knows the beacon map, consistent with the beacons tracked on that same frame. Used by the
 bag tests and tools. No rclpy here.
 """
-from omni_tracker.beacon_geometry import PAPER_BEACONS, paper_consistency
+from omni_common.beacon_map import PAPER_BEACONS
+from omni_tracker.beacon_geometry import paper_consistency
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker
 from omni_tracker.detector import BeaconDetector
 
