@@ -17,7 +17,6 @@ solver objects offline, in this process, over both bags.
 """
 import json
 import math
-import os
 import subprocess
 from pathlib import Path
 

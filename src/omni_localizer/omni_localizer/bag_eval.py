@@ -8,11 +8,12 @@ Live (default): starts the detector, one tracker per beacon and the localizer as
 processes, replays the bag's images into them at ``--rate`` x recorded speed, and records
 /agv/pose. ``--offline`` runs the same algorithm objects over the bag in this process without DDS
 (deterministic, fast); ``--geometry-only`` skips detection and tracking and solves the simulator's
-exact beacon pixels (isolates camera model + solver). Prints the paper's table layout at the
+exact beacon pixels (isolates camera model + solver). Live, it also counts the frames every
+tracker processed (their per-frame status; JSON ``frames_received``), so frames lost on the way
+into the graph are told apart from frames the localizer did not solve. Prints the paper's table layout at the
 waypoints (or notes their absence), the error summary, and writes the JSON summary and the plot.
 """
 import argparse
-import math
 import os
 import sys
 import tempfile
@@ -374,10 +375,10 @@ def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=
     else:
         lines.append('(no waypoint marks in this bag: evaluated over all %d frames)\n'
                      % len(ground_truth.frame_stamps))
-    lines.append(evaluation.format_summary(summary))
+    text = evaluation.format_summary(summary)
     if frames_received is not None:
-        lines.append('frames processed by every tracker %d of %d replayed\n'
-                     % (frames_received, summary['frames']))
+        text += 'frames processed by every tracker: %d of %d replayed\n' % (frames_received, summary['frames'])
+    lines.append(text)
     if summary.get('rejected'):
         lines.append('frames without a pose by reason: %s\n' % ', '.join(
             '%s %d' % item for item in sorted(summary['rejected'].items())))

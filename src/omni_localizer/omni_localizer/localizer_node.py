@@ -33,7 +33,8 @@ PARAMETERS = [
               'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0, 1000.0),
     ParamSpec('lens_height', 0.88, 'height of the lens above the floor, m', 0.05, 10.0),
     ParamSpec('calibration_file', '',
-              'camera calibration YAML (FisheyeModel mapping); empty: use the camera_* parameters'),
+              'omni_calib calibration file (or a plain FisheyeModel YAML mapping); empty: use the '
+              'camera_* parameters'),
     ParamSpec('camera_f', 236.0, 'fisheye focal length, px/rad', 10.0, 5000.0),
     ParamSpec('camera_cx', 403.7, 'principal point u, px', 0.0, 10000.0),
     ParamSpec('camera_cy', 396.2, 'principal point v, px', 0.0, 10000.0),
