@@ -14,6 +14,7 @@ localizer:
     camera_k: [0.018, -0.0021]
     image_width: 800
     image_height: 800
+    camera_max_incidence_deg: 92.5
     pixel_sigma_floor: 0.1
     default_pixel_sigma: 1.0
     min_incidence_deg: 2.0

@@ -24,6 +24,8 @@ from types import SimpleNamespace
 import numpy as np
 import yaml
 
+from omni_calib.camera_params import camera_model_from_parameters
+from omni_common.beacon_map import beacon_map_from_parameters
 from omni_localizer import evaluation, offline_eval
 from omni_localizer.bag_truth import IMAGE_TOPIC, read_ground_truth
 
@@ -128,10 +130,11 @@ def run_offline(bag_path, values, colours, seed=0, progress=True):
     """Detector + trackers (omni_tracker.pipeline) + the localizer's solver, frame by frame."""
     from omni_tracker.appearance import BeaconAppearance
     from omni_tracker.pipeline import track_frames
-    from omni_localizer.localizer_node import beacon_positions, build_camera_model, build_solver
+    from omni_localizer.localizer_node import build_solver
+
     from omni_localizer.pose_solver import REASON_KEYS
-    names, _ = beacon_positions(values)
-    solver, model = build_solver(values), build_camera_model(values)
+    names, _ = beacon_map_from_parameters(values)
+    solver, model = build_solver(values), camera_model_from_parameters(values)
     appearances = [BeaconAppearance(n, c) for n, c in zip(names, colours)]
     stamps = []
     frames = ((bgr, stamp_s) for bgr, stamp_s, stamp_ns in _recording(image_frames(bag_path, progress), stamps))
@@ -167,9 +170,9 @@ def _recording(frames, stamps):
 
 
 def run_geometry_only(ground_truth, values):
-    from omni_localizer.localizer_node import build_camera_model, build_solver
+    from omni_localizer.localizer_node import build_solver
     return offline_eval.solve_ground_truth_pixels(ground_truth, build_solver(values),
-                                                  build_camera_model(values))
+                                                  camera_model_from_parameters(values))
 
 
 # ---------------------------------------------------------------- live graph
@@ -207,10 +210,9 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     from omni_common.qos import RELIABLE_QOS
     from omni_common.replayer import ReplayOptions, Replayer
     from omni_localizer.localizer_messages import quaternion_to_yaw, stamp_to_ns
-    from omni_localizer.localizer_node import beacon_positions
     from omni_testing.processes import NodeProcesses
 
-    names, _ = beacon_positions(values)
+    names, _ = beacon_map_from_parameters(values)
     if log_dir:
         os.makedirs(log_dir, exist_ok=True)
     else:
@@ -429,10 +431,10 @@ def main(argv=None):
         _check_output(args.plot, args.overwrite)
         graph = load_graph_params(args.params) if args.params else {}
         values = localizer_values(graph, args.calibration)
-        from omni_localizer.localizer_node import beacon_positions, build_camera_model, build_solver
-        names, positions = beacon_positions(values)
+        from omni_localizer.localizer_node import build_solver
+        names, positions = beacon_map_from_parameters(values)
         build_solver(values)
-        build_camera_model(values)          # fail early on a bad calibration file
+        camera_model_from_parameters(values)          # fail early on a bad calibration file
         ground_truth = read_ground_truth(args.bag)
         latencies = frames_received = None
         if args.geometry_only:

@@ -2,10 +2,8 @@
 import math
 
 import numpy as np
-import yaml
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 
-from omni_calib.fisheye_model import FisheyeModel
 
 # Variance published for the pose components the solver does not estimate (z, roll, pitch):
 # large, as REP-145 / robot_localization expect for "unknown".
@@ -85,27 +83,3 @@ def path_pose(pose_msg):
     stamped.header = pose_msg.header
     stamped.pose = pose_msg.pose.pose
     return stamped
-
-
-def load_camera_model(path):
-    """The camera model of a calibration file. An omni_calib calibration file (it has
-    ``schema_version``) is read by omni_calib.calibration_file.load_camera_model, the one loader
-    the whole graph uses; a plain FisheyeModel mapping (at the top level or under
-    ``camera_model``, no schema_version) is still accepted. Raises ValueError with a clear reason."""
-    from omni_calib.calibration_file import load_camera_model as load_calibrated_model
-    try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise ValueError('cannot read calibration file %s: %s' % (path, exc.strerror)) from None
-    except yaml.YAMLError as exc:
-        raise ValueError('calibration file %s is not valid YAML: %s'
-                         % (path, ' '.join(str(exc).split()))) from None
-    if isinstance(data, dict) and 'schema_version' in data:
-        return load_calibrated_model(path)        # CalibrationFileError is a ValueError
-    if isinstance(data, dict) and isinstance(data.get('camera_model'), dict):
-        data = data['camera_model']
-    try:
-        return FisheyeModel.from_dict(data)
-    except ValueError as exc:
-        raise ValueError('calibration file %s: %s' % (path, exc)) from None

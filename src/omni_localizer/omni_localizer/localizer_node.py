@@ -15,33 +15,19 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 
-from omni_calib.fisheye_model import FisheyeModel
+from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
+from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import ScalarLens
-from omni_localizer.localizer_messages import (TrackError, load_camera_model, path_pose,
+from omni_localizer.localizer_messages import (TrackError, path_pose,
                                                pose_message, stamp_to_ns, status_state,
                                                track_measurement)
 from omni_localizer.pose_solver import REASON_KEYS, REASONS, PoseSolver, SolverConfig
 from omni_localizer.track_sync import TrackSynchronizer
 
-PARAMETERS = [
-    ParamSpec('beacon_names', ['a', 'b'],
-              'beacon names; beacon <name> is tracked on /omni/beacon_<name>/track'),
-    ParamSpec('beacon_positions', [0.0, 0.0, 2.43, 1.67, 0.0, 2.46],
-              'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0, 1000.0),
-    ParamSpec('lens_height', 0.88, 'height of the lens above the floor, m', 0.05, 10.0),
-    ParamSpec('calibration_file', '',
-              'omni_calib calibration file (or a plain FisheyeModel YAML mapping); empty: use the '
-              'camera_* parameters'),
-    ParamSpec('camera_f', 236.0, 'fisheye focal length, px/rad', 10.0, 5000.0),
-    ParamSpec('camera_cx', 403.7, 'principal point u, px', 0.0, 10000.0),
-    ParamSpec('camera_cy', 396.2, 'principal point v, px', 0.0, 10000.0),
-    ParamSpec('camera_k', [0.018, -0.0021], 'odd-polynomial radial distortion coefficients k1, k2, ...',
-              -10.0, 10.0),
-    ParamSpec('image_width', 800, 'image width, px', 1, 100000),
-    ParamSpec('image_height', 800, 'image height, px', 1, 100000),
+PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('pixel_sigma_floor', 0.1, 'pixel noise added in quadrature to every track covariance, px',
               0.0, 100.0),
     ParamSpec('default_pixel_sigma', 1.0, 'pixel noise assumed when a track carries no covariance, px',
@@ -69,22 +55,9 @@ PARAMETERS = [
 ]
 
 
-def beacon_positions(values):
-    names = list(values.beacon_names)
-    flat = list(values.beacon_positions)
-    if len(names) < 2:
-        raise ParameterError('beacon_names needs at least two beacons, got %r' % (names,))
-    if len(set(names)) != len(names) or not all(names):
-        raise ParameterError('beacon_names must be unique and non-empty, got %r' % (names,))
-    if len(flat) != 3 * len(names):
-        raise ParameterError('beacon_positions must hold x, y, z for each of the %d beacons (%d numbers), '
-                             'got %d' % (len(names), 3 * len(names), len(flat)))
-    return names, np.asarray(flat, dtype=float).reshape(-1, 3)
-
-
 def build_solver(values):
     """PoseSolver from the parameter namespace (shared with the offline evaluation)."""
-    _, positions = beacon_positions(values)
+    _, positions = beacon_map_from_parameters(values)
     try:
         config = SolverConfig(min_incidence=math.radians(values.min_incidence_deg),
                               max_incidence=math.radians(values.max_incidence_deg),
@@ -97,23 +70,13 @@ def build_solver(values):
         raise ParameterError('localizer parameters: %s' % exc) from None
 
 
-def build_camera_model(values):
-    try:
-        if values.calibration_file:
-            return load_camera_model(values.calibration_file)
-        return FisheyeModel(values.camera_f, values.camera_cx, values.camera_cy, values.camera_k,
-                            values.image_width, values.image_height)
-    except ValueError as exc:
-        raise ParameterError('camera model: %s' % exc) from None
-
-
 class LocalizerNode(Node):
     def __init__(self):
         super().__init__('localizer')
         self.values = declare_parameters(self, PARAMETERS)
-        self.names, _ = beacon_positions(self.values)
+        self.names, _ = beacon_map_from_parameters(self.values)
         self.solver = build_solver(self.values)
-        self.camera_model = build_camera_model(self.values)
+        self.camera_model = camera_model_from_parameters(self.values)
         self.lens = ScalarLens.for_model(self.camera_model)
         self.sync = TrackSynchronizer(self.names, self.values.sync_timeout, self.values.sync_max_pending)
         self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, '/agv/pose', RELIABLE_QOS)

@@ -4,7 +4,9 @@ import os
 import pytest
 import yaml
 
-from omni_localizer.localizer_node import PARAMETERS, beacon_positions, build_camera_model, build_solver
+from omni_calib.camera_params import camera_model_from_parameters as build_camera_model
+from omni_common.beacon_map import beacon_map_from_parameters as beacon_positions
+from omni_localizer.localizer_node import PARAMETERS, build_solver
 from omni_common.params import ParameterError
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'localizer.yaml')

@@ -109,34 +109,27 @@ def test_pose_message_layout():
     assert full[2, 2] == full[3, 3] == full[4, 4] == lm.UNKNOWN_VARIANCE
 
 
-def test_load_camera_model(tmp_path):
-    from omni_calib.fisheye_model import FisheyeModel
-    model = FisheyeModel(236.0, 403.7, 396.2, [0.018, -0.0021])
+def test_calibration_file_gives_the_camera_model(tmp_path):
+    """The localizer reads calibration files through omni_calib's one loader."""
+    from types import SimpleNamespace
+
     import yaml
-    path = tmp_path / 'calibration.yaml'
-    path.write_text(yaml.safe_dump({'camera_model': model.to_dict(), 'rms_px': 0.1}))
-    assert lm.load_camera_model(str(path)).to_dict() == model.to_dict()
-    path.write_text(yaml.safe_dump(model.to_dict()))
-    assert lm.load_camera_model(str(path)).to_dict() == model.to_dict()
-    path.write_text('f: [unclosed')
-    with pytest.raises(ValueError, match='not valid YAML'):
-        lm.load_camera_model(str(path))
-    path.write_text('cx: 1\ncy: 2\n')
-    with pytest.raises(ValueError, match="lacks required field 'f'"):
-        lm.load_camera_model(str(path))
-    with pytest.raises(ValueError, match='cannot read'):
-        lm.load_camera_model(str(tmp_path / 'missing.yaml'))
-
-
-def test_load_camera_model_reads_omni_calib_calibration_files(tmp_path):
     from omni_calib.calibration_file import save_calibration
+    from omni_calib.camera_params import camera_model_from_parameters
     from omni_calib.fisheye_model import FisheyeModel
+    from omni_common.params import ParameterError
     model = FisheyeModel(231.5, 401.0, 398.5, [0.02, -0.002])
     path = str(tmp_path / 'calibration.yaml')
     save_calibration(path, model, figures={'rms_px': 0.05})
-    assert lm.load_camera_model(path).to_dict() == model.to_dict()
-    # omni_calib's validation applies to its own files
+    assert camera_model_from_parameters(SimpleNamespace(calibration_file=path)).to_dict() == model.to_dict()
+    # omni_calib's validation applies: a tampered file or a bare model mapping is refused clearly
     text = open(path).read().replace('odd_polynomial_equidistant', 'pinhole')
     open(path, 'w').write(text)
-    with pytest.raises(ValueError, match='model must be'):
-        lm.load_camera_model(path)
+    with pytest.raises(ParameterError, match='model must be'):
+        camera_model_from_parameters(SimpleNamespace(calibration_file=path))
+    bare = tmp_path / 'bare.yaml'
+    bare.write_text(yaml.safe_dump(model.to_dict()))
+    with pytest.raises(ParameterError, match='camera model'):
+        camera_model_from_parameters(SimpleNamespace(calibration_file=str(bare)))
+    with pytest.raises(ParameterError, match='camera model'):
+        camera_model_from_parameters(SimpleNamespace(calibration_file=str(tmp_path / 'missing.yaml')))

@@ -26,6 +26,7 @@ beacon_detector:
     camera_k: [0.018, -0.0021]
     image_width: 800
     image_height: 800
+    camera_max_incidence_deg: 92.5
     geometry_pixel_sigma: 1.5
     geometry_distance_sigma: 0.05
     geometry_gate: 3.0
