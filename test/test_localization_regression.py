@@ -25,7 +25,7 @@ import pytest
 
 from omni_localizer import bag_eval
 from omni_sim.bag_library import bag_hashes, ensure_bag, read_manifest
-from omni_testing.processes import find_executable
+from omni_common.processes import find_executable
 
 WORKSPACE = Path(__file__).resolve().parents[1]
 MANIFEST_ROOT = WORKSPACE / 'src' / 'omni_localizer' / 'test' / 'regression_bags'

@@ -9,7 +9,6 @@
 
   <exec_depend>omni_calib</exec_depend>
   <exec_depend>omni_common</exec_depend>
-  <exec_depend>omni_testing</exec_depend>
   <exec_depend>omni_tracker</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -23,6 +22,7 @@
   <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>omni_testing</test_depend>
   <test_depend>omni_sim</test_depend>
 
   <export>

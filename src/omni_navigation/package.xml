@@ -9,11 +9,9 @@
 
   <exec_depend>omni_common</exec_depend>
   <exec_depend>omni_localizer</exec_depend>
-  <!-- closed_loop runs the whole simulated graph and reuses omni_testing's process helpers -->
   <exec_depend>omni_sim</exec_depend>
   <exec_depend>omni_tracker</exec_depend>
   <exec_depend>agv_base_driver</exec_depend>
-  <exec_depend>omni_testing</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
@@ -29,6 +27,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>omni_testing</test_depend>
   <test_depend>python3-pytest-benchmark</test_depend>
 
   <export>

@@ -210,7 +210,7 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     from omni_common.qos import RELIABLE_QOS
     from omni_common.replayer import ReplayOptions, Replayer
     from omni_localizer.localizer_messages import quaternion_to_yaw, stamp_to_ns
-    from omni_testing.processes import NodeProcesses
+    from omni_common.processes import NodeProcesses
 
     names, _ = beacon_map_from_parameters(values)
     if log_dir:

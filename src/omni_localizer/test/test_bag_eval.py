@@ -56,7 +56,7 @@ def test_offline_pipeline_on_the_occlusion_bag(capsys):
 
 def test_live_graph_on_the_occlusion_bag(tmp_path):
     """bag_eval starts detector, trackers and localizer as separate processes and replays."""
-    from omni_testing.processes import find_executable
+    from omni_common.processes import find_executable
     out_json = tmp_path / 'live.json'
     result = subprocess.run([find_executable('omni_localizer', 'bag_eval'), bag('stress_occlusion_short'),
                              '--json', str(out_json), '--quiet', '--log-dir', str(tmp_path / 'logs'),
@@ -72,7 +72,7 @@ def test_live_graph_on_the_occlusion_bag(tmp_path):
 
 
 def test_bad_inputs_give_one_line_and_a_non_zero_exit(tmp_path):
-    from omni_testing.processes import find_executable
+    from omni_common.processes import find_executable
     exe = find_executable('omni_localizer', 'bag_eval')
     bad_params = tmp_path / 'graph.yaml'
     bad_params.write_text('localizer: [1, 2]\n')

@@ -11,7 +11,7 @@ from nav_msgs.msg import Odometry, Path
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import wrap_angle
 from omni_localizer.localizer_messages import quaternion_to_yaw, stamp_to_ns
-from omni_testing.probe import spin_for, spin_until, wait_for_node
+from omni_common.graph_probe import spin_for, spin_until, wait_for_node
 from synthetic import lens_model, render_pixels
 
 POSES = np.array([[1.31, 1.35, math.radians(45)], [0.66, 3.0, math.radians(-89)],

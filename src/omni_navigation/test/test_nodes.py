@@ -12,7 +12,7 @@ from std_srvs.srv import Trigger
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 from omni_navigation.messages import fill_pose, path_message, stamp_seconds
 from omni_navigation.path_following import distance_to_polyline
-from omni_testing.probe import spin_for, spin_until, wait_for_node
+from omni_common.graph_probe import spin_for, spin_until, wait_for_node
 from simulation import unicycle_step
 
 

@@ -15,7 +15,7 @@ from sensor_msgs.msg import Image
 
 from omni_common.image_codec import bgr_to_image
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
-from omni_testing.probe import spin_for, spin_until, wait_for_node
+from omni_common.graph_probe import spin_for, spin_until, wait_for_node
 from omni_tracker.synthetic_scene import SequenceSpec, make_sequence
 
 BASE_NS = 1_000_000_000_000

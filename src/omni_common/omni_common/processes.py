@@ -1,4 +1,7 @@
-"""Start workspace executables as separate processes, the way ``ros2 run`` does."""
+"""Start workspace executables as separate processes, the way ``ros2 run`` does.
+
+Used by the tools that run a whole graph (bag_eval, closed_loop) and by the tests.
+"""
 import os
 import signal
 import subprocess

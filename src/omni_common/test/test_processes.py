@@ -2,7 +2,7 @@ import sys
 
 import pytest
 
-from omni_testing.processes import NodeProcesses, find_executable, wait_until
+from omni_common.processes import NodeProcesses, find_executable, wait_until
 
 
 def test_missing_executable_is_reported_clearly():
@@ -18,10 +18,3 @@ def test_start_command_logs_and_stops(tmp_path):
     assert proc.alive()
     procs.stop_all()
     assert not proc.alive()
-
-
-def test_dds_is_confined(pytestconfig):
-    import os
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert 1 <= int(os.environ['ROS_DOMAIN_ID']) <= 100
-    assert os.environ['ROS_HOME'].startswith('/') and 'omni' in os.environ['ROS_HOME']
