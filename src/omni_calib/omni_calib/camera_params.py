@@ -8,8 +8,7 @@ import math
 from omni_common.params import ParameterError, ParamSpec
 
 from omni_calib.calibration_file import load_camera_model
-from omni_calib.fisheye_model import FULL_FIELD_DEG, FisheyeModel
-NOMINAL_LENS = dict(f=236.0, cx=403.7, cy=396.2, k=(0.018, -0.0021), width=800, height=800)  # TEMP
+from omni_calib.fisheye_model import FULL_FIELD_DEG, NOMINAL_LENS, FisheyeModel
 
 CAMERA_PARAMETERS = [
     ParamSpec('calibration_file', '',

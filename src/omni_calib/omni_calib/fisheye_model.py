@@ -17,6 +17,8 @@ import numpy as np
 
 FULL_FIELD_DEG = 185.0
 MAX_INCIDENCE_RAD = math.radians(FULL_FIELD_DEG / 2.0)
+# The simulator's true lens, and every node's default lens until a calibration file is given.
+NOMINAL_LENS = dict(f=236.0, cx=403.7, cy=396.2, k=(0.018, -0.0021), width=800, height=800)
 
 # base_link -> optical: x_opt = y_base, y_opt = -x_base, z_opt = z_base (a rotation, det +1).
 OPTICAL_FROM_BASE = np.array([[0.0, 1.0, 0.0],

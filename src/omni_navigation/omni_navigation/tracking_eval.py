@@ -66,9 +66,10 @@ def format_summary(summary):
                        ('obstacle_clearance', 'closest approach to obstacle'),
                        ('duration', 'duration')):
         if key in summary and summary[key] is not None:
-            unit = 's' if key == 'duration' else 'cm'
-            scale = 1.0 if key == 'duration' else 100.0
-            rows.append((label, '%.1f %s' % (scale * summary[key], unit)))
+            if key == 'duration':
+                rows.append((label, '%.1f s' % summary[key]))
+            else:  # pose errors are sub-centimetre: millimetres say more
+                rows.append((label, '%.1f mm' % (1000.0 * summary[key])))
     width = max(len(label) for label, _ in rows)
     return '\n'.join('%-*s  %s' % (width, label, value) for label, value in rows)
 

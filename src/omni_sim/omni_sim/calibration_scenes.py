@@ -29,11 +29,11 @@ import math
 import cv2
 import numpy as np
 
-from omni_calib.fisheye_model import FisheyeModel
+from omni_calib.fisheye_model import NOMINAL_LENS, FisheyeModel
 from omni_calib.targets import GRID_TARGET, board_object_points, grid_target_points, ideal_equidistant
 
-# The simulator's true lens (shared with the scene renderer); FisheyeModel(**TRUE_LENS).
-TRUE_LENS = dict(f=236.0, cx=403.7, cy=396.2, k=[0.018, -0.0021], width=800, height=800)
+# The simulator's true lens (the scene YAML renders the same one); FisheyeModel(**TRUE_LENS).
+TRUE_LENS = NOMINAL_LENS
 
 
 # Cylinder rig: radius, top and bottom of the wall (m) relative to the lens, line count and width.

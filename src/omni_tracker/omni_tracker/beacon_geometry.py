@@ -18,8 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omni_calib.fisheye_model import FisheyeModel
-NOMINAL_LENS = dict(f=236.0, cx=403.7, cy=396.2, k=(0.018, -0.0021), width=800, height=800)  # TEMP
+from omni_calib.fisheye_model import NOMINAL_LENS, FisheyeModel
 from omni_common.beacon_map import PAPER_BEACONS, PAPER_LENS_HEIGHT
 
 # Rays this close to the horizon (or above it) cannot see a ceiling beacon with a finite range.
