@@ -13,7 +13,7 @@ COLCON_FLAGS := --base-paths src --event-handlers console_cohesion- summary+
 PYTEST_FLAGS ?= -W ignore::DeprecationWarning --benchmark-max-time=0.2 --benchmark-min-rounds=3 \
   --benchmark-columns=min,median,mean,max,rounds --benchmark-sort=name
 
-.PHONY: test demo sim bags build unit graph-tests env lock clean bench
+.PHONY: test demo sim bags warm-bags build unit graph-tests env lock clean bench
 
 # Environment: rebuilt only when the lock file changes (the stamp carries the lock's hash).
 env: $(STAMP)
@@ -36,7 +36,11 @@ lock:
 build: env
 	flock .colcon.lock $(RUN) colcon build $(COLCON_FLAGS)
 
-unit: build
+# The long simulator bags the tests use, rendered once per generator version, two at a time.
+warm-bags: build
+	$(RUN) install/omni_sim/lib/omni_sim/generate_bags --warm-cache --jobs 2 --no-progress
+
+unit: build warm-bags
 	$(RUN) colcon test $(COLCON_FLAGS) --executor sequential --return-code-on-test-failure \
 	  --pytest-args -q -p no:cacheprovider $(PYTEST_FLAGS)
 	$(RUN) colcon test-result --all --verbose
@@ -48,7 +52,7 @@ test: unit graph-tests
 
 # Experiments 1 and 2 through the live graph, next to the paper's Tables 1-2 (renders the bags once).
 DEMO_OUT ?= demo_results
-demo: build
+demo: build warm-bags
 	$(RUN) install/omni_localizer/lib/omni_localizer/demo --out $(DEMO_OUT)
 
 # Closed loop: camera simulator, firmware simulator, base driver and the whole graph drive a rectangle.

@@ -505,6 +505,11 @@ def _locked(lock_path):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def is_cached(name, scene_path=None):
+    """True when ensure_bag(name) would return at once, without rendering."""
+    return (bags_root() / 'generated' / generator_hash(scene_path) / name / TRUTH_FILE).is_file()
+
+
 def ensure_bag(name, scene_path=None, progress=True):
     """Path (str) of the named bag in the cache, rendering it once (tqdm bar) if missing.
 

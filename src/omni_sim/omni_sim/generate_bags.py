@@ -6,12 +6,14 @@
   generate_bags --check --out bags                    # re-render the committed set, compare hashes
   generate_bags --list
   generate_bags --prune-cache                         # drop cached bags of older generator versions
+  generate_bags --warm-cache --jobs 2                 # render the test/demo cache, in parallel
   generate_bags --bags experiment2 --out /tmp/b --preview /tmp/previews
 
 Existing bags are never replaced unless --overwrite is given. Errors are one line on stderr and
 a non-zero exit status.
 """
 import argparse
+import os
 import shutil
 import sys
 import tempfile
@@ -31,6 +33,11 @@ def _parser():
     choice.add_argument('--list', action='store_true', help='list the bags and exit')
     choice.add_argument('--prune-cache', action='store_true',
                         help='delete bags/generated/<hash> folders of older generator versions')
+    choice.add_argument('--warm-cache', action='store_true',
+                        help='render every on-demand bag into bags/generated/<hash> (what tests '
+                        'and the demo use) unless already there')
+    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
+                        help='bags rendered at once by --warm-cache (default: one per core)')
     parser.add_argument('--out', help='output folder (default: bags/ for committed, '
                         'bags/generated for full)')
     parser.add_argument('--scene', help='scene YAML (default: the paper room)')
@@ -109,9 +116,30 @@ def check(out, scene=None, progress=True):
                   if expected.get(rel) != actual.get(rel))
 
 
+def _ensure_quietly(name):
+    return name, bag_library.ensure_bag(name, progress=False)
+
+
+def warm_cache(jobs, progress=True):
+    """ensure_bag for every on-demand bag, ``jobs`` at a time (rendering is one core each)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from tqdm import tqdm
+    missing = [n for n in FULL if not bag_library.is_cached(n)]
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool, \
+            tqdm(total=len(missing), unit='bag', desc='warm cache', disable=not progress) as bar:
+        for name, path in pool.map(_ensure_quietly, missing):
+            bar.update(1)
+            bar.write('%-24s %s' % (name, path))
+    return missing
+
+
 def main(argv=None):
     args = _parser().parse_args(argv)
     try:
+        if args.warm_cache:
+            rendered = warm_cache(args.jobs, not args.no_progress)
+            print('bag cache ready (%d rendered, %d already there)' % (len(rendered), len(FULL) - len(rendered)))
+            return 0
         if args.list:
             for name in bag_names():
                 print('%-24s %s' % (name, 'committed' if name in COMMITTED else 'on demand'))
