@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from omni_calib.fisheye_model import FisheyeModel
+from omni_common.plain_data import to_plain
 
 SCHEMA_VERSION = 1
 KIND = 'omni_calib/fisheye_calibration'
@@ -31,19 +32,6 @@ MAX_SUPPORT_VECTORS = 200000
 
 class CalibrationFileError(ValueError):
     """A calibration file is missing, unreadable or malformed; the message says which and why."""
-
-
-def _plain(value):
-    """numpy scalars / arrays -> plain Python for yaml.safe_dump."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 def npz_path_for(path):
@@ -70,7 +58,7 @@ def save_calibration(path, camera_model, svr=None, lens_centre=None, figures=Non
         document['figures'] = figures
     with open(path, 'w') as stream:
         stream.write('# omni_calib fisheye calibration (see omni_calib/calibration_file.py)\n')
-        yaml.safe_dump(_plain(document), stream, sort_keys=False, default_flow_style=None)
+        yaml.safe_dump(to_plain(document), stream, sort_keys=False, default_flow_style=None)
     return path
 
 

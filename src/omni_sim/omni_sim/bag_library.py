@@ -29,6 +29,7 @@ import yaml
 from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene, SceneError, default_scene_path, load_scene
 from omni_sim.trajectories import EXPERIMENTS, Trajectory, mirrored, yaw_to_quaternion
+from omni_common.plain_data import to_plain
 
 IMAGE_TOPIC = '/omni/image_raw'
 POSE_TOPIC = '/ground_truth/pose'
@@ -228,26 +229,9 @@ def _beacon_pixels(stamp, truth):
     return msg
 
 
-def _plain(value):
-    """numpy-free copy of a truth structure, for yaml.safe_dump."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (np.floating, float)):
-        return float(value)
-    if isinstance(value, (np.integer, int)) and not isinstance(value, bool):
-        return int(value)
-    return value
-
-
 def _write_truth(path, truth):
     with open(Path(path) / TRUTH_FILE, 'w', encoding='utf-8') as stream:
-        yaml.safe_dump(_plain(truth), stream, sort_keys=True, default_flow_style=None, width=100)
+        yaml.safe_dump(to_plain(truth), stream, sort_keys=True, default_flow_style=None, width=100)
 
 
 def _progress(total, desc, enabled):
@@ -467,6 +451,7 @@ def _source_files():
     # Node modules (*_node.py) only wire topics; they cannot change a bag's bytes.
     files = sorted(f for f in package.glob('*.py') if not f.name.endswith('_node.py'))
     for module in ('omni_calib.fisheye_model', 'omni_calib.targets', 'omni_common.bag_io',
+                   'omni_common.plain_data',
                    'omni_common.image_codec'):
         try:
             files.append(Path(importlib.import_module(module).__file__).resolve())
