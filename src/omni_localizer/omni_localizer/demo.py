@@ -63,6 +63,9 @@ def comparison_table(results):
 def main(argv=None):
     import json
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    if not args.rate > 0:
+        print('%s: error: --rate must be positive' % PROGRAM, file=sys.stderr)
+        return 2
     try:
         from omni_sim.bag_library import LibraryError, ensure_bag
     except ImportError:

@@ -175,6 +175,13 @@ def main(argv=None):
         print('compare_trackers: unknown sequence(s) %s' % ', '.join(bad), file=sys.stderr)
         return 2
     from tqdm import tqdm
+    from omni_common.bag_io import BagError, BagReader
+    for path in args.bag:  # a bad path ends here, in one line, before any progress bar
+        try:
+            BagReader(path).close()
+        except BagError as exc:
+            print('compare_trackers: cannot use %s' % exc, file=sys.stderr)
+            return 1
     bags = [(p, p) for p in args.bag]
     if args.library:
         try:
@@ -192,8 +199,8 @@ def main(argv=None):
             try:
                 all_results[name] = evaluate(frames(), args.trackers, progress=bar, detector=detector)
             except Exception as exc:  # a bad bag must end in one line, not a traceback
-                from omni_common.bag_io import BagError
                 if isinstance(exc, (BagError, OSError, ValueError, IndexError)):
+                    bar.close()
                     print('compare_trackers: cannot use %s: %s' % (name, exc), file=sys.stderr)
                     return 1
                 raise
