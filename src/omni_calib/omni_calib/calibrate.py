@@ -286,8 +286,8 @@ def run(args):
     summary['camera_model'] = model.to_dict()
     print('\n== radius->angle model: %r' % model)
 
-    from omni_calib.calibration_file import _plain
-    figures = _plain({k: v for k, v in summary.items() if k not in ('views',)})
+    from omni_common.plain_data import to_plain
+    figures = to_plain({k: v for k, v in summary.items() if k not in ('views',)})
     save_calibration(args.out, model, svr=svr, lens_centre=summary.get('lens_centre'),
                      figures={'rms_px': figures['rms_px'], 'rms_source': figures['rms_source'],
                               'grid': figures.get('grid'),
@@ -296,7 +296,7 @@ def run(args):
     print('wrote %s' % args.out)
     if args.json:
         with open(args.json, 'w') as stream:
-            json.dump(_json_safe(_plain(summary)), stream, indent=2, allow_nan=False)
+            json.dump(_json_safe(to_plain(summary)), stream, indent=2, allow_nan=False)
         print('wrote %s' % args.json)
     if args.plots:
         for path in _plots(args.plots, grid_result, checker_result, model):
