@@ -50,10 +50,14 @@ graph-tests: build
 
 test: unit graph-tests
 
-# Experiments 1 and 2 through the live graph, next to the paper's Tables 1-2 (renders the bags once).
+# Calibrate the lens from the committed calibration bag, then localize experiments 1 and 2 with
+# that calibration through the live graph, next to the paper's Tables 1-2.
 DEMO_OUT ?= demo_results
 demo: build warm-bags
-	$(RUN) install/omni_localizer/lib/omni_localizer/demo --out $(DEMO_OUT)
+	mkdir -p $(DEMO_OUT)
+	$(RUN) install/omni_calib/lib/omni_calib/calibrate --bag bags/calibration --force --no-progress \
+	  --out $(DEMO_OUT)/lens.yaml --json $(DEMO_OUT)/calibration.json --plots $(DEMO_OUT)/calibration
+	$(RUN) install/omni_localizer/lib/omni_localizer/demo --out $(DEMO_OUT) --calibration $(DEMO_OUT)/lens.yaml
 
 # Closed loop: camera simulator, firmware simulator, base driver and the whole graph drive a rectangle.
 SIM_OUT ?= sim_results

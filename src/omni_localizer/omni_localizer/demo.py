@@ -23,6 +23,8 @@ def parse_args(argv):
     parser.add_argument('--rate', type=float, default=1.0, help='replay speed factor (1 = 10 Hz)')
     parser.add_argument('--offline', action='store_true', help='evaluate in-process, without DDS')
     parser.add_argument('--params', help='whole-graph parameter file passed to bag_eval')
+    parser.add_argument('--calibration', help='camera calibration from `calibrate` (default: the '
+                        'nominal lens); make demo calibrates from bags/calibration first')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     return parser.parse_args(argv)
 
@@ -94,6 +96,7 @@ def main(argv=None):
                    '--overwrite', '--rate', str(args.rate)]
         command += ['--offline'] if args.offline else []
         command += ['--params', args.params] if args.params else []
+        command += ['--calibration', args.calibration] if args.calibration else []
         command += ['--quiet'] if args.quiet else []
         print('== %s: evaluation (%s)' % (name, 'offline' if args.offline else 'live graph'), flush=True)
         code = bag_eval.main(command)
