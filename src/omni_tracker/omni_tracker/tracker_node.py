@@ -69,7 +69,7 @@ class BeaconTrackerNode(Node):
                                  % p.beacon_name)
         try:
             appearance = BeaconAppearance(p.beacon_name, tuple(p.beacon_colour))
-            self.tracker = BeaconTracker(
+            self.make_tracker = lambda seed: BeaconTracker(
                 appearance,
                 ParticleFilterConfig(n_particles=p.n_particles, sigma_position=p.sigma_position,
                                      sigma_acceleration=p.sigma_acceleration, sigma_scale=p.sigma_scale,
@@ -80,15 +80,18 @@ class BeaconTrackerNode(Node):
                               refine=p.refine, refine_feedback=p.refine_feedback,
                               velocity_feedback=p.velocity_feedback, reinit_max_gap=p.reinit_max_gap,
                               nominal_dt=p.nominal_dt, max_dt=p.max_dt),
-                seed=p.seed)
+                seed=seed)
+            self.tracker = self.make_tracker(p.seed)
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self.name = p.beacon_name
+        self.seed = p.seed
+        self.last_tracked_ns = None                   # newest frame this tracker published a track for
         self.publish_particles = p.publish_particles
         self.frames = deque(maxlen=p.buffer_frames)   # (stamp_ns, header, bgr)
         self.last_processed_ns = None
         self.pending_detection = None                 # (stamp_ns, u, v, radius) for a frame not yet seen
-        self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0, 'losses': 0}
+        self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0, 'losses': 0, 'backfilled': 0}
         base = '/omni/beacon_%s' % self.name
         self.track_pub = self.create_publisher(Odometry, base + '/track', RELIABLE_QOS)
         self.status_pub = self.create_publisher(DiagnosticArray, base + '/status', RELIABLE_QOS)
@@ -126,6 +129,8 @@ class BeaconTrackerNode(Node):
 
     def publish(self, header, out):
         if out.tracking:
+            stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+            self.last_tracked_ns = max(stamp_ns, self.last_tracked_ns or stamp_ns)
             self.track_pub.publish(track_message(header, self.name, out))
             self.counts['tracks'] += 1
             if self.particles_pub is not None:
@@ -164,10 +169,40 @@ class BeaconTrackerNode(Node):
             return
         self.counts['initialisations'] += 1
         self.get_logger().info('beacon %s initialised at (%.2f, %.2f) r=%.2f' % (self.name, u, v, radius))
+        previously_tracked_ns = self.last_tracked_ns
         self.publish(header, out)
+        self.backfill(index, u, v, radius, previously_tracked_ns)
         # Catch up on frames that arrived after the detected one.
         for later_ns, later_header, later_bgr in list(self.frames)[index + 1:]:
             self.process(later_ns, later_header, later_bgr)
+
+    def backfill(self, index, u, v, radius, previously_tracked_ns):
+        """Track backwards from the detected frame over older buffered frames we had no track for.
+
+        The detection can come from a later frame than the first one the beacon was visible in
+        (the detector skips frames while busy, or missed the first one): a second filter run
+        backwards in time gives those frames their tracks too, so the localizer can still solve
+        them. It stops at the first frame where the beacon is not found.
+        """
+        older = [f for f in list(self.frames)[:index]
+                 if previously_tracked_ns is None or f[0] > previously_tracked_ns]
+        if not older:
+            return
+        stamp_ns, _, bgr = self.frames[index]
+        backward = self.make_tracker(self.seed + 1)
+        try:
+            backward.initialise(bgr, -stamp_ns * 1e-9, u, v, radius)
+        except ValueError:
+            return
+        for older_ns, older_header, older_bgr in reversed(older):
+            out = backward.update(older_bgr, -older_ns * 1e-9)
+            if not out.tracking:
+                break
+            msg = track_message(older_header, self.name, out)
+            rates = msg.twist.twist.linear  # the backward filter runs in reversed time
+            rates.x, rates.y, rates.z = -rates.x, -rates.y, -rates.z
+            self.track_pub.publish(msg)
+            self.counts['backfilled'] += 1
 
 
 def main(args=None):

@@ -198,3 +198,33 @@ def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_
     assert hidden and 'lost' in states_a[hidden[0]:hidden[0] + 3], states_a
     back = hidden[-1] + 1
     assert any(stamps[k] in graph.tracks['a'] for k in range(back, len(frames))), states_a
+
+
+def test_a_late_detection_backfills_the_frames_before_it(node_processes, ros_node):
+    """The detector may skip the first frames (busy, or a best-effort frame lost at start-up):
+    the tracker then tracks backwards from the detected frame so those frames get tracks too."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    frames = list(make_sequence(SequenceSpec(n_frames=8, seed=5)))
+    node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS['a'],
+                         node_name='beacon_tracker_a')
+    graph = Graph(ros_node)
+    detection_pub = ros_node.create_publisher(PoseWithCovarianceStamped, '/omni/beacon_a/detection',
+                                              RELIABLE_QOS)
+    assert wait_for_node(ros_node, '/beacon_tracker_a', 20.0), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 1
+                      and detection_pub.get_subscription_count() >= 1, 10.0)
+    stamps = []
+    for frame in frames[:6]:
+        ns, ok = graph.send(frame, 'a')
+        assert ok and graph.status['a'][ns]['state'] == 'waiting', node_processes.dump_logs()
+        stamps.append(ns)
+    detection = PoseWithCovarianceStamped()
+    detection.header.stamp = stamp_of(stamps[-1])
+    u, v, _ = frames[5].truth['a']
+    detection.pose.pose.position.x, detection.pose.pose.position.y = float(u), float(v)
+    detection.pose.pose.position.z = 8.0
+    detection_pub.publish(detection)
+    assert spin_until(ros_node, lambda: all(ns in graph.tracks['a'] for ns in stamps), 10.0), \
+        (sorted(graph.tracks['a']), node_processes.dump_logs())
+    for ns, frame in zip(stamps, frames):
+        assert error(graph.tracks['a'][ns], frame.truth['a']) < 0.5
