@@ -3,10 +3,15 @@
 From the cylinder image: the lens centre. From the grid-box image: the crossings, split into a
 training and a hold-out set (seeded), then on the same training points
 - our radius->incidence model (FisheyeModel with fitted f, centre, k1..k4; holds past 90 degrees),
-- the SVR mapping fisheye <-> undistorted (both directions),
+- the SVR mapping fisheye <-> undistorted (both directions), learning the radial model's residual,
 - OpenCV's cv2.fisheye model (only points below 90 degrees incidence can be used),
 - the plain equidistant model r = f * omega,
 and all four are scored on the hold-out points in the undistorted (ideal equidistant) image.
+
+The hold-out inputs are *detected* crossings (~0.05 px noise per axis), which sets a floor of
+~0.07 px under every model's score. Given the simulator's truth (exact projections and exact ideal
+points of the same crossings), each model is also scored on the exact inputs against the exact
+ideal points: the mapping's own error, without the detector's.
 """
 import math
 from dataclasses import dataclass, field
@@ -18,7 +23,7 @@ from omni_calib.grid_points import detect_grid_points
 from omni_calib.lens_centre import estimate_lens_centre
 from omni_calib.model_fit import fit_equidistant, fit_fisheye_model, fit_opencv_fisheye
 from omni_calib.svr_mapping import fit_svr_mapping
-from omni_calib.targets import ideal_equidistant, incidence
+from omni_calib.targets import ideal_equidistant, incidence, rays_from_ideal
 
 
 def rms(values):
@@ -42,9 +47,26 @@ def _progress(progress, message):
         progress(message)
 
 
+def match_truth(target_points, truth, tolerance=1e-6):
+    """Rows of a grid truth (``target_points``, ``image_points``, ``ideal_points``, ``ideal_reference``
+    as in the simulator's truth.yaml) for each detected target point: (exact pixels, exact ideal
+    points, found mask, (f, cx, cy) of the truth's ideal reference)."""
+    from scipy.spatial import cKDTree
+    truth_targets = np.asarray(truth['target_points'], dtype=float)
+    distance, index = cKDTree(truth_targets).query(np.asarray(target_points, dtype=float))
+    found = distance < tolerance
+    index = np.where(found, index, 0)
+    reference = truth['ideal_reference']
+    return (np.asarray(truth['image_points'], float)[index], np.asarray(truth['ideal_points'], float)[index],
+            found, (float(reference['f']), float(reference['cx']), float(reference['cy'])))
+
+
 def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0.2, seed=0,
-                   svr_grid=None, progress=None):
-    """Run the whole cylinder + grid calibration; ``progress(message)`` is called per step."""
+                   svr_grid=None, progress=None, truth=None):
+    """Run the whole cylinder + grid calibration; ``progress(message)`` is called per step.
+
+    ``truth``: optional grid truth (see ``match_truth``) for the extra exact-truth scores.
+    """
     lens_centre = None
     centre_guess = None
     if cylinder_image is not None:
@@ -73,7 +95,7 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
 
     _progress(progress, 'SVR mapping (cross-validated)')
     svr = fit_svr_mapping(pixels[train], ideal[train], f_ideal, centre,
-                          scale=float(detection['circle'][2]), grid=svr_grid, seed=seed)
+                          scale=float(detection['circle'][2]), base=camera_model, grid=svr_grid, seed=seed)
     _progress(progress, 'OpenCV fisheye and equidistant fits')
     opencv, _ = fit_opencv_fisheye(pixels[train], rays[train], f_ideal, centre)
     equidistant, _ = fit_equidistant(pixels[train], rays[train], width=width, height=height,
@@ -82,19 +104,35 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
     # Hold-out scores, in the undistorted image.
     omega_test = incidence(rays[test])
     below_90 = omega_test < math.radians(89.0)
-    truth = ideal[test]
-    errors = {
-        'svr': np.linalg.norm(svr.to_ideal(pixels[test]) - truth, axis=1),
-        'radial_polynomial': np.linalg.norm(
-            ideal_equidistant(camera_model.pixel_to_ray(pixels[test]), f_ideal, centre) - truth, axis=1),
-        'equidistant': np.linalg.norm(
-            ideal_equidistant(equidistant.pixel_to_ray(pixels[test]), f_ideal, centre) - truth, axis=1),
+    truth_ideal = ideal[test]
+    to_ideal = {
+        'svr': svr.to_ideal,
+        'opencv_fisheye': lambda p: ideal_equidistant(opencv.pixel_to_ray(p), f_ideal, centre),
+        'equidistant': lambda p: ideal_equidistant(equidistant.pixel_to_ray(p), f_ideal, centre),
+        'radial_polynomial': lambda p: ideal_equidistant(camera_model.pixel_to_ray(p), f_ideal, centre),
     }
-    opencv_errors = np.full(len(test), np.nan)
-    opencv_errors[below_90] = np.linalg.norm(
-        ideal_equidistant(opencv.pixel_to_ray(pixels[test][below_90]), f_ideal, centre) - truth[below_90], axis=1)
-    errors['opencv_fisheye'] = opencv_errors
-    inverse_errors = np.linalg.norm(svr.to_fisheye(truth) - pixels[test], axis=1)
+    mappable = {name: np.ones(len(test), bool) for name in to_ideal}
+    mappable['opencv_fisheye'] = below_90        # OpenCV's pinhole core: nothing at or past 90 deg
+
+    def mapping_errors(name, inputs, expected, mask):
+        err = np.full(len(test), np.nan)
+        ok = mappable[name] & mask
+        err[ok] = np.linalg.norm(to_ideal[name](inputs[ok]) - expected[ok], axis=1)
+        return err
+    errors = {name: mapping_errors(name, pixels[test], truth_ideal, np.ones(len(test), bool))
+              for name in to_ideal}
+    exact_errors = {}
+    if truth is not None:
+        exact_pixels, exact_ideal, found, (f_true, cx_true, cy_true) = match_truth(targets[test], truth)
+        # Exact ideal points live in the truth's reference (its f and centre): map through the rays.
+        for name in to_ideal:
+            err = np.full(len(test), np.nan)
+            ok = mappable[name] & found
+            predicted_rays = rays_from_ideal(to_ideal[name](exact_pixels[ok]), f_ideal, centre)
+            err[ok] = np.linalg.norm(ideal_equidistant(predicted_rays, f_true, (cx_true, cy_true))
+                                     - exact_ideal[ok], axis=1)
+            exact_errors[name] = err
+    inverse_errors = np.linalg.norm(svr.to_fisheye(truth_ideal) - pixels[test], axis=1)
     comparison = {}
     for name, err in errors.items():
         valid = np.isfinite(err)
@@ -104,24 +142,37 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
             'holdout_max_px': float(np.nanmax(err)),
             'coverage': float(valid.mean()),
         }
+        if name in exact_errors:
+            exact = exact_errors[name]
+            comparison[name]['exact_rms_px'] = rms(exact) if np.isfinite(exact).all() else float('nan')
+            comparison[name]['exact_rms_below_89deg_px'] = rms(exact[below_90 & np.isfinite(exact)])
     comparison['svr']['inverse_holdout_rms_px'] = rms(inverse_errors)
     comparison['n_points'] = int(len(pixels))
     comparison['n_holdout'] = int(len(test))
     comparison['max_incidence_deg'] = float(np.degrees(incidence(rays).max()))
     points = {'image_points': pixels, 'target_points': targets, 'train': train, 'test': test,
-              'holdout_errors': errors}
+              'holdout_errors': errors, 'exact_errors': exact_errors}
     return GridCalibration(camera_model, svr, opencv, equidistant, lens_centre, points, comparison)
 
 
 def comparison_table(comparison):
-    """The side-by-side hold-out table, as text."""
-    lines = ['%-20s %12s %14s %10s %9s' % ('model', 'holdout RMS', 'RMS (<89 deg)', 'max', 'coverage'),
-             '-' * 69]
+    """The side-by-side hold-out table, as text (with the exact-truth columns when scored)."""
+    exact = 'exact_rms_px' in comparison['svr']
+    header = '%-20s %12s %14s %10s %9s' % ('model', 'holdout RMS', 'RMS (<89 deg)', 'max', 'coverage')
+    if exact:
+        header += ' %12s %14s' % ('exact RMS', 'exact (<89)')
+    lines = [header, '-' * len(header)]
     for name in ('svr', 'opencv_fisheye', 'equidistant', 'radial_polynomial'):
         row = comparison[name]
-        lines.append('%-20s %9.4f px %11.4f px %7.3f px %8.0f%%' % (
+        line = '%-20s %9.4f px %11.4f px %7.3f px %8.0f%%' % (
             name, row['holdout_rms_px'], row['holdout_rms_below_89deg_px'], row['holdout_max_px'],
-            100 * row['coverage']))
+            100 * row['coverage'])
+        if exact:
+            line += ' %9.4f px %11.4f px' % (row['exact_rms_px'], row['exact_rms_below_89deg_px'])
+        lines.append(line)
     lines.append('(%d crossings up to %.1f deg incidence, %d held out; OpenCV cannot map >= 90 deg)' % (
         comparison['n_points'], comparison['max_incidence_deg'], comparison['n_holdout']))
+    if exact:
+        lines.append('(holdout: detected crossings in; exact: the exact projections in, against the '
+                     "truth's exact ideal points)")
     return '\n'.join(lines)
