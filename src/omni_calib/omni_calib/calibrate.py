@@ -3,6 +3,8 @@
     calibrate --cylinder cyl.png --grid grid.png --out lens.yaml [--json summary.json] [--plots DIR]
     calibrate --bag calib_bag/ --out lens.yaml                   # /calib/{cylinder,grid,checkerboard}/image_raw
     calibrate --checkerboard FOLDER_OR_BAG --board 9x6 --square 0.04 --out lens.yaml
+    calibrate ... --truth truth.yaml        # simulator truth: adds exact-truth columns (a bag's own
+                                            # truth.yaml is used when there is one)
 
 Prints the lens centre, the SVR / OpenCV / equidistant / radial-model hold-out table and the
 per-view checkerboard table; writes the YAML (+ .npz), an optional JSON summary and PNG plots.
@@ -20,7 +22,7 @@ import numpy as np
 CYLINDER_TOPIC = '/calib/cylinder/image_raw'
 GRID_TOPIC = '/calib/grid/image_raw'
 CHECKERBOARD_TOPIC = '/calib/checkerboard/image_raw'
-QUICK_SVR_GRID = {'C': [100.0], 'gamma': [0.5, 1.0]}
+QUICK_SVR_GRID = {'C': [0.003, 0.03], 'gamma': [0.5, 2.0]}   # residual form (svr_mapping.RESIDUAL_GRID)
 IMAGE_EXTENSIONS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff')
 
 
@@ -97,6 +99,33 @@ def _json_safe(value):
     return value
 
 
+def read_grid_truth(path):
+    """The 'grid' section of a simulator truth.yaml, validated (UsageError with the reason)."""
+    import yaml
+    try:
+        with open(path) as stream:
+            document = yaml.safe_load(stream)
+    except FileNotFoundError:
+        raise UsageError('%s: no such truth file' % path) from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise UsageError('%s: not a readable YAML truth file (%s)' % (path, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)) from None
+    grid = document.get('grid') if isinstance(document, dict) else None
+    if not isinstance(grid, dict):
+        raise UsageError('%s: no grid section (target_points, image_points, ideal_points, ideal_reference)' % path)
+    try:
+        arrays = [np.asarray(grid[key], dtype=float) for key in ('target_points', 'image_points', 'ideal_points')]
+        reference = [float(grid['ideal_reference'][key]) for key in ('f', 'cx', 'cy')]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UsageError('%s: grid truth lacks or mangles %s' % (path, exc)) from None
+    n = len(arrays[0])
+    if not (arrays[0].shape == (n, 3) and arrays[1].shape == (n, 2) and arrays[2].shape == (n, 2) and n > 0) \
+            or not all(np.all(np.isfinite(a)) for a in arrays) or not all(map(math.isfinite, reference)) \
+            or reference[0] <= 0:
+        raise UsageError('%s: grid truth needs finite target_points (n, 3), image_points and ideal_points (n, 2) '
+                         'and a positive ideal_reference.f' % path)
+    return grid
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog='calibrate', description=__doc__.split('\n\n')[0])
     parser.add_argument('--cylinder', help='cylinder image (lens centre, paper §2)')
@@ -109,6 +138,8 @@ def build_parser():
     parser.add_argument('--force', action='store_true', help='replace an existing --out')
     parser.add_argument('--json', help='write a JSON summary here')
     parser.add_argument('--plots', help='folder for PNG plots')
+    parser.add_argument('--truth', help="simulator truth.yaml: also score the grid mappings against its exact "
+                        "'ideal_points' (default: the bag's truth.yaml, when --bag has one)")
     parser.add_argument('--seed', type=int, default=0, help='seed of the hold-out split')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
     parser.add_argument('--quick', action='store_true',
@@ -222,6 +253,11 @@ def run(args):
             raise UsageError('%s has none of %s, %s' % (args.bag, GRID_TOPIC, CHECKERBOARD_TOPIC))
     if args.checkerboard:
         checker_images, checker_names = checkerboard_images(args.checkerboard)
+    truth_path = args.truth
+    if truth_path is None and args.bag and os.path.isdir(args.bag) and \
+            os.path.isfile(os.path.join(args.bag, 'truth.yaml')):
+        truth_path = os.path.join(args.bag, 'truth.yaml')
+    grid_truth = read_grid_truth(truth_path) if truth_path and grid is not None else None
 
     summary = {'views': []}
     grid_result = checker_result = None
@@ -232,7 +268,7 @@ def run(args):
             steps.set_postfix_str(message)
             steps.update(1)
         grid_result = calibrate_grid(grid, cylinder, seed=args.seed, progress=step,
-                                     svr_grid=QUICK_SVR_GRID if args.quick else None)
+                                     svr_grid=QUICK_SVR_GRID if args.quick else None, truth=grid_truth)
         steps.close()
         table = comparison_table(grid_result.comparison)
         print('\n== lens centre')
@@ -242,7 +278,8 @@ def run(args):
                   % (lc.centre[0], lc.centre[1], lc.sigma[0], lc.sigma[1], len(lc.line_azimuths),
                      lc.line_residuals.max()))
         print('radial model: (%.3f, %.3f) px' % (grid_result.camera_model.cx, grid_result.camera_model.cy))
-        print('\n== undistortion mapping, hold-out (undistorted equidistant image)')
+        print('\n== undistortion mapping, hold-out (undistorted equidistant image)%s'
+              % ('' if grid_truth is None else '; exact truth from %s' % truth_path))
         print(table)
         summary['grid'] = grid_result.comparison
         summary['grid']['svr_hyper_parameters'] = {'forward': grid_result.svr.forward.hyper,

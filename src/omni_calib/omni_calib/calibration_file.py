@@ -1,8 +1,8 @@
 """The calibration file: versioned, human-readable YAML plus a sibling .npz for the SVR arrays.
 
-Layout (``schema_version: 1``)::
+Layout (``schema_version: 2``; version 1 files, whose SVR maps the whole distortion, still load)::
 
-    schema_version: 1
+    schema_version: 2
     kind: omni_calib/fisheye_calibration
     created: '2026-...'
     camera_model: {model: odd_polynomial_equidistant, f, cx, cy, k: [...], width, height,
@@ -24,7 +24,9 @@ import yaml
 from omni_calib.fisheye_model import FisheyeModel
 from omni_common.plain_data import to_plain
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+# 2: the SVR may learn the residual of the radial model (svr arrays carry base_model).
+READABLE_SCHEMA_VERSIONS = (1, 2)
 KIND = 'omni_calib/fisheye_calibration'
 MAX_FILE_BYTES = 4 * 1024 * 1024
 MAX_SUPPORT_VECTORS = 200000
@@ -148,7 +150,10 @@ def _load_svr(section, yaml_path):
     if not (isinstance(centre, list) and len(centre) == 2 and all(isinstance(c, (int, float)) for c in centre)):
         raise CalibrationFileError('svr.ideal_centre must be a list [x, y]')
     arrays['ideal_centre'] = np.array(centre, float)
-    return SvrMapping.from_arrays(arrays)
+    try:
+        return SvrMapping.from_arrays(arrays)
+    except ValueError as exc:
+        raise CalibrationFileError('%s: %s' % (npz_path, ' '.join(str(exc).split()))) from None
 
 
 def load_calibration(path, load_svr=True):
@@ -171,8 +176,9 @@ def load_calibration(path, load_svr=True):
         raise CalibrationFileError('%s: top level must be a mapping with schema_version, got %s'
                                    % (path, type(document).__name__))
     version = document.get('schema_version')
-    if version != SCHEMA_VERSION:
-        raise CalibrationFileError('%s: schema_version must be %d, got %r' % (path, SCHEMA_VERSION, version))
+    if version not in READABLE_SCHEMA_VERSIONS:
+        raise CalibrationFileError('%s: schema_version must be one of %s, got %r'
+                                   % (path, ', '.join(map(str, READABLE_SCHEMA_VERSIONS)), version))
     if document.get('kind', KIND) != KIND:
         raise CalibrationFileError('%s: kind must be %r, got %r' % (path, KIND, document.get('kind')))
     if 'camera_model' not in document:

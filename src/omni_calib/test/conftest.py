@@ -71,4 +71,4 @@ def grid_image(true_lens, calibration_bag):
 def grid_calibration(cylinder_image, grid_image):
     """The full cylinder + grid calibration, run once for the session (~30 s on 2 cores)."""
     from omni_calib.calibration import calibrate_grid
-    return calibrate_grid(grid_image[0], cylinder_image[0], seed=0)
+    return calibrate_grid(grid_image[0], cylinder_image[0], seed=0, truth=grid_image[1])

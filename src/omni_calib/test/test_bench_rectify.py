@@ -18,7 +18,7 @@ SIZE, FOV = 320, 110.0
 @pytest.fixture(scope='module')
 def quick_calibration(cylinder_image, grid_image):
     from omni_calib.calibration import calibrate_grid
-    return calibrate_grid(grid_image[0], cylinder_image[0], svr_grid={'C': [100.0], 'gamma': [0.5]})
+    return calibrate_grid(grid_image[0], cylinder_image[0], svr_grid={'C': [0.01], 'gamma': [1.0]})
 
 
 @pytest.fixture(scope='module')

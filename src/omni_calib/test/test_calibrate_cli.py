@@ -7,6 +7,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from omni_calib.calibration_file import load_calibration
 
@@ -26,6 +27,7 @@ def image_files(tmp_path_factory, cylinder_image, grid_image, true_lens):
     boards.mkdir()
     for i, (image, _) in enumerate(render_checkerboard_views(true_lens, n_views=12, seed=0, supersample=2)):
         cv2.imwrite(str(boards / ('view%02d.jpg' % i)), image, [cv2.IMWRITE_JPEG_QUALITY, 92])
+    (folder / 'truth.yaml').write_text(yaml.safe_dump({'grid': grid_image[1]}))
     (boards / 'notes.txt').write_text('not an image')
     (boards / 'broken.png').write_bytes(b'\x89PNG garbage')
     return folder
@@ -34,12 +36,14 @@ def image_files(tmp_path_factory, cylinder_image, grid_image, true_lens):
 def test_grid_and_cylinder_run(image_files, tmp_path, true_lens):
     out, summary, plots = tmp_path / 'lens.yaml', tmp_path / 'summary.json', tmp_path / 'plots'
     result = run_calibrate('--cylinder', image_files / 'cylinder.png', '--grid', image_files / 'grid.png',
-                           '--out', out, '--json', summary, '--plots', plots, '--quick')
+                           '--out', out, '--json', summary, '--plots', plots, '--quick',
+                           '--truth', image_files / 'truth.yaml')
     assert result.returncode == 0, result.stderr
-    for heading in ('lens centre', 'svr', 'opencv_fisheye', 'equidistant', 'radial_polynomial'):
+    for heading in ('lens centre', 'svr', 'opencv_fisheye', 'equidistant', 'radial_polynomial', 'exact RMS'):
         assert heading in result.stdout
     data = json.load(open(summary))
     assert data['rms_px'] <= 0.2 and data['views'][0]['name'] == 'grid'
+    assert data['grid']['svr']['exact_rms_px'] <= 0.05
     assert abs(data['lens_centre']['cx'] - true_lens.cx) < 0.3
     calibration = load_calibration(str(out))
     assert calibration.svr is not None
@@ -71,12 +75,32 @@ def test_checkerboard_folder_run(image_files, tmp_path):
     (['--checkerboard', '/nonexistent_folder'], 'expected a folder of images or a bag'),
     (['--checkerboard', '.', '--board', 'nine'], '--board must look like COLSxROWS'),
     ([], 'give --grid'),
+    (['--grid', '/nonexistent.png', '--truth', '/nonexistent_truth.yaml'], 'no such image file'),
 ])
 def test_bad_inputs_one_clear_line(tmp_path, args, message):
     result = run_calibrate(*(args + ['--out', tmp_path / 'x.yaml']))
     assert result.returncode != 0
     assert message in result.stderr and 'Traceback' not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / 'x.yaml').exists()
+
+
+@pytest.mark.parametrize('content, message', [
+    (None, 'no such truth file'),
+    ('grid: [1, 2\n', 'not a readable YAML truth file'),
+    ('bag: x\n', 'no grid section'),
+    ('grid: {target_points: [[0, 0, 1]], image_points: [[1, 2]], ideal_points: [[1, 2]]}\n', 'lacks or mangles'),
+    ('grid: {target_points: [[0, 0]], image_points: [[1, 2]], ideal_points: [[1, 2]], '
+     'ideal_reference: {f: 236, cx: 400, cy: 400}}\n', 'grid truth needs finite'),
+])
+def test_bad_truth_file_one_clear_line(image_files, tmp_path, content, message):
+    truth = tmp_path / 'truth.yaml'
+    if content is not None:
+        truth.write_text(content)
+    result = run_calibrate('--grid', image_files / 'grid.png', '--truth', truth, '--out', tmp_path / 'x.yaml',
+                           '--quick')
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / 'x.yaml').exists()
 
 

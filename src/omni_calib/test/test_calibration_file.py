@@ -42,7 +42,27 @@ def test_round_trip(saved):
     rays = model.pixel_to_ray(points)
     np.testing.assert_allclose(model.ray_to_pixel(rays), points, atol=1e-9)
     text = open(saved).read()
-    assert 'schema_version: 1' in text and 'camera_model' in text   # human-readable
+    assert 'schema_version: 2' in text and 'camera_model' in text   # human-readable
+
+
+def test_residual_form_round_trip(tmp_path):
+    """A mapping that learned the radial model's residual keeps its base model in the arrays;
+    files without one (the displacement form) still load as before (test_round_trip)."""
+    residual = small_svr()
+    residual.base = FisheyeModel(f=236.2, cx=403.6, cy=396.3, k=[0.017, -0.002])
+    path = str(tmp_path / 'lens.yaml')
+    save_calibration(path, LENS, svr=residual)
+    loaded = load_calibration(path).svr
+    assert loaded.base is not None and loaded.base.to_dict() == residual.base.to_dict()
+    points = np.array([[100.0, 200.0], [403.7, 396.2], [700.0, 390.0]])
+    np.testing.assert_allclose(loaded.to_ideal(points), residual.to_ideal(points))
+    np.testing.assert_allclose(loaded.to_fisheye(points), residual.to_fisheye(points))
+    # The base model really is applied: without it the same SVR arrays map elsewhere.
+    assert np.abs(loaded.to_ideal(points) - small_svr().to_ideal(points)).max() > 0.1
+    npz = npz_path_for(path)
+    np.savez(npz, **dict(np.load(npz), base_model=np.array([236.0, 403.7])))
+    with pytest.raises(CalibrationFileError, match='base_model must be'):
+        load_calibration(path)
 
 
 def test_refuses_to_overwrite(saved):
@@ -60,7 +80,7 @@ def rewrite(path, mutate):
 
 
 @pytest.mark.parametrize('mutate, message', [
-    (lambda d: d.update(schema_version=7), 'schema_version must be 1'),
+    (lambda d: d.update(schema_version=7), 'schema_version must be one of 1, 2'),
     (lambda d: d.pop('camera_model'), 'missing section camera_model'),
     (lambda d: d['camera_model'].pop('f'), "missing field 'f'"),
     (lambda d: d['camera_model'].update(f='wide'), 'camera_model.f must be a number'),

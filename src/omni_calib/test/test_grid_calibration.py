@@ -30,11 +30,25 @@ def test_svr_holdout_meets_target_and_matches_opencv(grid_calibration):
     assert svr['inverse_holdout_rms_px'] <= 0.2
     assert svr['coverage'] == 1.0
     # OpenCV's model cannot map the crossings at or past 90 degrees; on the ones it can map the
-    # SVR is as good (both sit at the corner detector's noise floor).
+    # SVR is no worse (both sit at the corner detector's noise floor).
     assert opencv['coverage'] < 1.0 and math.isnan(opencv['holdout_rms_px'])
-    assert svr['holdout_rms_below_89deg_px'] <= 1.05 * opencv['holdout_rms_below_89deg_px']
+    assert svr['holdout_rms_below_89deg_px'] <= opencv['holdout_rms_below_89deg_px']
     assert equidistant['holdout_rms_px'] > 5 * svr['holdout_rms_px']
     assert table['max_incidence_deg'] > 90.0
+
+
+def test_holdout_against_the_exact_truth(grid_calibration):
+    """Exact projections in, the truth's exact ideal points out: the mappings' own error, which
+    the detected hold-out (0.07 px noise floor) cannot resolve."""
+    table = grid_calibration.comparison
+    svr, opencv, radial = table['svr'], table['opencv_fisheye'], table['radial_polynomial']
+    assert svr['exact_rms_px'] <= 0.02 and svr['exact_rms_below_89deg_px'] <= 0.02
+    assert radial['exact_rms_px'] <= 0.02
+    assert math.isnan(opencv['exact_rms_px']) and opencv['exact_rms_below_89deg_px'] <= 0.02
+    assert table['equidistant']['exact_rms_px'] > 1.0
+    # The SVR learns the radial model's residual and stays close to it on exact inputs.
+    assert abs(svr['exact_rms_px'] - radial['exact_rms_px']) <= 0.005
+    assert np.isfinite(grid_calibration.points['exact_errors']['svr']).all()
 
 
 def test_svr_against_exact_truth_over_the_field(grid_calibration, true_lens):
