@@ -72,10 +72,9 @@ class Replayer:
         return False
 
     def _publish_clock(self, bag_time_ns):
-        from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
-        sec, nanosec = divmod(int(bag_time_ns), 10**9)
-        self.clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+        from omni_common.stamps import ns_to_stamp
+        self.clock_publisher.publish(Clock(clock=ns_to_stamp(bag_time_ns)))
 
     def play(self, progress=None, should_stop=lambda: False):
         """Play the bag (again and again with loop). ``progress``: callable(n) per message."""

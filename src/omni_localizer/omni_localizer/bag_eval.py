@@ -113,7 +113,7 @@ def image_frames(bag_path, progress=True):
     from tqdm import tqdm
     from omni_common.bag_io import BagReader
     from omni_common.image_codec import ImageDecodeError, image_to_bgr
-    from omni_localizer.localizer_messages import stamp_to_ns
+    from omni_common.stamps import stamp_to_ns
     with BagReader(bag_path) as reader:
         total = reader.topics[IMAGE_TOPIC].count if IMAGE_TOPIC in reader.topics else None
         for _, _, msg in tqdm(reader.decoded([IMAGE_TOPIC]), total=total, desc='frames', unit='frame',
@@ -209,7 +209,8 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     from tqdm import tqdm
     from omni_common.qos import RELIABLE_QOS
     from omni_common.replayer import ReplayOptions, Replayer
-    from omni_localizer.localizer_messages import quaternion_to_yaw, stamp_to_ns
+    from omni_common.stamps import stamp_to_ns
+    from omni_localizer.localizer_messages import quaternion_to_yaw
     from omni_common.processes import NodeProcesses
 
     names, _ = beacon_map_from_parameters(values)

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from omni_common.bag_io import BagError, BagReader
-from omni_localizer.localizer_messages import quaternion_to_yaw, stamp_to_ns
+from omni_common.stamps import stamp_to_ns
+from omni_localizer.localizer_messages import quaternion_to_yaw
 
 IMAGE_TOPIC = '/omni/image_raw'
 TRUTH_TOPIC = '/ground_truth/pose'

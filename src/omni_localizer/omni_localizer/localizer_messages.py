@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from omni_common.stamps import stamp_to_ns
 
 
 # Variance published for the pose components the solver does not estimate (z, roll, pitch):
@@ -13,10 +14,6 @@ _XY_YAW = (0, 1, 5)           # indices of x, y, yaw in the 6x6 pose covariance
 
 class TrackError(ValueError):
     """A track message the localizer cannot use; the message says why."""
-
-
-def stamp_to_ns(stamp):
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def track_measurement(odometry, default_sigma):

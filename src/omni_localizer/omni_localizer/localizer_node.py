@@ -22,10 +22,11 @@ from omni_common.params import ParameterError, ParamSpec, declare_parameters, ru
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import ScalarLens
 from omni_localizer.localizer_messages import (TrackError, path_pose,
-                                               pose_message, stamp_to_ns, status_state,
+                                               pose_message, status_state,
                                                track_measurement)
 from omni_localizer.pose_solver import REASON_KEYS, REASONS, PoseSolver, SolverConfig
 from omni_localizer.track_sync import TrackSynchronizer
+from omni_common.stamps import ns_to_stamp, stamp_to_ns
 
 PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('pixel_sigma_floor', 0.1, 'pixel noise added in quadrature to every track covariance, px',
@@ -135,7 +136,7 @@ class LocalizerNode(Node):
         # the scalar one-frame path: the batch path's results at a tenth of its cost
         result = self.solver.solve_pixels_frame(self.camera_model, frame.pixels, frame.pixel_cov,
                                                 frame.valid, self.values.pixel_sigma_floor, self.lens)
-        stamp = _stamp_msg(frame.stamp_ns)
+        stamp = ns_to_stamp(frame.stamp_ns)
         self._forget_rejection(frame.stamp_ns)
         if not result.ok:
             key = REASON_KEYS[result.reason]
@@ -187,11 +188,6 @@ class LocalizerNode(Node):
                                'late track messages %d; bad inputs %d' % (
                                    self.poses_published, rejected, self.sync.late_messages,
                                    self.diagnostics.bad_input_count))
-
-
-def _stamp_msg(stamp_ns):
-    from builtin_interfaces.msg import Time
-    return Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
 
 
 def main(args=None):

@@ -10,7 +10,8 @@ from nav_msgs.msg import Odometry, Path
 
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import wrap_angle
-from omni_localizer.localizer_messages import quaternion_to_yaw, stamp_to_ns
+from omni_common.stamps import stamp_to_ns
+from omni_localizer.localizer_messages import quaternion_to_yaw
 from omni_common.graph_probe import spin_for, spin_until, wait_for_node
 from synthetic import lens_model, render_pixels
 

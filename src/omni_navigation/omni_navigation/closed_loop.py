@@ -23,6 +23,7 @@ import yaml
 from omni_navigation.path_files import save_path
 from omni_navigation.tracking_eval import (format_summary, interpolate_truth, plot_tracking,
                                            position_errors, rectangle, tracking_summary)
+from omni_common.stamps import stamp_to_seconds
 
 SCENE_ROOM = [-1.5, 3.0, -3.9, 3.9]  # omni_sim paper_room walls: what the ultrasonics see
 
@@ -94,7 +95,7 @@ class Monitor:
     @staticmethod
     def _pose_row(header, pose):
         q = pose.orientation
-        return (header.stamp.sec + 1e-9 * header.stamp.nanosec, pose.position.x, pose.position.y,
+        return (stamp_to_seconds(header.stamp), pose.position.x, pose.position.y,
                 2.0 * math.atan2(q.z, q.w))
 
     def _on_truth(self, msg):

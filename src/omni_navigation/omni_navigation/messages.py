@@ -7,21 +7,11 @@ from nav_msgs.msg import Path
 
 from omni_navigation.ekf import pose_covariance_3x3
 from omni_navigation.se2 import yaw_from_quaternion
+from omni_common.stamps import stamp_to_seconds
 
 
 class MessageError(ValueError):
     """A message the node cannot use; the text says why."""
-
-
-def stamp_seconds(stamp):
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
-def seconds_to_stamp(seconds, stamp_type):
-    stamp = stamp_type()
-    sec = math.floor(seconds)
-    stamp.sec, stamp.nanosec = int(sec), min(int(round((seconds - sec) * 1e9)), 999999999)
-    return stamp
 
 
 def planar_pose(pose):
@@ -42,7 +32,7 @@ def pose_with_covariance(msg, expected_frame):
         raise MessageError("pose frame is '%s', expected '%s'" % (msg.header.frame_id, expected_frame))
     pose = planar_pose(msg.pose.pose)
     covariance = pose_covariance_3x3(msg.pose.covariance)
-    return stamp_seconds(msg.header.stamp), pose, covariance
+    return stamp_to_seconds(msg.header.stamp), pose, covariance
 
 
 def fill_pose(pose_msg, x, y, yaw):

@@ -8,7 +8,6 @@ static relay to /tf gives the same tree: map -> odom -> base_link).
 import math
 import sys
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -17,9 +16,9 @@ from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.params import ParamSpec, declare_parameters, run_node
 from omni_common.qos import RELIABLE_QOS
 from omni_navigation.ekf import EkfConfig, PoseEkf
+from omni_common.stamps import seconds_to_stamp, stamp_to_seconds
 from omni_navigation.messages import (MessageError, fused_pose_message, planar_pose,
-                                      pose_with_covariance, seconds_to_stamp, stamp_seconds,
-                                      transform_message)
+                                      pose_with_covariance, transform_message)
 
 PARAMETERS = [
     ParamSpec('odom_topic', '/odom', 'wheel odometry input (nav_msgs/Odometry, frame odom)'),
@@ -80,7 +79,7 @@ class PoseFusionNode(Node):
         except MessageError as exc:
             self.diagnostics.bad_input('odometry: %s' % exc)
             return
-        if not self.ekf.add_odometry(stamp_seconds(msg.header.stamp), pose):
+        if not self.ekf.add_odometry(stamp_to_seconds(msg.header.stamp), pose):
             self.diagnostics.bad_input('odometry stamp is not newer than the last one; ignored')
             return
         self._last_odom_wall = self._now()
@@ -99,7 +98,7 @@ class PoseFusionNode(Node):
         odom_stale = self._last_odom_wall is None or \
             self._now() - self._last_odom_wall > self.prm.camera_only_publish_age
         if result.accepted and odom_stale:
-            self.publish(seconds_to_stamp(self.ekf.time, Time))
+            self.publish(seconds_to_stamp(self.ekf.time))
 
     def publish(self, stamp):
         if not self.ekf.initialised:

@@ -10,7 +10,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
-from omni_navigation.messages import fill_pose, path_message, stamp_seconds
+from omni_common.stamps import stamp_to_seconds as stamp_seconds
+from omni_navigation.messages import fill_pose, path_message
 from omni_navigation.path_following import distance_to_polyline
 from omni_common.graph_probe import spin_for, spin_until, wait_for_node
 from simulation import unicycle_step

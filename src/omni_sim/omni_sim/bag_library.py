@@ -30,6 +30,7 @@ from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene, SceneError, default_scene_path, load_scene
 from omni_sim.trajectories import EXPERIMENTS, Trajectory, mirrored, yaw_to_quaternion
 from omni_common.plain_data import to_plain
+from omni_common.stamps import ns_to_stamp
 
 IMAGE_TOPIC = '/omni/image_raw'
 POSE_TOPIC = '/ground_truth/pose'
@@ -200,11 +201,6 @@ def bag_names():
 
 
 # ------------------------------------------------------------------------------ messages
-def _stamp(ns):
-    from builtin_interfaces.msg import Time
-    return Time(sec=int(ns // 10**9), nanosec=int(ns % 10**9))
-
-
 def _pose_stamped(stamp, x, y, yaw):
     from geometry_msgs.msg import PoseStamped
     msg = PoseStamped()
@@ -263,7 +259,7 @@ def write_trajectory_bag(path, plan, progress=True):
         for i, frame in enumerate(frames):
             t = frame * trajectory.dt
             ns = STAMP_ORIGIN_NS + frame * frame_ns
-            stamp = _stamp(ns)
+            stamp = ns_to_stamp(ns)
             x, y, yaw = sample.x[i], sample.y[i], sample.yaw[i]
             pose = _pose_stamped(stamp, x, y, yaw)
             if frame not in dropped:
@@ -323,7 +319,7 @@ def write_calibration_bag(path, model, n_views, progress=True, seed=0):
             ns = STAMP_ORIGIN_NS + index * frame_ns
             stamps.setdefault(kind, []).append(ns)
             writer.write(CALIBRATION_TOPICS[kind], ns,
-                         bgr_to_image(image, _stamp(ns), CAMERA_FRAME))
+                         bgr_to_image(image, ns_to_stamp(ns), CAMERA_FRAME))
     truth = {
         'bag': Path(path).name,
         'purpose': 'calibration targets through the true lens (paper sections 2-3 + checkerboards)',

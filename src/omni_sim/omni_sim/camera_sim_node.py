@@ -23,6 +23,7 @@ from omni_common.params import ParameterError, ParamSpec, declare_parameters, ru
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_sim.renderer import Renderer
 from omni_sim.scene import SceneError, load_scene
+from omni_common.stamps import stamp_to_seconds
 
 PARAMETERS = [
     ParamSpec('scene_file', '', 'scene YAML (empty: the paper room, omni_sim/config/paper_room.yaml)'),
@@ -35,10 +36,6 @@ PARAMETERS = [
     ParamSpec('publish_truth', True, 'publish /ground_truth/pose and /ground_truth/beacon_pixels'),
     ParamSpec('blackout', False, 'publish no frames while true (simulated camera/beacon loss)', read_only=False),
 ]
-
-
-def _stamp_seconds(stamp):
-    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 class CameraSimNode(Node):
@@ -98,7 +95,7 @@ class CameraSimNode(Node):
         if stamp == self.last_rendered_stamp:
             return
         self.last_rendered_stamp = stamp
-        seconds = _stamp_seconds(stamp)
+        seconds = stamp_to_seconds(stamp)
         if self.time_origin is None:
             self.time_origin = seconds
         t = seconds - self.time_origin  # scene time: noise seed, occluder keyframes

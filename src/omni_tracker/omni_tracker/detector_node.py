@@ -28,6 +28,7 @@ from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_geometry import BeaconMap, PairConsistency
 from omni_tracker.detector import BeaconDetector, DetectorConfig
 from omni_tracker.messages import detection_message, parse_status
+from omni_common.stamps import stamp_to_ns
 
 PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
@@ -140,7 +141,7 @@ class BeaconDetectorNode(Node):
         if math.isfinite(u) and math.isfinite(v):
             self.last_known[name] = (u, v)
             velocity_ok = math.isfinite(du) and math.isfinite(dv)
-            self.last_track[name] = (_stamp_ns(msg.header.stamp), u, v,
+            self.last_track[name] = (stamp_to_ns(msg.header.stamp), u, v,
                                      du if velocity_ok else 0.0, dv if velocity_ok else 0.0)
 
     def anchors(self, stamp_ns, wanted):
@@ -167,7 +168,7 @@ class BeaconDetectorNode(Node):
         except ImageDecodeError as exc:
             self.diagnostics.bad_input(str(exc))
             return
-        anchors = self.anchors(_stamp_ns(msg.header.stamp), wanted)
+        anchors = self.anchors(stamp_to_ns(msg.header.stamp), wanted)
         detections = self.detector.detect(bgr, priors=self.last_known, names=wanted, anchors=anchors)
         for name, det in detections.items():
             self.publishers_[name].publish(detection_message(msg.header, det))
@@ -180,10 +181,6 @@ class BeaconDetectorNode(Node):
         self.diagnostics.set(WARN if missing else OK, message,
                              detections_published=self.detections_published,
                              last_scores=' '.join('%s=%.2f' % (n, d.score) for n, d in sorted(detections.items())))
-
-
-def _stamp_ns(stamp):
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def main(args=None):

@@ -22,6 +22,7 @@ from omni_tracker.beacon_tracking import TRACKING, BeaconTracker, TrackerConfig
 from omni_tracker.messages import (parse_detection, particles_message, status_message,
                                    track_message)
 from omni_tracker.particle_filter import ParticleFilterConfig
+from omni_common.stamps import stamp_to_ns
 
 PARAMS = [
     ParamSpec('beacon_name', 'a', 'beacon identity; topics are /omni/beacon_<name>/...'),
@@ -52,10 +53,6 @@ PARAMS = [
     ParamSpec('nominal_dt', 0.1, 'frame interval assumed when stamps go backwards or jump (s)', 0.001, 10.0),
     ParamSpec('max_dt', 1.0, 'largest frame interval taken from stamps (s)', 0.001, 60.0),
 ]
-
-
-def stamp_seconds(header):
-    return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
 class BeaconTrackerNode(Node):
@@ -108,7 +105,7 @@ class BeaconTrackerNode(Node):
         except ImageDecodeError as exc:
             self.diagnostics.bad_input(str(exc))
             return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         self.frames.append((stamp_ns, msg.header, bgr.copy()))
         pending = self.pending_detection
         if pending is not None and pending[0] == stamp_ns and self.tracker.state != TRACKING:
@@ -129,7 +126,7 @@ class BeaconTrackerNode(Node):
 
     def publish(self, header, out):
         if out.tracking:
-            stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+            stamp_ns = stamp_to_ns(header.stamp)
             self.last_tracked_ns = max(stamp_ns, self.last_tracked_ns or stamp_ns)
             self.track_pub.publish(track_message(header, self.name, out))
             self.counts['tracks'] += 1
@@ -148,7 +145,7 @@ class BeaconTrackerNode(Node):
         except ValueError as exc:
             self.diagnostics.bad_input(str(exc))
             return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         index = next((i for i, (s, _, _) in enumerate(self.frames) if s == stamp_ns), None)
         if index is None:
             if not self.frames or stamp_ns > self.frames[-1][0]:
@@ -177,15 +174,17 @@ class BeaconTrackerNode(Node):
             self.process(later_ns, later_header, later_bgr)
 
     def backfill(self, index, u, v, radius, previously_tracked_ns):
-        """Track backwards from the detected frame over older buffered frames we had no track for.
+        """At start-up, track backwards from the first detection over the older buffered frames.
 
-        The detection can come from a later frame than the first one the beacon was visible in
-        (the detector skips frames while busy, or missed the first one): a second filter run
-        backwards in time gives those frames their tracks too, so the localizer can still solve
-        them. It stops at the first frame where the beacon is not found.
+        The first detection can come from a later frame than the first one the beacon was
+        visible in (the detector was busy, or its first best-effort frame was lost): a second
+        filter run backwards in time gives those frames their tracks too, so the localizer can
+        still solve them. Only before the first track: after a loss the frames before the
+        re-detection hold a partly hidden beacon, whose centre is not worth publishing.
         """
-        older = [f for f in list(self.frames)[:index]
-                 if previously_tracked_ns is None or f[0] > previously_tracked_ns]
+        if previously_tracked_ns is not None:
+            return
+        older = list(self.frames)[:index]
         if not older:
             return
         stamp_ns, _, bgr = self.frames[index]
