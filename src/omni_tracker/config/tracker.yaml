@@ -38,6 +38,7 @@ beacon_tracker_a:
     beacon_colour: [40.0, 40.0, 220.0]
     image_topic: /omni/image_raw
     publish_particles: false
+    backfill_frames: 3
     buffer_frames: 20
     seed: 0
     n_particles: 500
@@ -64,6 +65,7 @@ beacon_tracker_b:
     beacon_colour: [220.0, 90.0, 30.0]
     image_topic: /omni/image_raw
     publish_particles: false
+    backfill_frames: 3
     buffer_frames: 20
     seed: 1
     n_particles: 500

@@ -29,6 +29,8 @@ PARAMS = [
     ParamSpec('beacon_colour', [40.0, 40.0, 220.0], 'beacon colour, BGR 0..255', 0.0, 255.0),
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic'),
     ParamSpec('publish_particles', False, 'publish the particle cloud as geometry_msgs/PoseArray'),
+    ParamSpec('backfill_frames', 3, 'at start-up, frames before the first detection that are tracked '
+              'backwards so they get tracks too (0: off)', 0, 20),
     ParamSpec('buffer_frames', 20, 'frames kept to initialise on a late-arriving detection', 1, 100),
     ParamSpec('seed', 0, 'random seed of the particle filter', 0, 2 ** 31 - 1),
     ParamSpec('n_particles', 500, 'number of particles', 10, 100000),
@@ -83,6 +85,7 @@ class BeaconTrackerNode(Node):
             raise ParameterError(str(exc)) from None
         self.name = p.beacon_name
         self.seed = p.seed
+        self.backfill_frames = p.backfill_frames
         self.last_tracked_ns = None                   # newest frame this tracker published a track for
         self.publish_particles = p.publish_particles
         self.frames = deque(maxlen=p.buffer_frames)   # (stamp_ns, header, bgr)
@@ -182,9 +185,10 @@ class BeaconTrackerNode(Node):
         still solve them. Only before the first track: after a loss the frames before the
         re-detection hold a partly hidden beacon, whose centre is not worth publishing.
         """
-        if previously_tracked_ns is not None:
+        if previously_tracked_ns is not None or self.backfill_frames == 0:
             return
-        older = list(self.frames)[:index]
+        # Few frames: while this runs the node takes no new images (keep it short under load).
+        older = list(self.frames)[max(0, index - self.backfill_frames):index]
         if not older:
             return
         stamp_ns, _, bgr = self.frames[index]

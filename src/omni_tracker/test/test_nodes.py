@@ -121,6 +121,12 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
                                       node_name='beacon_tracker_b')
     assert wait_for_node(ros_node, '/beacon_tracker_b', 20.0)
     assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 3, 10.0)
+    # The count below measures the tracker resuming, not DDS discovery: wait until the new
+    # process's detection subscription and track publisher are on the graph (slow under load).
+    assert spin_until(ros_node, lambda: ros_node.count_subscribers('/omni/beacon_b/detection') >= 1
+                      and ros_node.count_publishers('/omni/beacon_b/track') >= 1
+                      and ros_node.count_publishers('/omni/beacon_b/status') >= 1, 10.0)
+    spin_for(ros_node, 0.5)
     resumed_at = None
     for frame in frames[17:]:
         # Discovery may still count the killed subscriber, so b's first frames can be missed.
@@ -133,7 +139,10 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
                 resumed_at = frame.index
             if not np.isnan(frame.truth['b'][0]) and frame.truth['b'][2] > 0.9:
                 errors['b'].append(error(graph.tracks['b'][ns], frame.truth['b']))
-    assert resumed_at is not None and resumed_at <= 22, node_processes.dump_logs()
+    b_states = [(f.index, graph.status['b'].get(BASE_NS + f.stamp_ns, {}).get('state'),
+                 graph.status['b'].get(BASE_NS + f.stamp_ns, {}).get('confidence'),
+                 BASE_NS + f.stamp_ns in graph.tracks['b']) for f in frames[17:]]
+    assert resumed_at is not None and resumed_at <= 22, (b_states, node_processes.dump_logs())
 
     # b drifted out of the image: it must have been declared lost, with no track for the frames
     # where it is outside.
