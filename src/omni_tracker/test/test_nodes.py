@@ -214,7 +214,7 @@ def test_a_late_detection_backfills_the_frames_before_it(node_processes, ros_nod
     the tracker then tracks backwards from the detected frame so those frames get tracks too."""
     from geometry_msgs.msg import PoseWithCovarianceStamped
     frames = list(make_sequence(SequenceSpec(n_frames=8, seed=5)))
-    node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS['a'],
+    node_processes.start('omni_tracker', 'beacon_tracker', params=dict(TRACKER_PARAMS['a'], backfill_frames=5),
                          node_name='beacon_tracker_a')
     graph = Graph(ros_node)
     detection_pub = ros_node.create_publisher(PoseWithCovarianceStamped, '/omni/beacon_a/detection',
