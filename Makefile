@@ -57,12 +57,12 @@ demo: build warm-bags
 	mkdir -p $(DEMO_OUT)
 	$(RUN) install/omni_calib/lib/omni_calib/calibrate --bag bags/calibration --force --no-progress \
 	  --out $(DEMO_OUT)/lens.yaml --json $(DEMO_OUT)/calibration.json --plots $(DEMO_OUT)/calibration
-	$(RUN) install/omni_localizer/lib/omni_localizer/demo --out $(DEMO_OUT) --calibration $(DEMO_OUT)/lens.yaml
+	$(RUN) install/omni_lab/lib/omni_lab/demo --out $(DEMO_OUT) --calibration $(DEMO_OUT)/lens.yaml
 
 # Closed loop: camera simulator, firmware simulator, base driver and the whole graph drive a rectangle.
 SIM_OUT ?= sim_results
 sim: build
-	$(RUN) install/omni_navigation/lib/omni_navigation/closed_loop --obstacle --output-dir $(SIM_OUT)
+	$(RUN) install/omni_lab/lib/omni_lab/closed_loop --obstacle --output-dir $(SIM_OUT)
 
 # Re-render the committed bags and compare them with bags/MANIFEST.sha256.
 bags: build

@@ -12,10 +12,10 @@ import numpy as np
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
-from omni_navigation.closed_loop import (Monitor, call_trigger, clear_obstacles, graph_specs,
+from omni_lab.closed_loop import (Monitor, call_trigger, clear_obstacles, graph_specs,
                                          set_obstacles, start_graph, wait_for_localization)
-from omni_navigation.tracking_eval import interpolate_truth, position_errors, rectangle
-from omni_common.graph_probe import spin_for, spin_until
+from omni_lab.path_tracking_eval import interpolate_truth, position_errors, rectangle
+from omni_testing.graph_probe import spin_for, spin_until
 
 WIDTH, HEIGHT, SPEED = 1.4, 1.0, 0.3
 X0, Y0 = 0.0, 0.6

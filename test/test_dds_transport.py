@@ -4,7 +4,7 @@ import os
 from sensor_msgs.msg import Image
 
 from omni_common.qos import SENSOR_QOS
-from omni_common.graph_probe import spin_until
+from omni_testing.graph_probe import spin_until
 
 FRAMES = 90  # 3 s at 30 Hz
 

@@ -2,7 +2,7 @@
 import subprocess
 from pathlib import Path
 
-from omni_common.processes import find_executable
+from omni_testing.processes import find_executable
 from test_workspace import PACKAGES, console_scripts
 
 ROOT = Path(__file__).resolve().parents[1]

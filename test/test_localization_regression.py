@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from omni_localizer import bag_eval
+from omni_lab import bag_eval
 from omni_sim.bag_library import bag_hashes, ensure_bag, read_manifest
-from omni_common.processes import find_executable
+from omni_testing.processes import find_executable
 
 WORKSPACE = Path(__file__).resolve().parents[1]
 MANIFEST_ROOT = WORKSPACE / 'src' / 'omni_localizer' / 'test' / 'regression_bags'
@@ -60,7 +60,7 @@ def assert_targets(summary, label):
 def test_live_graph_meets_the_targets_on_the_full_experiment(name, pinned, tmp_path):
     bag = pinned_bag(name, pinned)
     out_json, logs = tmp_path / 'summary.json', tmp_path / 'logs'
-    result = subprocess.run([find_executable('omni_localizer', 'bag_eval'), bag, '--rate', '1',
+    result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag, '--rate', '1',
                              '--json', str(out_json), '--quiet', '--log-dir', str(logs)],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr

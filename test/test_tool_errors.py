@@ -3,19 +3,19 @@ import subprocess
 
 import pytest
 
-from omni_common.processes import find_executable
+from omni_testing.processes import find_executable
 
 CASES = [
     ('omni_bringup', 'replay', ['/no/such/bag']),
     ('omni_bringup', 'record', ['/no/such/folder/bag', '--all', '--quiet']),
     ('omni_bringup', 'parameter_docs', ['--check', '/no/such/PARAMETERS.md']),
     ('omni_calib', 'calibrate', ['--bag', '/no/such/bag', '--out', '/tmp/omni-never-written.yaml']),
-    ('omni_localizer', 'bag_eval', ['/no/such/bag']),
-    ('omni_localizer', 'demo', ['--rate', '0']),
-    ('omni_tracker', 'compare_trackers', ['--bag', '/no/such/bag']),
-    ('omni_tracker', 'evaluate_tracking', ['/no/such/bag']),
+    ('omni_lab', 'bag_eval', ['/no/such/bag']),
+    ('omni_lab', 'demo', ['--rate', '0']),
+    ('omni_lab', 'compare_trackers', ['--bag', '/no/such/bag']),
+    ('omni_lab', 'evaluate_tracking', ['/no/such/bag']),
     ('omni_sim', 'generate_bags', ['--bags', 'no_such_bag', '--out', '/tmp']),
-    ('omni_navigation', 'closed_loop', ['--width', '-1']),
+    ('omni_lab', 'closed_loop', ['--width', '-1']),
 ]
 
 

@@ -23,8 +23,6 @@ setup(
     entry_points={
         'console_scripts': [
             'localizer = omni_localizer.localizer_node:main',
-            'bag_eval = omni_localizer.bag_eval:main',
-            'demo = omni_localizer.demo:main',
         ],
     },
 )

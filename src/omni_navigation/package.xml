@@ -8,10 +8,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>omni_common</exec_depend>
-  <exec_depend>omni_localizer</exec_depend>
-  <exec_depend>omni_sim</exec_depend>
-  <exec_depend>omni_tracker</exec_depend>
-  <exec_depend>agv_base_driver</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

@@ -24,7 +24,6 @@ setup(
         'console_scripts': [
             'pose_fusion = omni_navigation.pose_fusion_node:main',
             'navigator = omni_navigation.navigator_node:main',
-            'closed_loop = omni_navigation.closed_loop:main',
         ],
     },
 )

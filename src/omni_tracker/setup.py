@@ -24,8 +24,6 @@ setup(
         'console_scripts': [
             'beacon_detector = omni_tracker.detector_node:main',
             'beacon_tracker = omni_tracker.tracker_node:main',
-            'compare_trackers = omni_tracker.compare_trackers:main',
-            'evaluate_tracking = omni_tracker.bag_evaluation:main',
         ],
     },
 )

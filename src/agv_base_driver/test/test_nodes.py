@@ -15,8 +15,8 @@ from agv_base_driver.firmware_model import DEFAULT_SENSOR_MOUNTS, FirmwareConfig
 from agv_base_driver.kinematics import DiffDriveGeometry, twist_to_wheel_speeds
 from omni_common.diagnostics import ERROR
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
-from omni_common.graph_probe import spin_for, spin_until, wait_for_node
-from omni_common.processes import wait_until
+from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
+from omni_testing.processes import wait_until
 
 GEOMETRY = DiffDriveGeometry(wheel_radius=0.075, track_width=0.40, ticks_per_rev=4096)
 CMD_VEL_TIMEOUT = 0.5

@@ -1,6 +1,6 @@
 # Whole-graph parameters of the omni-vision localization graph (the paper's setup, §6).
 #   ros2 launch omni_bringup omni_graph.launch.py params_file:=<this file>
-#   ros2 run omni_localizer bag_eval BAG --params <this file>
+#   ros2 run omni_lab bag_eval BAG --params <this file>
 # The /** section is read by every node that declares those names, so the beacon map, the lens
 # height and the camera model are set once. Each package's config/*.yaml lists every parameter
 # of its nodes with its default; only what a deployment usually changes is repeated here.

@@ -11,8 +11,8 @@ from rosbags.rosbag2 import Reader
 from omni_common.bag_io import BagReader, BagWriter
 from omni_common.image_codec import bgr_to_image
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
-from omni_common.graph_probe import wait_for_node
-from omni_common.processes import find_executable, wait_until
+from omni_testing.graph_probe import wait_for_node
+from omni_testing.processes import find_executable, wait_until
 
 FRAMES = 20
 
@@ -128,7 +128,7 @@ def test_replay_loop_clock_remap_and_rate(source_bag, node_processes, ros_node):
     replay = node_processes.start('omni_bringup', 'replay', [
         source_bag, '--topics', '/ground_truth/pose', '--remap', '/ground_truth/pose:=/replayed/pose',
         '--loop', '--clock', '--rate', '4', '--wait-for-subscribers', '--quiet'])
-    from omni_common.graph_probe import spin_until
+    from omni_testing.graph_probe import spin_until
     # 20 poses span 0.95 s of bag time; at rate 4 a pass is ~0.24 s: several passes soon.
     assert spin_until(ros_node, lambda: len(poses) >= 2 * FRAMES + 5, 30), replay.log()
     assert replay.alive()  # --loop keeps going until stopped

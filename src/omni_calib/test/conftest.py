@@ -1,6 +1,6 @@
-"""Shared fixtures: calibration images from the committed calibration bag (bags/calibration, made
-by the simulator's bag generator with omni_sim.calibration_scenes), or rendered with the same
-renderer when the bag is not there. Truth comes with them (the bag's truth.yaml)."""
+"""Shared fixtures: calibration images and their truth from the committed calibration bag
+(bags/calibration, with its truth.yaml). These tests read only recorded data: the simulator that
+rendered it sits above this package."""
 import os
 
 import pytest
@@ -31,7 +31,7 @@ def find_calibration_bag():
 def calibration_bag():
     path = find_calibration_bag()
     if path is None:
-        return None
+        pytest.skip('bags/calibration is not in this checkout')
     with open(os.path.join(path, 'truth.yaml')) as stream:
         truth = yaml.safe_load(stream)
     return path, truth
@@ -45,26 +45,19 @@ def _bag_image(calibration_bag, key):
 
 
 @pytest.fixture(scope='session')
-def true_lens():
+def true_lens(calibration_bag):
     from omni_calib.fisheye_model import FisheyeModel
-    from omni_sim.calibration_scenes import TRUE_LENS
-    return FisheyeModel(**TRUE_LENS)
+    return FisheyeModel.from_dict(calibration_bag[1]['camera'])
 
 
 @pytest.fixture(scope='session')
-def cylinder_image(true_lens, calibration_bag):
-    if calibration_bag is not None:
-        return _bag_image(calibration_bag, 'cylinder')
-    from omni_sim.calibration_scenes import render_cylinder
-    return render_cylinder(true_lens, seed=0)
+def cylinder_image(calibration_bag):
+    return _bag_image(calibration_bag, 'cylinder')
 
 
 @pytest.fixture(scope='session')
-def grid_image(true_lens, calibration_bag):
-    if calibration_bag is not None:
-        return _bag_image(calibration_bag, 'grid')
-    from omni_sim.calibration_scenes import render_grid_target
-    return render_grid_target(true_lens, seed=0)
+def grid_image(calibration_bag):
+    return _bag_image(calibration_bag, 'grid')
 
 
 @pytest.fixture(scope='session')

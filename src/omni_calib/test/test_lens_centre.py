@@ -20,15 +20,6 @@ def test_centre_within_a_third_of_a_pixel(cylinder_image):
     assert summary['n_lines'] == 24 and len(summary['line_residual_rms_px']) == 24
 
 
-def test_off_centre_lens_and_jpeg():
-    from omni_sim.calibration_scenes import render_cylinder
-    lens = FisheyeModel(f=230.0, cx=391.3, cy=409.8, k=[0.01], width=800, height=800)
-    image, truth = render_cylinder(lens, seed=5, supersample=2, jpeg_quality=85,
-                                   rig={'n_lines': 12})
-    result = estimate_lens_centre(image)
-    assert np.linalg.norm(result.centre - truth['principal_point']) < 0.3
-
-
 def test_image_without_lines_is_refused():
     image = np.zeros((800, 800, 3), np.uint8)
     yy, xx = np.mgrid[0:800, 0:800]

@@ -8,7 +8,7 @@ from omni_calib.calibration_file import load_camera_model, save_calibration
 from omni_calib.rectify import panorama_maps, perspective_maps, remap
 from omni_common.image_codec import bgr_to_image, image_to_bgr
 from omni_common.qos import SENSOR_QOS
-from omni_common.graph_probe import spin_for, spin_until, wait_for_node
+from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 
 RECT = dict(rect_width=320, rect_height=320, rect_fov_deg=110.0, panorama_width=720, panorama_height=180)
 

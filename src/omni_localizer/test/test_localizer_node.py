@@ -12,7 +12,7 @@ from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import wrap_angle
 from omni_common.stamps import stamp_to_ns
 from omni_localizer.localizer_messages import quaternion_to_yaw
-from omni_common.graph_probe import spin_for, spin_until, wait_for_node
+from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 from synthetic import lens_model, render_pixels
 
 POSES = np.array([[1.31, 1.35, math.radians(45)], [0.66, 3.0, math.radians(-89)],

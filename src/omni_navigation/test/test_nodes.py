@@ -13,7 +13,7 @@ from omni_common.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 from omni_common.stamps import stamp_to_seconds as stamp_seconds
 from omni_navigation.messages import fill_pose, path_message
 from omni_navigation.path_following import distance_to_polyline
-from omni_common.graph_probe import spin_for, spin_until, wait_for_node
+from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 from simulation import unicycle_step
 
 

@@ -11,7 +11,7 @@ import tempfile
 
 import pytest
 
-from omni_common.processes import NodeProcesses
+from omni_testing.processes import NodeProcesses
 
 _PROFILE_RELATIVE = os.path.join('share', 'omni_bringup', 'config', 'fastdds_localhost_shm.xml')
 
@@ -66,7 +66,7 @@ def node_processes(tmp_path):
 @pytest.fixture
 def ros_node():
     """An rclpy node in the test process, for probing the graph; context shut down after."""
-    from omni_common.graph_probe import make_probe_node
+    from omni_testing.graph_probe import make_probe_node
     node, context, executor = make_probe_node()
     yield node
     executor.shutdown()

@@ -15,7 +15,7 @@ from sensor_msgs.msg import Image
 
 from omni_common.image_codec import bgr_to_image
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
-from omni_common.graph_probe import spin_for, spin_until, wait_for_node
+from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 from omni_tracker.synthetic_scene import SequenceSpec, make_sequence
 
 BASE_NS = 1_000_000_000_000
@@ -172,7 +172,7 @@ def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_
     """Detector (beacon map on, the default) + two trackers on the committed occlusion bag: B is
     tracked on every frame, A is declared lost behind the occluder and re-detected (checked
     against B's live track) when it comes back; no track is ever off its beacon."""
-    from omni_tracker.bag_evaluation import bag_frames
+    from omni_common.ground_truth import bag_frames
     frames = list(bag_frames(bag_path('stress_occlusion_short')))
     for n in 'ab':
         node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS[n],

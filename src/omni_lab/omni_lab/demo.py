@@ -1,6 +1,6 @@
 """demo: the paper's experiments 1 and 2 end to end, next to the paper's published results.
 
-    ros2 run omni_localizer demo [--out DIR] [--rate R] [--offline] [--params FILE]
+    ros2 run omni_lab demo [--out DIR] [--rate R] [--offline] [--params FILE]
 
 Renders the two experiment bags once (omni_sim's bag cache, with a progress bar), evaluates each
 through the live graph (bag_eval), and prints our table with the paper's localization row, each
@@ -10,7 +10,7 @@ import argparse
 import os
 import sys
 
-from omni_localizer import bag_eval
+from omni_lab import bag_eval
 
 PROGRAM = 'demo'
 # The paper's headline figures (../shared/paper/NOTES.md): mean / max position (m), heading (deg).

@@ -22,7 +22,8 @@ import time
 import cv2
 import numpy as np
 
-import omni_tracker.bag_evaluation
+import omni_common.ground_truth
+import omni_lab.tracking_evaluation
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker
 from omni_tracker.detector import BeaconDetector
@@ -88,7 +89,7 @@ def synthetic_frames(name):
 
 def bag_frames(path):
     """(image, stamp s, truth {name: (u, v, visible)}) from a simulator bag, paired by stamp."""
-    return omni_tracker.bag_evaluation.bag_frames(path, [a.name for a in APPEARANCES])
+    return omni_common.ground_truth.bag_frames(path, [a.name for a in APPEARANCES])
 
 
 def evaluate(frames, tracker_names, seed=0, progress=None, detector=None):

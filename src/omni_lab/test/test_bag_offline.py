@@ -8,8 +8,8 @@ from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from sensor_msgs.msg import Image
 
 from omni_common.bag_io import BagError, BagWriter
-from omni_localizer import evaluation, offline_eval
-from omni_localizer.bag_truth import cdr_header_stamp_ns, read_ground_truth
+from omni_lab import evaluation, offline_eval
+from omni_lab.bag_truth import cdr_header_stamp_ns, read_ground_truth
 from omni_localizer.localizer_messages import yaw_to_quaternion
 from omni_localizer.pose_solver import PoseSolver
 from synthetic import LENS_HEIGHT, PAPER_BEACONS, lens_model, render_pixels

@@ -6,7 +6,7 @@ import subprocess
 import pytest
 import yaml
 
-from omni_localizer import bag_eval
+from omni_lab import bag_eval
 
 BAGS = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags'))
 
@@ -56,9 +56,9 @@ def test_offline_pipeline_on_the_occlusion_bag(capsys):
 
 def test_live_graph_on_the_occlusion_bag(tmp_path):
     """bag_eval starts detector, trackers and localizer as separate processes and replays."""
-    from omni_common.processes import find_executable
+    from omni_testing.processes import find_executable
     out_json = tmp_path / 'live.json'
-    result = subprocess.run([find_executable('omni_localizer', 'bag_eval'), bag('stress_occlusion_short'),
+    result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag('stress_occlusion_short'),
                              '--json', str(out_json), '--quiet', '--log-dir', str(tmp_path / 'logs'),
                              '--rate', '0.5'],
                             capture_output=True, text=True, timeout=180)
@@ -72,8 +72,8 @@ def test_live_graph_on_the_occlusion_bag(tmp_path):
 
 
 def test_bad_inputs_give_one_line_and_a_non_zero_exit(tmp_path):
-    from omni_common.processes import find_executable
-    exe = find_executable('omni_localizer', 'bag_eval')
+    from omni_testing.processes import find_executable
+    exe = find_executable('omni_lab', 'bag_eval')
     bad_params = tmp_path / 'graph.yaml'
     bad_params.write_text('localizer: [1, 2]\n')
     cases = [

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from omni_localizer import evaluation as ev
+from omni_lab import evaluation as ev
 
 
 def _trajectory(count=200, seed=0):
@@ -107,7 +107,7 @@ def test_plot_trajectory_writes_a_png(tmp_path):
 
 
 def test_demo_comparison_table():
-    from omni_localizer.demo import comparison_table
+    from omni_lab.demo import comparison_table
     summary = {'position_error_mean_m': 0.004, 'position_error_max_m': 0.012, 'heading_error_mean_deg': 0.1,
                'heading_error_max_deg': 0.4, 'poses': 320, 'frames': 320,
                'waypoint_position_error_mean_m': 0.003, 'waypoint_position_error_max_m': 0.005,

@@ -2,7 +2,7 @@ import sys
 
 import pytest
 
-from omni_common.processes import NodeProcesses, find_executable, wait_until
+from omni_testing.processes import NodeProcesses, find_executable, wait_until
 
 
 def test_missing_executable_is_reported_clearly():

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from omni_navigation.path_files import save_path
-from omni_navigation.tracking_eval import (format_summary, interpolate_truth, plot_tracking,
+from omni_lab.path_tracking_eval import (format_summary, interpolate_truth, plot_tracking,
                                            position_errors, rectangle, tracking_summary)
 from omni_common.stamps import stamp_to_seconds
 
@@ -135,7 +135,7 @@ class Monitor:
 def call_trigger(node, service, timeout=10.0):
     """Call a std_srvs/Trigger service from a probe node; returns the response or None."""
     from std_srvs.srv import Trigger
-    from omni_common.graph_probe import spin_until
+    from omni_testing.graph_probe import spin_until
     client = node.create_client(Trigger, service)
     if not spin_until(node, lambda: client.service_is_ready(), timeout):
         return None
@@ -149,7 +149,7 @@ def set_obstacles(node, discs, timeout=10.0):
     parameter; returns the SetParametersResult or None when the service is not there."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from omni_common.graph_probe import spin_until
+    from omni_testing.graph_probe import spin_until
     client = node.create_client(SetParameters, '/firmware_sim/set_parameters')
     if not spin_until(node, lambda: client.service_is_ready(), timeout):
         return None
@@ -167,7 +167,7 @@ def clear_obstacles(node, timeout=10.0):
 
 
 def start_graph(processes, specs):
-    from omni_common.processes import wait_until
+    from omni_testing.processes import wait_until
     started = {}
     for package, executable, kwargs in specs:
         name = kwargs.get('node_name') or executable
@@ -179,13 +179,13 @@ def start_graph(processes, specs):
 
 
 def wait_for_localization(node, monitor, timeout):
-    from omni_common.graph_probe import spin_until
+    from omni_testing.graph_probe import spin_until
     return spin_until(node, lambda: len(monitor.fused) > 20 and len(monitor.camera) > 5, timeout)
 
 
 def run(args):
-    from omni_common.graph_probe import make_probe_node, spin_until
-    from omni_common.processes import NodeProcesses
+    from omni_testing.graph_probe import make_probe_node, spin_until
+    from omni_testing.processes import NodeProcesses
     from tqdm import tqdm
 
     os.makedirs(args.output_dir, exist_ok=True)

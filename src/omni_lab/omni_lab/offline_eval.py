@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omni_localizer import evaluation
+from omni_lab import evaluation
 
 
 @dataclass

@@ -15,27 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from omni_common.ground_truth import bag_frames
 from omni_tracker.pipeline import track_frames
-
-BEACON_PIXELS_TOPIC = '/ground_truth/beacon_pixels'
-IMAGE_TOPIC = '/omni/image_raw'
-
-
-def bag_frames(path, names=('a', 'b')):
-    """(image, stamp s, truth {name: (u, v, visible)}) per image of a simulator bag, by stamp."""
-    from omni_common.bag_io import BagReader
-    from omni_common.image_codec import image_to_bgr
-    truth_by_stamp = {}
-    with BagReader(path) as reader:
-        for _, _, msg in reader.decoded([BEACON_PIXELS_TOPIC]):
-            key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
-            truth_by_stamp[key] = {n: (p.position.x, p.position.y, p.position.z)
-                                   for n, p in zip(names, msg.poses)}
-        for _, _, msg in reader.decoded([IMAGE_TOPIC]):
-            key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
-            if key in truth_by_stamp:
-                yield np.ascontiguousarray(image_to_bgr(msg)), key * 1e-9, truth_by_stamp[key]
-
 
 @dataclass
 class BeaconScore:
@@ -135,7 +116,7 @@ def main(argv=None):
     import argparse
     import os
     import sys
-    from omni_tracker.compare_trackers import APPEARANCES
+    from omni_lab.compare_trackers import APPEARANCES
     parser = argparse.ArgumentParser(description='score detector + trackers on simulator bags')
     parser.add_argument('bags', nargs='+', help='bag folders or omni_sim.bag_library names')
     args = parser.parse_args(argv)

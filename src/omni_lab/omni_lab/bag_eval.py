@@ -1,6 +1,6 @@
 """bag_eval: localize a recorded bag and compare with its ground truth (paper §6, Tables 1-2).
 
-    ros2 run omni_localizer bag_eval BAG [--params FILE] [--calibration FILE] [--json FILE]
+    ros2 run omni_lab bag_eval BAG [--params FILE] [--calibration FILE] [--json FILE]
                                          [--plot FILE] [--offline | --geometry-only]
                                          [--rate R] [--paper-experiment {1,2}] [--overwrite]
 
@@ -26,8 +26,8 @@ import yaml
 
 from omni_calib.camera_params import camera_model_from_parameters
 from omni_common.beacon_map import beacon_map_from_parameters
-from omni_localizer import evaluation, offline_eval
-from omni_localizer.bag_truth import IMAGE_TOPIC, read_ground_truth
+from omni_lab import evaluation, offline_eval
+from omni_lab.bag_truth import IMAGE_TOPIC, read_ground_truth
 
 PROGRAM = 'bag_eval'
 SETTLE_S = 3.0           # after the last image: wait this long without a new pose before stopping
@@ -211,7 +211,7 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     from omni_common.replayer import ReplayOptions, Replayer
     from omni_common.stamps import stamp_to_ns
     from omni_localizer.localizer_messages import quaternion_to_yaw
-    from omni_common.processes import NodeProcesses
+    from omni_testing.processes import NodeProcesses
 
     names, _ = beacon_map_from_parameters(values)
     if log_dir:

@@ -11,9 +11,10 @@ import os
 import numpy as np
 import pytest
 
-from omni_tracker.bag_evaluation import bag_frames, evaluate_bag
+from omni_common.ground_truth import bag_frames
+from omni_lab.tracking_evaluation import evaluate_bag
 from omni_tracker.beacon_geometry import paper_consistency
-from omni_tracker.compare_trackers import APPEARANCES
+from omni_lab.compare_trackers import APPEARANCES
 from omni_tracker.detector import BeaconDetector
 
 BAGS = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags'))

@@ -1,0 +1,1 @@
+"""The lab: evaluation of the product graph on simulator bags (never imported by the product)."""
