@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_parameter_tables_match_the_declarations():
-    result = subprocess.run([find_executable('omni_bringup', 'parameter_docs'), '--check',
+    result = subprocess.run([find_executable('omni_lab', 'parameter_docs'), '--check',
                              str(ROOT / 'docs' / 'PARAMETERS.md')], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
 

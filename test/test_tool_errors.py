@@ -8,7 +8,7 @@ from omni_testing.processes import find_executable
 CASES = [
     ('omni_bringup', 'replay', ['/no/such/bag']),
     ('omni_bringup', 'record', ['/no/such/folder/bag', '--all', '--quiet']),
-    ('omni_bringup', 'parameter_docs', ['--check', '/no/such/PARAMETERS.md']),
+    ('omni_lab', 'parameter_docs', ['--check', '/no/such/PARAMETERS.md']),
     ('omni_calib', 'calibrate', ['--bag', '/no/such/bag', '--out', '/tmp/omni-never-written.yaml']),
     ('omni_lab', 'bag_eval', ['/no/such/bag']),
     ('omni_lab', 'demo', ['--rate', '0']),

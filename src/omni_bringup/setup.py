@@ -25,7 +25,6 @@ setup(
         'console_scripts': [
             'replay = omni_bringup.replay:main',
             'record = omni_bringup.record:main',
-            'parameter_docs = omni_bringup.parameter_docs:main',
         ],
     },
 )

@@ -24,6 +24,7 @@ setup(
             'compare_trackers = omni_lab.compare_trackers:main',
             'evaluate_tracking = omni_lab.tracking_evaluation:main',
             'closed_loop = omni_lab.closed_loop:main',
+            'parameter_docs = omni_lab.parameter_docs:main',
         ],
     },
 )

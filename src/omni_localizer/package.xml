@@ -23,7 +23,6 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>omni_testing</test_depend>
-  <test_depend>omni_sim</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
