@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='Shared plumbing for the omni-vision AGV nodes: parameter declaration with ranges, image conversion, diagnostics, QoS and MCAP bag IO.',
+    description='Shared plumbing for the omni-vision AGV nodes: parameter declaration with '
+                'ranges, image conversion, diagnostics, QoS and MCAP bag IO.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

@@ -1,4 +1,5 @@
-"""rosbag2 bags (MCAP storage, metadata version 9) read and written through rosbags and mcap.
+"""
+rosbag2 bags (MCAP storage, metadata version 9) read and written through rosbags and mcap.
 
 Writing goes through rosbags' rosbag2 Writer, which produces the metadata.yaml that Jazzy's
 rosbag2 reads, with its MCAP storage replaced by the ``mcap`` library's writer so that chunks are
@@ -46,8 +47,10 @@ def message_class(msgtype):
 
 
 def msgtype_of(msg_class_or_instance):
-    """The rclpy message class (or instance) -> 'pkg/msg/Name'."""
-    cls = msg_class_or_instance if isinstance(msg_class_or_instance, type) else type(msg_class_or_instance)
+    """Map an rclpy message class (or instance) to 'pkg/msg/Name'."""
+    cls = msg_class_or_instance
+    if not isinstance(cls, type):
+        cls = type(cls)
     package = cls.__module__.split('.')[0]
     return '%s/msg/%s' % (package, cls.__name__)
 
@@ -60,7 +63,7 @@ def _duration_to_time(duration):
 
 
 def qos_to_bag(profile):
-    """rclpy QoSProfile -> rosbags Qos (for metadata.yaml / MCAP channel metadata)."""
+    """Convert an rclpy QoSProfile to a rosbags Qos (for metadata.yaml / MCAP channel metadata)."""
     return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
                reliability=QosReliability(int(profile.reliability)),
                durability=QosDurability(int(profile.durability)),
@@ -72,7 +75,7 @@ def qos_to_bag(profile):
 
 
 def qos_from_bag(bag_qos, depth=None):
-    """rosbags Qos -> rclpy QoSProfile (unknown/system-default policies keep rclpy defaults)."""
+    """Convert rosbags Qos to rclpy QoSProfile (unknown/system-default policies keep defaults)."""
     from rclpy.duration import Duration
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                            ReliabilityPolicy)
@@ -86,13 +89,16 @@ def qos_from_bag(bag_qos, depth=None):
     profile.history = policy(HistoryPolicy, bag_qos.history.value, HistoryPolicy.KEEP_LAST)
     if profile.history not in (HistoryPolicy.KEEP_LAST, HistoryPolicy.KEEP_ALL):
         profile.history = HistoryPolicy.KEEP_LAST
-    profile.reliability = policy(ReliabilityPolicy, bag_qos.reliability.value, ReliabilityPolicy.RELIABLE)
-    profile.durability = policy(DurabilityPolicy, bag_qos.durability.value, DurabilityPolicy.VOLATILE)
+    profile.reliability = policy(ReliabilityPolicy, bag_qos.reliability.value,
+                                 ReliabilityPolicy.RELIABLE)
+    profile.durability = policy(DurabilityPolicy, bag_qos.durability.value,
+                                DurabilityPolicy.VOLATILE)
     if profile.reliability not in (ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT):
         profile.reliability = ReliabilityPolicy.RELIABLE
     if profile.durability not in (DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL):
         profile.durability = DurabilityPolicy.VOLATILE
-    profile.liveliness = policy(LivelinessPolicy, bag_qos.liveliness.value, LivelinessPolicy.AUTOMATIC)
+    profile.liveliness = policy(LivelinessPolicy, bag_qos.liveliness.value,
+                                LivelinessPolicy.AUTOMATIC)
     if profile.liveliness not in (LivelinessPolicy.AUTOMATIC, LivelinessPolicy.MANUAL_BY_TOPIC):
         profile.liveliness = LivelinessPolicy.AUTOMATIC
     for field in ('deadline', 'lifespan', 'liveliness_lease_duration'):
@@ -107,7 +113,8 @@ def qos_from_bag(bag_qos, depth=None):
 # -- writing --------------------------------------------------------------------------------------
 
 def serialize_canonical(msg):
-    """CDR bytes of an rclpy message with zeroed alignment padding.
+    """
+    CDR bytes of an rclpy message with zeroed alignment padding.
 
     rclpy's serializer leaves padding bytes uninitialised, so the same message can serialise to
     different bytes; re-encoding through rosbags' serializer makes bag generation reproducible.
@@ -115,7 +122,8 @@ def serialize_canonical(msg):
     from rclpy.serialization import serialize_message
     msgtype = msgtype_of(msg)
     store = _typestore()
-    return bytes(store.serialize_cdr(store.deserialize_cdr(serialize_message(msg), msgtype), msgtype))
+    return bytes(store.serialize_cdr(store.deserialize_cdr(serialize_message(msg), msgtype),
+                                     msgtype))
 
 
 class _CrcZstdMcapStorage:
@@ -163,7 +171,8 @@ class _Rosbag2Writer(Writer):
 
 
 class BagWriter:
-    """Write a rosbag2 MCAP bag directory. Refuses an existing path unless ``overwrite``.
+    """
+    Write a rosbag2 MCAP bag directory. Refuses an existing path unless ``overwrite``.
 
     Use as a context manager; ``add_topic`` once per topic, then ``write`` in time order.
     """
@@ -176,7 +185,8 @@ class BagWriter:
                                'pass the overwrite option)' % self.path)
             _remove_bag_dir(self.path)
         if not self.path.parent.is_dir():
-            raise BagError('cannot write %s: folder %s does not exist' % (self.path, self.path.parent))
+            raise BagError('cannot write %s: folder %s does not exist'
+                           % (self.path, self.path.parent))
         self._writer = _Rosbag2Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._connections = {}
@@ -195,7 +205,8 @@ class BagWriter:
             self._open = True
 
     def add_topic(self, name, msgtype, qos=None):
-        """Register a topic. ``msgtype``: 'pkg/msg/Name' or an rclpy message class.
+        """
+        Register a topic. ``msgtype``: 'pkg/msg/Name' or an rclpy message class.
 
         ``qos``: an rclpy QoSProfile, a rosbags Qos, or a list of either (one per publisher).
         """
@@ -209,7 +220,8 @@ class BagWriter:
             self._connections[name] = self._writer.add_connection(
                 name, msgtype, typestore=_typestore(), offered_qos_profiles=profiles)
         except KeyError:
-            raise BagError("message type '%s' is unknown to the Jazzy type store" % msgtype) from None
+            raise BagError("message type '%s' is unknown to the Jazzy type store"
+                           % msgtype) from None
         return self._connections[name]
 
     def write(self, topic, timestamp_ns, msg):
@@ -231,7 +243,7 @@ class BagWriter:
 
 
 def _remove_bag_dir(path):
-    """Delete a previous bag directory, but only if it really is one (never an arbitrary folder)."""
+    """Delete a previous bag directory, but only if it really is one (never any other folder)."""
     if not (path / 'metadata.yaml').is_file():
         raise BagError('%s exists and is not a rosbag2 bag; refusing to delete it' % path)
     for entry in path.iterdir():
@@ -245,7 +257,8 @@ def _remove_bag_dir(path):
 # -- reading --------------------------------------------------------------------------------------
 
 class BagReader:
-    """Read a rosbag2 bag directory (or its .mcap file, when metadata.yaml sits beside it).
+    """
+    Read a rosbag2 bag directory (or its .mcap file, when metadata.yaml sits beside it).
 
     Every failure (missing path, not a bag, truncated or corrupt data) becomes a one-line BagError.
     """
@@ -304,7 +317,8 @@ class BagReader:
         except BagError:
             raise
         except Exception as exc:
-            raise BagError('%s: corrupt or truncated bag data: %s' % (self.path, _one_line(exc))) from None
+            raise BagError('%s: corrupt or truncated bag data: %s'
+                           % (self.path, _one_line(exc))) from None
 
     def decoded(self, topics=None):
         """Yield (topic, timestamp_ns, rclpy message) in time order."""
@@ -328,4 +342,6 @@ def _one_line(exc):
 
 def bag_size_bytes(path):
     path = Path(path)
-    return sum(f.stat().st_size for f in path.iterdir()) if path.is_dir() else os.path.getsize(path)
+    if path.is_dir():
+        return sum(f.stat().st_size for f in path.iterdir())
+    return os.path.getsize(path)

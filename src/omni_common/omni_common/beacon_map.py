@@ -1,4 +1,5 @@
-"""The beacon map: the paper's setup (§6) and the parameters that describe any map.
+"""
+The beacon map: the paper's setup (§6) and the parameters that describe any map.
 
 Shared by the detector (decoy rejection) and the localizer (pose solving) so that one
 whole-graph parameter file sets the map once.
@@ -15,8 +16,10 @@ BEACON_MAP_PARAMETERS = [
     ParamSpec('beacon_names', list(PAPER_BEACONS),
               'beacon names, in beacon order; beacon <name> uses /omni/beacon_<name>/* topics'),
     ParamSpec('beacon_positions', [c for p in PAPER_BEACONS.values() for c in p],
-              'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0, 1000.0),
-    ParamSpec('lens_height', PAPER_LENS_HEIGHT, 'height of the lens above the floor, m', 0.05, 10.0),
+              'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0,
+              1000.0),
+    ParamSpec('lens_height', PAPER_LENS_HEIGHT,
+              'height of the lens above the floor, m', 0.05, 10.0),
 ]
 
 
@@ -25,10 +28,11 @@ def beacon_map_from_parameters(values, min_beacons=2):
     names = list(values.beacon_names)
     flat = list(values.beacon_positions)
     if len(names) < min_beacons:
-        raise ParameterError('beacon_names needs at least %d beacons, got %r' % (min_beacons, names))
+        raise ParameterError('beacon_names needs at least %d beacons, got %r'
+                             % (min_beacons, names))
     if len(set(names)) != len(names) or not all(names):
         raise ParameterError('beacon_names must be unique and non-empty, got %r' % (names,))
     if len(flat) != 3 * len(names):
-        raise ParameterError('beacon_positions must hold x, y, z for each of the %d beacons (%d numbers), '
-                             'got %d' % (len(names), 3 * len(names), len(flat)))
+        raise ParameterError('beacon_positions must hold x, y, z for each of the %d beacons '
+                             '(%d numbers), got %d' % (len(names), 3 * len(names), len(flat)))
     return names, np.asarray(flat, dtype=float).reshape(-1, 3)

@@ -22,7 +22,8 @@ def _format(value):
 
 
 class DiagnosticsReporter:
-    """Publishes one DiagnosticStatus for the node every ``period`` seconds on /diagnostics.
+    """
+    Publishes one DiagnosticStatus for the node every ``period`` seconds on /diagnostics.
 
     ``set()`` records the node's own view of its health; ``bad_input()`` counts a rejected input,
     logs it (throttled), and holds the level at WARN for ``bad_input_hold`` seconds after the last
@@ -62,7 +63,8 @@ class DiagnosticsReporter:
         self._bad_input_count += 1
         self._last_bad_reason = reason
         self._last_bad_time = time.monotonic()
-        self._node.get_logger().warning('bad input (%d so far): %s' % (self._bad_input_count, reason),
+        self._node.get_logger().warning('bad input (%d so far): %s'
+                                        % (self._bad_input_count, reason),
                                         throttle_duration_sec=self._log_throttle)
 
     def status(self):

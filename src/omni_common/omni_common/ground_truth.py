@@ -1,4 +1,5 @@
-"""The ground-truth topics of simulator bags, read back (the simulator writes them).
+"""
+The ground-truth topics of simulator bags, read back (the simulator writes them).
 
 ``/ground_truth/beacon_pixels`` is a PoseArray with one pose per beacon in map order: position x, y
 = the beacon's pixel (u, v), z = its visible fraction (0 hidden, 1 whole).
@@ -23,5 +24,3 @@ def bag_frames(path, names=('a', 'b')):
             key = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
             if key in truth_by_stamp:
                 yield np.ascontiguousarray(image_to_bgr(msg)), key * 1e-9, truth_by_stamp[key]
-
-

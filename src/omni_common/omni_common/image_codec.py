@@ -19,7 +19,8 @@ class ImageDecodeError(ValueError):
 
 
 def image_to_bgr(msg, expected_size=None):
-    """Return the frame as an (H, W, 3) uint8 BGR array (a view where the data allows).
+    """
+    Return the frame as an (H, W, 3) uint8 BGR array (a view where the data allows).
 
     ``expected_size``: optional (width, height) the caller is calibrated for.
     """
@@ -32,11 +33,16 @@ def image_to_bgr(msg, expected_size=None):
     if width <= 0 or height <= 0:
         raise ImageDecodeError('empty image (%dx%d)' % (width, height))
     if expected_size is not None and (width, height) != tuple(expected_size):
-        raise ImageDecodeError('image is %dx%d, expected %dx%d' % ((width, height) + tuple(expected_size)))
+        raise ImageDecodeError('image is %dx%d, expected %dx%d'
+                               % ((width, height) + tuple(expected_size)))
     if step < width * channels:
-        raise ImageDecodeError('row step %d is smaller than width*channels = %d' % (step, width * channels))
+        raise ImageDecodeError('row step %d is smaller than width*channels = %d'
+                               % (step, width * channels))
     data = msg.data
-    buffer = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.ravel()
+    if isinstance(data, np.ndarray):
+        buffer = data.ravel()
+    else:
+        buffer = np.frombuffer(data, dtype=np.uint8)
     if buffer.size < step * height:
         raise ImageDecodeError('truncated image: %d bytes, expected %d (%dx%d %s)'
                                % (buffer.size, step * height, width, height, msg.encoding))

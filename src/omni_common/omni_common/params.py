@@ -1,4 +1,5 @@
-"""Declare node parameters from a table of specs: each with a description and a range.
+"""
+Declare node parameters from a table of specs: each with a description and a range.
 
 Ranges go on the ParameterDescriptor, so ``ros2 param describe`` shows them and rclpy rejects
 out-of-range updates; values from ``--params-file`` are checked here at start-up, including list
@@ -45,8 +46,8 @@ class ParamSpec:
         if self.min is None and self.max is None:
             return self.description
         return '%s [range %s .. %s]' % (self.description,
-                                       '-inf' if self.min is None else self.min,
-                                       'inf' if self.max is None else self.max)
+                                        '-inf' if self.min is None else self.min,
+                                        'inf' if self.max is None else self.max)
 
     def check(self, value):
         """Raise ParameterError unless ``value`` is finite and within [min, max] (elementwise)."""
@@ -55,7 +56,8 @@ class ParamSpec:
             if isinstance(element, bool) or not isinstance(element, (int, float)):
                 continue
             if isinstance(element, float) and not math.isfinite(element):
-                raise ParameterError("parameter '%s' must be finite, got %r" % (self.name, element))
+                raise ParameterError("parameter '%s' must be finite, got %r"
+                                     % (self.name, element))
             if self.min is not None and element < self.min:
                 raise ParameterError("parameter '%s' = %r is below its minimum %r (%s)"
                                      % (self.name, element, self.min, self.description))
@@ -74,7 +76,8 @@ def _coerce_integer_overrides(node, spec):
     if isinstance(spec.default, float) and override.type_ == Parameter.Type.INTEGER:
         overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE, float(override.value))
     elif isinstance(spec.default, (list, tuple)) and spec.default \
-            and isinstance(spec.default[0], float) and override.type_ == Parameter.Type.INTEGER_ARRAY:
+            and isinstance(spec.default[0], float) \
+            and override.type_ == Parameter.Type.INTEGER_ARRAY:
         overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
                                          [float(v) for v in override.value])
 
@@ -89,7 +92,8 @@ def declare_parameters(node, specs):
         try:
             value = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
         except InvalidParameterValueException as exc:
-            raise ParameterError("parameter '%s' rejected: %s" % (spec.name, _one_line(exc))) from None
+            raise ParameterError("parameter '%s' rejected: %s"
+                                 % (spec.name, _one_line(exc))) from None
         except (InvalidParameterTypeException, ParameterException, TypeError) as exc:
             raise ParameterError("parameter '%s' has the wrong type (default %r): %s"
                                  % (spec.name, spec.default, _one_line(exc))) from None
@@ -103,7 +107,8 @@ def _one_line(exc):
 
 
 def run_node(node_factory, args=None):
-    """Standard main(): init, build the node, spin until Ctrl-C/SIGTERM, shut down cleanly.
+    """
+    Run a node as the standard main(): init, build, spin until Ctrl-C/SIGTERM, shut down cleanly.
 
     Returns the process exit code: 0 on a normal stop, 2 when a parameter is refused. A node's
     ``close()`` (if it has one) runs before the context goes down, e.g. to stop the motors.

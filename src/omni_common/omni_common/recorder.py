@@ -1,4 +1,5 @@
-"""Record live topics as raw CDR bytes into a rosbag2 MCAP bag, with the publishers' QoS.
+"""
+Record live topics as raw CDR bytes into a rosbag2 MCAP bag, with the publishers' QoS.
 
 The engine behind ``ros2 run omni_bringup record`` and the evaluator's pose capture. Topics are
 discovered as their publishers appear; each is subscribed with a QoS compatible with every
@@ -75,7 +76,7 @@ class Recorder:
 
 
 def compatible_qos(offered):
-    """A subscription QoS that matches every offered publisher profile."""
+    """Return a subscription QoS that matches every offered publisher profile."""
     profile = QoSProfile(depth=max([p.depth for p in offered] + [10]) * 2)
     if any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in offered):
         profile.reliability = ReliabilityPolicy.BEST_EFFORT

@@ -1,4 +1,5 @@
-"""Publish a recorded bag into the live graph as its recorded CDR bytes, on the recorded timing.
+"""
+Publish a recorded bag into the live graph as its recorded CDR bytes, on the recorded timing.
 
 The engine behind ``ros2 run omni_bringup replay`` and the evaluator's replay step. rclpy publishes
 serialized bytes directly, so nothing is decoded: what arrives is byte-for-byte what was recorded.
@@ -45,7 +46,8 @@ class Replayer:
             try:
                 msg_class = message_class(info.msgtype)
             except (ImportError, AttributeError, ValueError):
-                raise BagError("message type '%s' of %s is not installed" % (info.msgtype, topic)) from None
+                raise BagError("message type '%s' of %s is not installed"
+                               % (info.msgtype, topic)) from None
             qos = qos_from_bag(info.qos[0]) if info.qos else _default_qos()
             name = self.options.remap.get(topic, topic)
             self.publishers[topic] = node.create_publisher(msg_class, name, qos)
@@ -68,7 +70,8 @@ class Replayer:
                 return True
             time.sleep(0.05)
         lacking = [t for t, p in self.publishers.items() if p.get_subscription_count() < needed]
-        self.node.get_logger().warning('gave up waiting for subscribers on: %s' % ', '.join(lacking))
+        self.node.get_logger().warning('gave up waiting for subscribers on: %s'
+                                       % ', '.join(lacking))
         return False
 
     def _publish_clock(self, bag_time_ns):

@@ -1,4 +1,5 @@
-"""builtin_interfaces/Time <-> integer nanoseconds / float seconds: the one conversion.
+"""
+builtin_interfaces/Time <-> integer nanoseconds / float seconds: the one conversion.
 
 Nanoseconds are exact and are what stamps are matched by (image stamp = track stamp = pose stamp).
 """

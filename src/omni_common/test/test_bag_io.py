@@ -67,7 +67,9 @@ def test_deterministic_bytes(tmp_path):
     (tmp_path / '2').mkdir()
     a = write_sample_bag(tmp_path / '1' / 'bag')
     b = write_sample_bag(tmp_path / '2' / 'bag')
-    digest = lambda p: hashlib.sha256((p / (p.name + '_0.mcap')).read_bytes()).hexdigest()
+
+    def digest(bag):
+        return hashlib.sha256((bag / (bag.name + '_0.mcap')).read_bytes()).hexdigest()
     assert digest(a) == digest(b)
 
 

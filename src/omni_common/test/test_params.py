@@ -45,7 +45,8 @@ def test_integer_given_for_float_is_accepted(context):
 @pytest.mark.parametrize('override, message', [
     (Parameter('lens_height', Parameter.Type.DOUBLE, 9.0), "'lens_height'"),
     (Parameter('particles', Parameter.Type.INTEGER, 1), "'particles'"),
-    (Parameter('beacon_a.position', Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, 1e6]), 'above its maximum'),
+    (Parameter('beacon_a.position', Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, 1e6]),
+     'above its maximum'),
     (Parameter('lens_height', Parameter.Type.STRING, 'high'), 'wrong type'),
     (Parameter('lens_height', Parameter.Type.DOUBLE, float('nan')), 'lens_height'),
 ])
