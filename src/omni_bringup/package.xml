@@ -27,6 +27,8 @@
   <test_depend>omni_testing</test_depend>
   <test_depend>sensor_msgs</test_depend>
   <test_depend>geometry_msgs</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='Graph-wide launch and parameters, MCAP bag replay and record tools for the omni-vision AGV graph.',
+    description='Graph-wide launch and parameters, MCAP bag replay and record tools for the '
+                'omni-vision AGV graph.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

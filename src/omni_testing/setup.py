@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='Test helpers: DDS isolation pytest plugin and node process runners for the omni-vision AGV graph.',
+    description='Test helpers: DDS isolation pytest plugin and node process runners for the '
+                'omni-vision AGV graph.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

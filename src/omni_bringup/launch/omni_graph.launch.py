@@ -1,4 +1,5 @@
-"""The whole localization graph on a robot: ros2 launch omni_bringup omni_graph.launch.py
+"""
+Launch the whole localization graph on a robot (ros2 launch omni_bringup omni_graph.launch.py).
 
 Arguments: params_file (whole-graph parameters, default config/graph.yaml of this package),
 calibration (camera calibration YAML for rectifier/tracker/localizer), with_rectifier,
@@ -21,7 +22,8 @@ def generate_launch_description():
     calibration = LaunchConfiguration('calibration')
     common = [params, {'calibration_file': calibration}]
     return LaunchDescription([
-        DeclareLaunchArgument('params_file', default_value=os.path.join(share, 'config', 'graph.yaml'),
+        DeclareLaunchArgument('params_file',
+                              default_value=os.path.join(share, 'config', 'graph.yaml'),
                               description='whole-graph parameter file'),
         DeclareLaunchArgument('calibration', default_value='',
                               description='camera calibration YAML (empty: the nominal lens)'),
@@ -35,7 +37,8 @@ def generate_launch_description():
              parameters=common),
         Node(package='omni_tracker', executable='beacon_tracker', name='beacon_tracker_b',
              parameters=common),
-        Node(package='omni_localizer', executable='localizer', name='localizer', parameters=common),
+        Node(package='omni_localizer', executable='localizer', name='localizer',
+             parameters=common),
         Node(package='agv_base_driver', executable='base_driver', name='base_driver',
              parameters=[params], condition=IfCondition(LaunchConfiguration('with_base_driver'))),
     ])

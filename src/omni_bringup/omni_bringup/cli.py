@@ -9,7 +9,7 @@ class ToolError(Exception):
 
 
 def split_ros_args(argv):
-    """argv without '--ros-args ...' (which goes to rclpy.init)."""
+    """Return argv without '--ros-args ...' (which goes to rclpy.init)."""
     argv = list(argv)
     if '--ros-args' in argv:
         index = argv.index('--ros-args')

@@ -1,4 +1,5 @@
-"""record: write live topics into a rosbag2 MCAP bag (this machine has no `ros2 bag record`).
+"""
+record: write live topics into a rosbag2 MCAP bag (this machine has no `ros2 bag record`).
 
     ros2 run omni_bringup record OUT (--topics T ... | --all) [--duration S] [--max-messages N]
                                      [--overwrite] [--quiet]

@@ -1,4 +1,5 @@
-"""replay: publish a rosbag2 MCAP bag into the live graph (this machine has no `ros2 bag play`).
+"""
+replay: publish a rosbag2 MCAP bag into the live graph (this machine has no `ros2 bag play`).
 
     ros2 run omni_bringup replay BAG [--rate R] [--loop] [--topics T ...] [--remap FROM:=TO ...]
                                      [--clock] [--wait-for-subscribers [N]] [--quiet]
@@ -18,7 +19,8 @@ def parse_args(argv):
         'Publish a rosbag2 MCAP bag as its recorded CDR bytes with the recorded timing and QoS.'))
     parser.add_argument('bag', help='bag folder (with metadata.yaml) or its .mcap file')
     parser.add_argument('--rate', type=float, default=1.0, help='time scale (2 = twice as fast)')
-    parser.add_argument('--loop', action='store_true', help='start again at the end, until stopped')
+    parser.add_argument('--loop', action='store_true',
+                        help='start again at the end, until stopped')
     parser.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
                         help='only these topics (default: all)')
     parser.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO',
@@ -66,7 +68,8 @@ def main(argv=None):
         signal.signal(signal.SIGTERM, lambda *_: stop.set())
         replayer.wait_for_subscribers()
         from tqdm import tqdm
-        total = None if options.loop else sum(replayer.reader.topics[t].count for t in replayer.topics)
+        total = None if options.loop else sum(replayer.reader.topics[t].count
+                                              for t in replayer.topics)
         with tqdm(total=total, unit='msg', desc='replay', disable=options.quiet,
                   file=sys.stderr) as bar:
             replayer.play(progress=bar.update, should_stop=stop.is_set)

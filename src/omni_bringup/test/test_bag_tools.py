@@ -26,7 +26,8 @@ def source_bag(tmp_path_factory):
         bag.add_topic('/ground_truth/pose', PoseStamped, RELIABLE_QOS)
         for i in range(FRAMES):
             t = 1_700_000_000_000_000_000 + i * 50_000_000
-            image = bgr_to_image(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8), frame_id='cam')
+            image = bgr_to_image(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8),
+                                 frame_id='cam')
             image.header.stamp.sec, image.header.stamp.nanosec = divmod(t, 10**9)
             bag.write('/omni/image_raw', t, image)
             pose = PoseStamped()
@@ -44,7 +45,8 @@ def payloads(path):
     return by_topic
 
 
-def test_replay_record_round_trip_is_byte_identical(source_bag, tmp_path, node_processes, ros_node):
+def test_replay_record_round_trip_is_byte_identical(source_bag, tmp_path, node_processes,
+                                                    ros_node):
     out = tmp_path / 'recorded'
     replay = node_processes.start('omni_bringup', 'replay',
                                   [source_bag, '--wait-for-subscribers', '1', '--quiet'])
@@ -98,7 +100,7 @@ def test_replay_bad_input_is_one_line_and_nonzero(case, source_bag, tmp_path):
         path = corrupt_copy(source_bag, tmp_path, case)
     result = run_tool('replay', path, '--quiet')
     assert result.returncode != 0
-    lines = [l for l in result.stderr.splitlines() if l.strip()]
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith('replay: error:'), result.stderr
     assert 'Traceback' not in result.stderr
 
@@ -126,7 +128,8 @@ def test_replay_loop_clock_remap_and_rate(source_bag, node_processes, ros_node):
     ros_node.create_subscription(PoseStamped, '/replayed/pose', lambda m: poses.append(
         m.pose.position.x), RELIABLE_QOS)
     replay = node_processes.start('omni_bringup', 'replay', [
-        source_bag, '--topics', '/ground_truth/pose', '--remap', '/ground_truth/pose:=/replayed/pose',
+        source_bag, '--topics', '/ground_truth/pose',
+        '--remap', '/ground_truth/pose:=/replayed/pose',
         '--loop', '--clock', '--rate', '4', '--wait-for-subscribers', '--quiet'])
     from omni_testing.graph_probe import spin_until
     # 20 poses span 0.95 s of bag time; at rate 4 a pass is ~0.24 s: several passes soon.

@@ -1,1 +1,1 @@
-"""Test helpers: DDS isolation pytest plugin and node process runners for the omni-vision AGV graph."""
+"""Test helpers for the omni-vision AGV graph: DDS isolation pytest plugin, node processes."""

@@ -1,4 +1,5 @@
-"""image_stream: publish synthetic 800x800 bgr8 frames best-effort at a fixed rate (DDS checks).
+"""
+image_stream: publish synthetic 800x800 bgr8 frames best-effort at a fixed rate (DDS checks).
 
     image_stream [--rate HZ] [--count N] [--width W] [--height H] [--topic T] [--wait]
 """

@@ -1,4 +1,5 @@
-"""Start workspace executables as separate processes, the way ``ros2 run`` does.
+"""
+Start workspace executables as separate processes, the way ``ros2 run`` does.
 
 Used by the tools that run a whole graph (bag_eval, closed_loop) and by the tests.
 """
@@ -79,7 +80,8 @@ class NodeProcesses:
         cmd = [path] + [str(a) for a in args]
         extra_ros = [str(a) for a in ros_args]
         if params:
-            params_path = os.path.join(self.log_dir, '%s-%d.params.yaml' % (name, len(self.processes)))
+            params_path = os.path.join(self.log_dir, '%s-%d.params.yaml'
+                                       % (name, len(self.processes)))
             write_params_file(params_path, '/**', params)
             extra_ros += ['--params-file', params_path]
         if node_name:
@@ -111,7 +113,8 @@ class NodeProcesses:
             proc.stop()
 
     def dump_logs(self):
-        return '\n'.join('===== %s (pid %d, rc %s)\n%s' % (p.name, p.pid, p.popen.returncode, p.log())
+        return '\n'.join('===== %s (pid %d, rc %s)\n%s'
+                         % (p.name, p.pid, p.popen.returncode, p.log())
                          for p in self.processes)
 
 

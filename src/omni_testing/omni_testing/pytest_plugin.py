@@ -1,4 +1,5 @@
-"""pytest plugin: confines DDS to this machine before any test touches rclpy.
+"""
+pytest plugin: confines DDS to this machine before any test touches rclpy.
 
 Loaded from each test folder's conftest.py (``pytest_plugins = ['omni_testing.pytest_plugin']``).
 Every session gets loopback-only discovery, a private domain id and a throwaway ROS_HOME, even
@@ -22,7 +23,8 @@ def _find_localhost_profile():
         if prefix and os.path.isfile(candidate):
             return candidate
     here = os.path.dirname(os.path.abspath(__file__))
-    source_tree = os.path.join(here, '..', '..', 'omni_bringup', 'config', 'fastdds_localhost_shm.xml')
+    source_tree = os.path.join(here, '..', '..', 'omni_bringup', 'config',
+                               'fastdds_localhost_shm.xml')
     return os.path.abspath(source_tree) if os.path.isfile(source_tree) else None
 
 
@@ -65,7 +67,7 @@ def node_processes(tmp_path):
 
 @pytest.fixture
 def ros_node():
-    """An rclpy node in the test process, for probing the graph; context shut down after."""
+    """Yield an rclpy node in the test process, for probing the graph; context shut down after."""
     from omni_testing.graph_probe import make_probe_node
     node, context, executor = make_probe_node()
     yield node

@@ -12,7 +12,8 @@ def test_missing_executable_is_reported_clearly():
 
 def test_start_command_logs_and_stops(tmp_path):
     procs = NodeProcesses(tmp_path)
-    proc = procs.start_command([sys.executable, '-c', 'print("hello", flush=True); import time; time.sleep(30)'],
+    proc = procs.start_command([sys.executable, '-c',
+                                'print("hello", flush=True); import time; time.sleep(30)'],
                                name='sleeper')
     assert wait_until(lambda: 'hello' in proc.log(), 10)
     assert proc.alive()
