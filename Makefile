@@ -1,5 +1,6 @@
 # The workspace's two commands: `make test` and `make demo` (see README.md).
-# Everything runs through tools/ros_env: DDS on loopback, a private domain id, a temporary ROS_HOME.
+# Everything runs through tools/ros_env: DDS on loopback (the localhost profile, SYSTEM_DEFAULT
+# discovery range), a private domain id, a temporary ROS_HOME.
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DEFAULT_GOAL := test

@@ -10,7 +10,7 @@ FRAMES = 90  # 3 s at 30 Hz
 
 
 def test_profile_and_isolation_are_in_force():
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
     assert os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_localhost_shm.xml')
     assert os.path.isfile(os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'])
 

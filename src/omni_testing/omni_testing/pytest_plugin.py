@@ -2,8 +2,9 @@
 pytest plugin: confines DDS to this machine before any test touches rclpy.
 
 Loaded from each test folder's conftest.py (``pytest_plugins = ['omni_testing.pytest_plugin']``).
-Every session gets loopback-only discovery, a private domain id and a throwaway ROS_HOME, even
-when pytest is started by hand outside ``tools/ros_env``; the processes the tests start inherit it.
+Every session gets the workspace's loopback profile (shared memory + UDP on 127.0.0.1 only), a
+private domain id and a throwaway ROS_HOME, even when pytest is started by hand outside
+``tools/ros_env``; the processes the tests start inherit it.
 """
 import os
 import random
@@ -29,17 +30,27 @@ def _find_localhost_profile():
 
 
 def isolate_dds(environ=os.environ):
-    """Set loopback discovery, a private domain and a temporary ROS_HOME; return the temp dir."""
-    environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    """Set the loopback profile, a private domain and a temporary ROS_HOME; return the temp dir.
+
+    With the profile the discovery range is SYSTEM_DEFAULT, so the profile's transports stay the
+    only ones (LOCALHOST makes rmw_fastrtps bind UDP on 0.0.0.0 and the external address too).
+    Without it (the profile not found) LOCALHOST is the best the middleware offers.
+    """
     environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    for variable in ('ROS_STATIC_PEERS', 'ROS_LOCALHOST_ONLY', 'ROS_DISCOVERY_SERVER'):
+        environ.pop(variable, None)
     # A fresh domain for every session: concurrent test runs on one machine must not cross-talk.
     environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
     ros_home = tempfile.mkdtemp(prefix='omni-pytest-ros-')
     environ['ROS_HOME'] = ros_home
     environ['ROS_LOG_DIR'] = os.path.join(ros_home, 'log')
     profile = _find_localhost_profile()
-    if profile and 'FASTRTPS_DEFAULT_PROFILES_FILE' not in environ:
+    if profile:
         environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
+        environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
+    else:
+        environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+        environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     return ros_home
 
 
