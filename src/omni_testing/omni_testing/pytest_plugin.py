@@ -30,7 +30,8 @@ def _find_localhost_profile():
 
 
 def isolate_dds(environ=os.environ):
-    """Set the loopback profile, a private domain and a temporary ROS_HOME; return the temp dir.
+    """
+    Set the loopback profile, a private domain and a temporary ROS_HOME; return the temp dir.
 
     With the profile the discovery range is SYSTEM_DEFAULT, so the profile's transports stay the
     only ones (LOCALHOST makes rmw_fastrtps bind UDP on 0.0.0.0 and the external address too).

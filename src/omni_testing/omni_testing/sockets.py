@@ -50,4 +50,3 @@ def outside_loopback(addresses):
     """Return the (address, port) pairs bound neither to a loopback nor to a multicast address."""
     return [(address, port) for address, port in addresses
             if not (address.is_loopback or address.is_multicast)]
-
