@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='Serial bridge to the AGV motor/servo controller with a CRC-checked protocol and a firmware simulator.',
+    description='Serial bridge to the AGV motor/servo controller with a CRC-checked protocol and '
+                'a firmware simulator.',
     license='Apache-2.0',
     extras_require={'test': ['pytest', 'hypothesis']},
     entry_points={

@@ -1,1 +1,1 @@
-"""Serial bridge to the AGV motor/servo controller with a CRC-checked protocol and a firmware simulator."""
+"""Serial bridge to the AGV motor/servo controller: CRC-checked protocol, firmware simulator."""

@@ -1,4 +1,5 @@
-"""base_driver: ROS side of the motor/servo controller. Wires DriverCore and SerialLink to topics.
+"""
+base_driver: ROS side of the motor/servo controller. Wires DriverCore and SerialLink to topics.
 
 In:  cmd_vel (geometry_msgs/Twist, or TwistStamped when use_stamped_cmd_vel), servo_command
      (sensor_msgs/JointState: names servo_<id>, positions in rad), estop (std_msgs/Bool).
@@ -22,29 +23,44 @@ from omni_common.params import ParamSpec, ParameterError, declare_parameters, ru
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 
 SPECS = [
-    ParamSpec('port', '/dev/ttyACM0', 'serial device of the motor controller (a stable symlink is best)'),
+    ParamSpec('port', '/dev/ttyACM0',
+              'serial device of the motor controller (a stable symlink is best)'),
     ParamSpec('baudrate', 115200, 'serial baud rate', 1200, 4000000),
     ParamSpec('wheel_radius', 0.075, 'wheel radius (m)', 0.01, 1.0),
     ParamSpec('track_width', 0.40, 'distance between the wheel contact points (m)', 0.05, 5.0),
-    ParamSpec('ticks_per_rev', 4096, 'encoder ticks per wheel revolution (after quadrature)', 1, 10 ** 7),
+    ParamSpec('ticks_per_rev', 4096,
+              'encoder ticks per wheel revolution (after quadrature)', 1, 10 ** 7),
     ParamSpec('max_linear_velocity', 1.0, 'forward/backward speed limit (m/s)', 0.0, 10.0),
     ParamSpec('max_angular_velocity', 2.0, 'turn rate limit (rad/s)', 0.0, 20.0),
-    ParamSpec('max_linear_acceleration', 1.0, 'linear acceleration limit (m/s^2); 0 = no ramp', 0.0, 50.0),
-    ParamSpec('max_angular_acceleration', 3.0, 'angular acceleration limit (rad/s^2); 0 = no ramp', 0.0, 100.0),
-    ParamSpec('max_wheel_speed', 20.0, 'wheel speed limit, both wheels scaled to keep the curvature (rad/s)', 0.1, 1000.0),
-    ParamSpec('command_rate', 20.0, 'rate wheel commands are sent to the controller (Hz)', 5.0, 500.0),
-    ParamSpec('cmd_vel_timeout', 0.5, 'send zero velocity when cmd_vel is older than this (s); 0 disables the watchdog', 0.0, 60.0),
-    ParamSpec('use_stamped_cmd_vel', False, 'subscribe geometry_msgs/TwistStamped instead of Twist'),
+    ParamSpec('max_linear_acceleration', 1.0,
+              'linear acceleration limit (m/s^2); 0 = no ramp', 0.0, 50.0),
+    ParamSpec('max_angular_acceleration', 3.0,
+              'angular acceleration limit (rad/s^2); 0 = no ramp', 0.0, 100.0),
+    ParamSpec('max_wheel_speed', 20.0,
+              'wheel speed limit, both wheels scaled to keep the curvature (rad/s)', 0.1, 1000.0),
+    ParamSpec('command_rate', 20.0,
+              'rate wheel commands are sent to the controller (Hz)', 5.0, 500.0),
+    ParamSpec('cmd_vel_timeout', 0.5,
+              'send zero velocity when cmd_vel is older than this (s); 0 disables the watchdog',
+              0.0, 60.0),
+    ParamSpec('use_stamped_cmd_vel', False,
+              'subscribe geometry_msgs/TwistStamped instead of Twist'),
     ParamSpec('heartbeat_rate', 5.0, 'heartbeat frames per second', 0.5, 100.0),
-    ParamSpec('link_timeout', 0.5, 'no valid frame for this long = link lost, diagnostics ERROR (s)', 0.05, 10.0),
-    ParamSpec('silent_reopen_timeout', 3.0, 'reopen the port after the controller was silent this long (s)', 0.1, 60.0),
-    ParamSpec('reconnect_initial_backoff', 0.1, 'first reopen delay after a failure (s), doubled per failure', 0.01, 10.0),
+    ParamSpec('link_timeout', 0.5,
+              'no valid frame for this long = link lost, diagnostics ERROR (s)', 0.05, 10.0),
+    ParamSpec('silent_reopen_timeout', 3.0,
+              'reopen the port after the controller was silent this long (s)', 0.1, 60.0),
+    ParamSpec('reconnect_initial_backoff', 0.1,
+              'first reopen delay after a failure (s), doubled per failure', 0.01, 10.0),
     ParamSpec('reconnect_max_backoff', 1.0, 'longest reopen delay (s)', 0.01, 60.0),
     ParamSpec('poll_rate', 100.0, 'serial read rate (Hz)', 10.0, 1000.0),
     ParamSpec('odom_frame_id', 'odom', 'frame of the odometry pose'),
     ParamSpec('base_frame_id', 'base_link', 'child frame of the odometry'),
-    ParamSpec('wheel_variance_per_meter', 1e-4, 'wheel travel variance per metre rolled (m^2/m), drives the odom covariance', 0.0, 1.0),
-    ParamSpec('wheel_speed_variance', 1e-4, 'wheel speed measurement variance ((rad/s)^2)', 0.0, 100.0),
+    ParamSpec('wheel_variance_per_meter', 1e-4,
+              'wheel travel variance per metre rolled (m^2/m), drives the odom covariance',
+              0.0, 1.0),
+    ParamSpec('wheel_speed_variance', 1e-4,
+              'wheel speed measurement variance ((rad/s)^2)', 0.0, 100.0),
     ParamSpec('auto_enable', True, 'enable the drive after each handshake'),
     ParamSpec('servo_count', 2, 'servo channels the controller has', 0, 16),
     ParamSpec('servo_min_angle', -0.5 * math.pi, 'servo lower limit (rad)', -math.pi, math.pi),
@@ -52,10 +68,14 @@ SPECS = [
     ParamSpec('range_min', 0.02, 'ultrasonic minimum range (m)', 0.0, 10.0),
     ParamSpec('range_max', 4.0, 'ultrasonic maximum range (m)', 0.05, 60.0),
     ParamSpec('range_field_of_view', 0.5, 'ultrasonic cone full angle (rad)', 0.01, 3.14),
-    ParamSpec('bumper_distance', 0.01, 'bumper switch travel, a fixed-distance Range (m)', 0.0, 1.0),
-    ParamSpec('battery_warn_voltage', 22.5, 'diagnostics WARN below this battery voltage (V)', 0.0, 100.0),
-    ParamSpec('battery_error_voltage', 21.8, 'diagnostics ERROR below this battery voltage (V)', 0.0, 100.0),
-    ParamSpec('diagnostics_period', 0.25, '/diagnostics publish period (s); link changes publish at once', 0.05, 10.0),
+    ParamSpec('bumper_distance', 0.01,
+              'bumper switch travel, a fixed-distance Range (m)', 0.0, 1.0),
+    ParamSpec('battery_warn_voltage', 22.5,
+              'diagnostics WARN below this battery voltage (V)', 0.0, 100.0),
+    ParamSpec('battery_error_voltage', 21.8,
+              'diagnostics ERROR below this battery voltage (V)', 0.0, 100.0),
+    ParamSpec('diagnostics_period', 0.25,
+              '/diagnostics publish period (s); link changes publish at once', 0.05, 10.0),
 ]
 
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
@@ -97,7 +117,8 @@ class BaseDriverNode(Node):
         self.bumper_pubs = [self.create_publisher(Range, 'bumper/%s' % name, SENSOR_QOS)
                             for name in p.BUMPER_NAMES]
         if prm.use_stamped_cmd_vel:
-            self.create_subscription(TwistStamped, 'cmd_vel', lambda m: self._on_twist(m.twist), RELIABLE_QOS)
+            self.create_subscription(TwistStamped, 'cmd_vel',
+                                     lambda m: self._on_twist(m.twist), RELIABLE_QOS)
         else:
             self.create_subscription(Twist, 'cmd_vel', self._on_twist, RELIABLE_QOS)
         self.create_subscription(JointState, 'servo_command', self._on_servo, RELIABLE_QOS)
@@ -230,7 +251,8 @@ class BaseDriverNode(Node):
     def _publish_ranges(self, ranges):
         stamp = self.get_clock().now().to_msg()
         for name, publisher, mm in zip(p.RANGE_SENSOR_NAMES, self.range_pubs, ranges.ranges_mm):
-            msg = Range(radiation_type=Range.ULTRASOUND, field_of_view=self.prm.range_field_of_view,
+            msg = Range(radiation_type=Range.ULTRASOUND,
+                        field_of_view=self.prm.range_field_of_view,
                         min_range=self.prm.range_min, max_range=self.prm.range_max)
             msg.header.stamp = stamp
             msg.header.frame_id = 'range_%s_link' % name
@@ -252,7 +274,8 @@ class BaseDriverNode(Node):
                            power_supply_status=BatteryState.POWER_SUPPLY_STATUS_DISCHARGING,
                            power_supply_technology=BatteryState.POWER_SUPPLY_TECHNOLOGY_UNKNOWN)
         health = BatteryState.POWER_SUPPLY_HEALTH_GOOD
-        if status.faults & p.FAULT_BATTERY_CRITICAL or status.battery_voltage < self.prm.battery_error_voltage:
+        if status.faults & p.FAULT_BATTERY_CRITICAL \
+                or status.battery_voltage < self.prm.battery_error_voltage:
             health = BatteryState.POWER_SUPPLY_HEALTH_DEAD
         msg.power_supply_health = health
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -273,7 +296,8 @@ class BaseDriverNode(Node):
                 message = 'controller speaks protocol %d, driver %d' % (
                     core.incompatible.protocol, p.PROTOCOL_VERSION)
         elif state == SILENT:
-            level, message = ERROR, 'controller silent for more than %.2f s' % self.prm.link_timeout
+            level, message = (ERROR, 'controller silent for more than %.2f s'
+                              % self.prm.link_timeout)
         elif status is not None:
             voltage = status.battery_voltage
             serious = {'stall_left', 'stall_right', 'battery_critical', 'overcurrent'}
@@ -298,11 +322,12 @@ class BaseDriverNode(Node):
             faults=','.join(faults) or 'none')
         if status is not None:
             values.update(battery_voltage=status.battery_voltage,
-                          drive_state={0: 'disabled', 1: 'enabled', 2: 'estop'}.get(status.drive_state, '?'),
+                          drive_state={0: 'disabled', 1: 'enabled', 2: 'estop'}.get(
+                              status.drive_state, '?'),
                           controller_rx_errors=status.rx_errors)
         if core.version is not None:
             values['firmware'] = '%s %d.%d.%d' % (core.version.name_str, core.version.major,
-                                                 core.version.minor, core.version.patch)
+                                                  core.version.minor, core.version.patch)
         self.diagnostics.set(level, message, **values)
         changed = (state, level) != (self._last_state, self._last_level)
         self._last_state, self._last_level = state, level

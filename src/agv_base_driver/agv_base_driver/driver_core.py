@@ -1,4 +1,5 @@
-"""The base driver's logic without ROS or a serial port: link state, watchdog, commands, odometry.
+"""
+The base driver's logic without ROS or a serial port: link state, watchdog, commands, odometry.
 
 The node feeds it bytes and wall-clock seconds and writes the bytes it returns; everything that
 decides what the robot does lives here so it can be tested offline against ``FirmwareModel``.
@@ -172,7 +173,7 @@ class DriverCore:
 
     # ---- inputs ------------------------------------------------------------------------------
     def set_cmd_vel(self, v, w, now):
-        """Returns False (and ignores it) for a non-finite command."""
+        """Take a velocity command; return False (and ignore it) for a non-finite one."""
         if not (math.isfinite(v) and math.isfinite(w)):
             return False
         self.cmd = (float(v), float(w))
@@ -209,7 +210,7 @@ class DriverCore:
 
     # ---- periodic output ---------------------------------------------------------------------
     def control_step(self, now):
-        """Called every command period: returns the bytes to send now."""
+        """Return the bytes to send now (called every command period)."""
         c = self.config
         dt = 0.0 if self._last_control is None else min(max(now - self._last_control, 0.0),
                                                         2.0 * c.command_period)
@@ -242,8 +243,12 @@ class DriverCore:
         return bytes(out)
 
     def watchdog_step(self, now):
-        """Called often (every serial poll): a zero command the moment the watchdog trips,
-        instead of waiting up to one command period for the next control_step."""
+        """
+        Return a zero command the moment the watchdog trips (b'' otherwise).
+
+        Called often (every serial poll), instead of waiting up to one command period for the
+        next control_step.
+        """
         if self.state in (CONNECTED, SILENT) and self.wheel_command != (0.0, 0.0) \
                 and self.watchdog_tripped(now):
             self.wheel_command = self.shaper.stop()
@@ -251,7 +256,7 @@ class DriverCore:
         return b''
 
     def stop_frames(self):
-        """What to send on shutdown: zero wheel speeds, then disable the drive."""
+        """Return what to send on shutdown: zero wheel speeds, then disable the drive."""
         self.shaper.stop()
         self.wheel_command = (0.0, 0.0)
         return self._frame(p.WheelVelocity(0.0, 0.0)) + self._frame(p.Enable(p.DRIVE_DISABLED))

@@ -1,4 +1,5 @@
-"""Model of the motor/servo controller firmware, free of any I/O, so it is testable offline.
+"""
+Model of the motor/servo controller firmware, free of any I/O, so it is testable offline.
 
 ``FirmwareModel`` is what the microcontroller does: it answers host messages, runs two speed-
 controlled wheel motors (first-order lag with an acceleration cap), counts encoder ticks, drains a
@@ -55,7 +56,8 @@ class FirmwareConfig:
     range_field_of_view: float = 0.5  # rad, full cone angle in which an obstacle echoes
     bumper_travel: float = 0.01  # m: bumper closes when its sensor is this close to a wall
     bumper_width: float = 0.40  # m, front/rear bumper bars, centred on the front/rear sensors
-    # Obstacle discs (x, y, radius rows, in the same frame as the true pose); radius 0 = empty slot.
+    # Obstacle discs (x, y, radius rows, in the same
+    # frame as the true pose); radius 0 = empty slot.
     # They echo and press bumpers but are not solid: the model never stops the wheels itself.
     obstacles: tuple = ()
     servo_count: int = 2
@@ -88,7 +90,7 @@ def ranges_to_walls(x, y, yaw, mounts, room):
 
 
 def sensor_poses(x, y, yaw, mounts):
-    """World x, y, heading of each sensor (mount x, y, yaw rows in base_link) on the robot at pose."""
+    """World x, y, heading of each sensor (mount x, y, yaw rows in base_link), robot at pose."""
     mounts = np.asarray(mounts, dtype=float).reshape(-1, 3)
     c, s = math.cos(yaw), math.sin(yaw)
     return (x + c * mounts[:, 0] - s * mounts[:, 1], y + s * mounts[:, 0] + c * mounts[:, 1],
@@ -96,8 +98,12 @@ def sensor_poses(x, y, yaw, mounts):
 
 
 def obstacle_array(obstacles):
-    """(N, 3) float array of x, y, radius from rows or a flat x, y, r, ... list; radius <= 0 rows
-    (empty slots) dropped. Raises ValueError unless the length is a multiple of 3 and finite."""
+    """
+    Return an (N, 3) float array of x, y, radius from rows or a flat x, y, r, ... list.
+
+    Rows with radius <= 0 (empty slots) are dropped. Raises ValueError unless the length is a
+    multiple of 3 and finite.
+    """
     flat = np.asarray(obstacles if obstacles is not None else (), dtype=float).ravel()
     if flat.size % 3:
         raise ValueError('obstacles must be x, y, radius per disc (got %d numbers)' % flat.size)
@@ -108,9 +114,12 @@ def obstacle_array(obstacles):
 
 
 def ranges_to_discs(x, y, yaw, mounts, field_of_view, discs):
-    """Distance from each sensor to the nearest point of any disc inside its cone (vectorised over
-    sensors x discs); +inf where no disc intersects the cone. An ultrasonic's first echo is the
-    nearest reflecting point anywhere in its beam, not only on the axis."""
+    """
+    Return the distance from each sensor to the nearest point of any disc inside its cone.
+
+    Vectorised over sensors x discs; +inf where no disc intersects the cone. An ultrasonic's first
+    echo is the nearest reflecting point anywhere in its beam, not only on the axis.
+    """
     discs = obstacle_array(discs)
     px, py, heading = sensor_poses(x, y, yaw, mounts)
     if not len(discs):
@@ -134,8 +143,12 @@ def ranges_to_discs(x, y, yaw, mounts, field_of_view, discs):
 
 
 def bumper_contacts(x, y, yaw, bumper_mounts, width, travel, discs):
-    """True per bumper (mount x, y, yaw rows: bar centre and outward normal) when a disc comes
-    within ``travel`` of the bar (a segment ``width`` long across the normal)."""
+    """
+    Return, per bumper, whether a disc comes within ``travel`` of its bar.
+
+    Bumpers are mount x, y, yaw rows (bar centre and outward normal); each bar is a segment
+    ``width`` long across the normal.
+    """
     discs = obstacle_array(discs)
     px, py, heading = sensor_poses(x, y, yaw, bumper_mounts)
     if not len(discs):
@@ -269,13 +282,15 @@ class FirmwareModel:
 
     @property
     def ticks(self):
-        raw = np.floor(self.state.wheel_angle * self.config.ticks_per_rev / TWO_PI).astype(np.int64)
+        raw = np.floor(self.state.wheel_angle * self.config.ticks_per_rev
+                       / TWO_PI).astype(np.int64)
         return [int(((t + 2 ** 31) % 2 ** 32) - 2 ** 31) for t in raw]  # int32 wrap
 
     @property
     def battery_voltage(self):
         c, st = self.config, self.state
-        open_circuit = c.battery_empty_voltage + (c.battery_full_voltage - c.battery_empty_voltage) * st.charge
+        open_circuit = (c.battery_empty_voltage
+                        + (c.battery_full_voltage - c.battery_empty_voltage) * st.charge)
         return open_circuit - st.current * c.battery_internal_resistance
 
     def faults(self):
@@ -363,7 +378,8 @@ class FaultyLink:
             self.counts['dropped'] += 1
             return
         if self.rng.random() < f.crc_error_probability:
-            i = int(self.rng.integers(2, len(frame)))  # keep the sync so the decoder must use the CRC
+            # keep the sync so the decoder must use the CRC
+            i = int(self.rng.integers(2, len(frame)))
             frame = frame[:i] + bytes((frame[i] ^ int(self.rng.integers(1, 256)),)) + frame[i + 1:]
             self.counts['corrupted'] += 1
         self.counts['sent'] += 1
@@ -371,10 +387,12 @@ class FaultyLink:
 
     def poll(self, now):
         out = bytearray()
-        if self._last_poll is not None and self.faults.garbage_rate > 0.0 and not self.faults.frozen:
+        if self._last_poll is not None and self.faults.garbage_rate > 0.0 \
+                and not self.faults.frozen:
             bursts = self.rng.poisson(self.faults.garbage_rate * max(0.0, now - self._last_poll))
             for _ in range(int(bursts)):
-                out += self.rng.integers(0, 256, int(self.rng.integers(1, 32)), dtype=np.uint8).tobytes()
+                out += self.rng.integers(0, 256, int(self.rng.integers(1, 32)),
+                                         dtype=np.uint8).tobytes()
                 self.counts['garbage_bursts'] += 1
         self._last_poll = now
         while self._queue and self._queue[0][0] <= now:

@@ -1,4 +1,5 @@
-"""firmware_sim: the motor/servo controller firmware on a pseudo-terminal, as a separate process.
+"""
+firmware_sim: the motor/servo controller firmware on a pseudo-terminal, as a separate process.
 
 Wires FirmwareEndpoint (model + fault injection) to a PtyPort and publishes the ground truth the
 tests compare against:
@@ -33,7 +34,8 @@ from omni_common.qos import RELIABLE_QOS
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 
 SPECS = [
-    ParamSpec('link_path', '', 'symlink created to the pty slave (the driver\'s port); empty: none'),
+    ParamSpec('link_path', '',
+              'symlink created to the pty slave (the driver\'s port); empty: none'),
     ParamSpec('seed', 0, 'seed of every random process (noise, faults)', 0, 2 ** 31 - 1),
     ParamSpec('loop_rate', 200.0, 'firmware main loop rate (Hz)', 20.0, 2000.0),
     ParamSpec('truth_rate', 50.0, 'rate of the ground-truth topics (Hz)', 1.0, 500.0),
@@ -42,39 +44,60 @@ SPECS = [
     ParamSpec('ranges_rate', 10.0, 'Ranges frame rate (Hz)', 0.5, 100.0),
     ParamSpec('wheel_radius', 0.075, 'wheel radius (m)', 0.01, 1.0),
     ParamSpec('track_width', 0.40, 'distance between the wheel contact points (m)', 0.05, 5.0),
-    ParamSpec('ticks_per_rev', 4096, 'encoder ticks per wheel revolution (after quadrature)', 1, 10 ** 7),
+    ParamSpec('ticks_per_rev', 4096,
+              'encoder ticks per wheel revolution (after quadrature)', 1, 10 ** 7),
     ParamSpec('motor_time_constant', 0.03, 'wheel speed loop time constant (s)', 0.001, 2.0),
-    ParamSpec('max_wheel_acceleration', 200.0, 'wheel angular acceleration limit (rad/s^2)', 0.1, 1e5),
+    ParamSpec('max_wheel_acceleration', 200.0,
+              'wheel angular acceleration limit (rad/s^2)', 0.1, 1e5),
     ParamSpec('max_wheel_speed', 30.0, 'firmware clamp on wheel set-points (rad/s)', 0.1, 1000.0),
-    ParamSpec('cmd_timeout', 0.2, 'motors stop when no wheel command arrived for this long (s)', 0.01, 10.0),
-    ParamSpec('battery_full_voltage', 25.2, 'battery open-circuit voltage when full (V)', 1.0, 100.0),
-    ParamSpec('battery_empty_voltage', 21.0, 'battery open-circuit voltage when empty (V)', 0.5, 100.0),
+    ParamSpec('cmd_timeout', 0.2,
+              'motors stop when no wheel command arrived for this long (s)', 0.01, 10.0),
+    ParamSpec('battery_full_voltage', 25.2,
+              'battery open-circuit voltage when full (V)', 1.0, 100.0),
+    ParamSpec('battery_empty_voltage', 21.0,
+              'battery open-circuit voltage when empty (V)', 0.5, 100.0),
     ParamSpec('battery_capacity_ah', 20.0, 'battery capacity (Ah)', 0.01, 1000.0),
     ParamSpec('battery_initial_charge', 0.9, 'state of charge at start (0..1)', 0.0, 1.0),
     ParamSpec('battery_internal_resistance', 0.05, 'battery internal resistance (ohm)', 0.0, 10.0),
     ParamSpec('idle_current', 0.8, 'electronics current draw (A)', 0.0, 100.0),
     ParamSpec('current_per_rad_s', 0.15, 'motor current per rad/s of wheel speed (A)', 0.0, 100.0),
     ParamSpec('battery_low_voltage', 22.5, 'battery_low fault below this voltage (V)', 0.0, 100.0),
-    ParamSpec('battery_critical_voltage', 21.8, 'battery_critical fault below this voltage (V)', 0.0, 100.0),
-    ParamSpec('room', [-2.0, 4.0, -1.5, 5.0], 'walls the ultrasonic sensors see: x_min, x_max, y_min, y_max in map (m)', -1000.0, 1000.0),
+    ParamSpec('battery_critical_voltage', 21.8,
+              'battery_critical fault below this voltage (V)', 0.0, 100.0),
+    ParamSpec('room', [-2.0, 4.0, -1.5, 5.0],
+              'walls the ultrasonic sensors see: x_min, x_max, y_min, y_max in map (m)',
+              -1000.0, 1000.0),
     ParamSpec('range_min', 0.02, 'ultrasonic minimum range (m)', 0.0, 10.0),
     ParamSpec('range_max', 4.0, 'ultrasonic maximum range (m)', 0.05, 60.0),
     ParamSpec('range_noise', 0.003, 'ultrasonic noise, 1 sigma (m)', 0.0, 1.0),
-    ParamSpec('range_field_of_view', 0.5, 'ultrasonic cone full angle in which obstacles echo (rad)', 0.01, 3.14),
-    ParamSpec('bumper_width', 0.40, 'length of the front/rear bumper bars, centred on the front/rear sensors (m)', 0.0, 5.0),
+    ParamSpec('range_field_of_view', 0.5,
+              'ultrasonic cone full angle in which obstacles echo (rad)', 0.01, 3.14),
+    ParamSpec('bumper_width', 0.40,
+              'length of the front/rear bumper bars, centred on the front/rear sensors (m)',
+              0.0, 5.0),
     # A ROS parameter cannot default to an empty list, so one radius-0 disc means "no obstacle".
-    ParamSpec('obstacles', [0.0, 0.0, 0.0], 'obstacle discs in map seen by the ultrasonics and bumpers: x, y, radius per disc (m; radius 0 = empty slot); live', -1000.0, 1000.0, read_only=False),
+    ParamSpec('obstacles', [0.0, 0.0, 0.0],
+              'obstacle discs in map seen by the ultrasonics and bumpers: x, y, radius per disc '
+              '(m; radius 0 = empty slot); live', -1000.0, 1000.0, read_only=False),
     ParamSpec('servo_count', 2, 'number of servo channels', 0, 16),
-    ParamSpec('initial_pose', [0.0, 0.0, 0.0], 'true start pose x (m), y (m), yaw (rad) in map', -1000.0, 1000.0),
+    ParamSpec('initial_pose', [0.0, 0.0, 0.0],
+              'true start pose x (m), y (m), yaw (rad) in map', -1000.0, 1000.0),
     # Live fault injection (change with a parameter client at run time).
-    ParamSpec('fault.garbage_rate', 0.0, 'random garbage bursts per second on the wire', 0.0, 1000.0, read_only=False),
-    ParamSpec('fault.crc_error_probability', 0.0, 'probability an outgoing frame gets a byte flipped', 0.0, 1.0, read_only=False),
-    ParamSpec('fault.drop_probability', 0.0, 'probability an outgoing frame is dropped', 0.0, 1.0, read_only=False),
-    ParamSpec('fault.delay', 0.0, 'extra latency of every outgoing frame (s)', 0.0, 10.0, read_only=False),
+    ParamSpec('fault.garbage_rate', 0.0, 'random garbage bursts per second on the wire', 0.0,
+              1000.0, read_only=False),
+    ParamSpec('fault.crc_error_probability', 0.0,
+              'probability an outgoing frame gets a byte flipped', 0.0, 1.0, read_only=False),
+    ParamSpec('fault.drop_probability', 0.0, 'probability an outgoing frame is dropped', 0.0,
+              1.0, read_only=False),
+    ParamSpec('fault.delay', 0.0, 'extra latency of every outgoing frame (s)', 0.0,
+              10.0, read_only=False),
     ParamSpec('fault.frozen', False, 'firmware stops talking (hung) while true', read_only=False),
-    ParamSpec('fault.stall_left', False, 'left wheel mechanically blocked while true', read_only=False),
-    ParamSpec('fault.stall_right', False, 'right wheel mechanically blocked while true', read_only=False),
-    ParamSpec('plugged', True, 'false = cable pulled: pty closed and symlink removed', read_only=False),
+    ParamSpec('fault.stall_left', False,
+              'left wheel mechanically blocked while true', read_only=False),
+    ParamSpec('fault.stall_right', False,
+              'right wheel mechanically blocked while true', read_only=False),
+    ParamSpec('plugged', True,
+              'false = cable pulled: pty closed and symlink removed', read_only=False),
 ]
 
 
@@ -83,7 +106,8 @@ class FirmwareSimNode(Node):
         super().__init__('firmware_sim')
         prm = declare_parameters(self, SPECS)
         if len(prm.room) != 4 or prm.room[0] >= prm.room[1] or prm.room[2] >= prm.room[3]:
-            raise ParameterError("parameter 'room' must be [x_min, x_max, y_min, y_max] with min < max")
+            raise ParameterError(
+                "parameter 'room' must be [x_min, x_max, y_min, y_max] with min < max")
         if len(prm.initial_pose) != 3:
             raise ParameterError("parameter 'initial_pose' must be [x, y, yaw]")
         if prm.battery_empty_voltage >= prm.battery_full_voltage:
@@ -120,7 +144,8 @@ class FirmwareSimNode(Node):
             self._plug()
         self.odom_pub = self.create_publisher(Odometry, '/firmware_sim/true_odom', RELIABLE_QOS)
         self.wheels_pub = self.create_publisher(JointState, '/firmware_sim/wheels', RELIABLE_QOS)
-        self.command_pub = self.create_publisher(JointState, '/firmware_sim/wheel_command', RELIABLE_QOS)
+        self.command_pub = self.create_publisher(JointState,
+                                                 '/firmware_sim/wheel_command', RELIABLE_QOS)
         self.create_service(Trigger, '~/unplug', self._on_unplug)
         self.create_service(Trigger, '~/replug', self._on_replug)
         self.create_service(Trigger, '~/clear_obstacles', self._on_clear_obstacles)
@@ -201,7 +226,8 @@ class FirmwareSimNode(Node):
                 return SetParametersResult(successful=False, reason=str(exc))
             self.endpoint.model.set_obstacles(discs)
             self.get_logger().info('obstacles: %s' % (
-                ', '.join('(%.3f, %.3f, r %.3f)' % tuple(d) for d in discs.reshape(-1, 3)) or 'none'))
+                ', '.join('(%.3f, %.3f, r %.3f)' % tuple(d) for d in discs.reshape(-1, 3))
+                or 'none'))
         self._apply_faults(values)
         if 'plugged' in values:
             self.want_plugged = bool(values['plugged'])

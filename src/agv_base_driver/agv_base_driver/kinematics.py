@@ -1,4 +1,5 @@
-"""Differential-drive kinematics, command limits and encoder odometry with covariance (no ROS).
+"""
+Differential-drive kinematics, command limits and encoder odometry with covariance (no ROS).
 
 Conventions (REP-103): v forward (m/s), w counter-clockwise (rad/s); wheel speeds in rad/s,
 positive when that wheel drives the robot forward; track_width is the distance between the wheel
@@ -46,6 +47,7 @@ def saturate_wheel_speeds(left, right, max_wheel_speed):
 @dataclass
 class SpeedLimiter:
     """Velocity then acceleration limit on one axis, like diff_drive_controller's SpeedLimiter."""
+
     max_velocity: float
     max_acceleration: float
 
@@ -109,7 +111,8 @@ def wrap_angle(a):
 
 
 class WheelOdometry:
-    """Integrates wheel travel into a pose with covariance.
+    """
+    Integrates wheel travel into a pose with covariance.
 
     Wheel travel noise is modelled as variance proportional to the distance each wheel rolled
     (``wheel_variance_per_meter``, m^2 per m), propagated through the motion Jacobians, so the
@@ -165,4 +168,5 @@ class WheelOdometry:
         r, b = self.geometry.wheel_radius, self.geometry.track_width
         var_v = 0.5 * r * r * self.speed_variance  # (r/2)^2 * 2 wheels
         var_w = 2.0 * r * r * self.speed_variance / (b * b)
-        return np.diag([var_v, fixed_variance, fixed_variance, fixed_variance, fixed_variance, var_w])
+        return np.diag([var_v, fixed_variance, fixed_variance, fixed_variance,
+                        fixed_variance, var_w])

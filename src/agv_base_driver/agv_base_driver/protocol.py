@@ -1,4 +1,5 @@
-"""Wire protocol between the host (base_driver) and the motor/servo controller firmware.
+"""
+Wire protocol between the host (base_driver) and the motor/servo controller firmware.
 
 Frame layout (all multi-byte payload fields little-endian, CRC big-endian):
 
@@ -84,6 +85,7 @@ class Message:
 @dataclass(frozen=True)
 class Heartbeat(Message):
     """Host is alive; the controller echoes nothing, it only refreshes its link watchdog."""
+
     TYPE: ClassVar[int] = 0x01
     FORMAT: ClassVar[str] = '<I'
     host_time_ms: int = 0
@@ -91,7 +93,8 @@ class Heartbeat(Message):
 
 @dataclass(frozen=True)
 class WheelVelocity(Message):
-    """Wheel angular velocity set-points (rad/s, + = robot forward). Refreshes the 200 ms timeout."""
+    """Wheel angular velocity set-points (rad/s, + = robot forward); refresh the 200 ms timeout."""
+
     TYPE: ClassVar[int] = 0x02
     FORMAT: ClassVar[str] = '<ff'
     left: float = 0.0
@@ -101,6 +104,7 @@ class WheelVelocity(Message):
 @dataclass(frozen=True)
 class ServoCommand(Message):
     """Servo position set-point (rad) for servo channel ``servo_id``."""
+
     TYPE: ClassVar[int] = 0x03
     FORMAT: ClassVar[str] = '<Bf'
     servo_id: int = 0
@@ -109,7 +113,8 @@ class ServoCommand(Message):
 
 @dataclass(frozen=True)
 class Enable(Message):
-    """Drive state request: DRIVE_DISABLED, DRIVE_ENABLED, or DRIVE_ESTOP (latched; cleared by ENABLED)."""
+    """Drive state request: DRIVE_DISABLED, DRIVE_ENABLED, DRIVE_ESTOP (latched until ENABLED)."""
+
     TYPE: ClassVar[int] = 0x04
     FORMAT: ClassVar[str] = '<B'
     state: int = DRIVE_ENABLED
@@ -118,6 +123,7 @@ class Enable(Message):
 @dataclass(frozen=True)
 class VersionRequest(Message):
     """Ask the controller for its Version (handshake after every (re)connect)."""
+
     TYPE: ClassVar[int] = 0x05
     FORMAT: ClassVar[str] = '<'
 
@@ -149,6 +155,7 @@ class Version(Message):
 @dataclass(frozen=True)
 class Encoders(Message):
     """Cumulative encoder ticks (int32, wrapping) and measured wheel speeds (rad/s)."""
+
     TYPE: ClassVar[int] = 0x82
     FORMAT: ClassVar[str] = '<Iiiff'
     time_ms: int = 0  # controller uptime, wraps at 2**32
@@ -173,6 +180,7 @@ class Status(Message):
 @dataclass(frozen=True)
 class Ranges(Message):
     """Ultrasonic ranges in mm (RANGE_SENSOR_NAMES order, NO_ECHO_MM = nothing) and bumper bits."""
+
     TYPE: ClassVar[int] = 0x84
     FORMAT: ClassVar[str] = '<IB4H'
     time_ms: int = 0
@@ -190,7 +198,8 @@ class Ranges(Message):
 MESSAGE_TYPES: Dict[int, type] = {cls.TYPE: cls for cls in (
     Heartbeat, WheelVelocity, ServoCommand, Enable, VersionRequest,
     Version, Encoders, Status, Ranges)}
-PAYLOAD_SIZES: Dict[int, int] = {t: struct.calcsize(cls.FORMAT) for t, cls in MESSAGE_TYPES.items()}
+PAYLOAD_SIZES: Dict[int, int] = {t: struct.calcsize(cls.FORMAT)
+                                 for t, cls in MESSAGE_TYPES.items()}
 assert max(PAYLOAD_SIZES.values()) <= MAX_PAYLOAD
 
 
@@ -223,12 +232,14 @@ class DecoderStats:
 
 @dataclass
 class FrameDecoder:
-    """Incremental decoder: ``feed(bytes) -> [Frame]``, resynchronising after any garbage.
+    """
+    Incremental decoder: ``feed(bytes) -> [Frame]``, resynchronising after any garbage.
 
     A frame is accepted only if sync, LEN for its TYPE, and CRC all check out. A partial frame is
     kept until the rest arrives; ``flush()`` gives up on it (for the end of a stream or a link
     that went quiet) and recovers whatever complete frames follow it.
     """
+
     stats: DecoderStats = field(default_factory=DecoderStats)
     _buffer: bytearray = field(default_factory=bytearray)
     _last_seq: int = None

@@ -1,4 +1,5 @@
-"""The simulator's end of a pseudo-terminal: plug (new pty + stable symlink) and unplug.
+"""
+The simulator's end of a pseudo-terminal: plug (new pty + stable symlink) and unplug.
 
 No ROS here. The simulator keeps its own handle on the slave side open so that reading the
 master never fails while no host is attached; unplugging closes both ends, which the host sees
@@ -23,7 +24,8 @@ class PtyPort:
         self.dropped_tx_bytes = 0
         if link_path and os.path.lexists(link_path) and not os.path.islink(link_path):
             # Never replace a real file or device somebody put there.
-            raise LinkPathError('%s exists and is not a symlink; refusing to replace it' % link_path)
+            raise LinkPathError('%s exists and is not a symlink; refusing to replace it'
+                                % link_path)
 
     @property
     def plugged(self):

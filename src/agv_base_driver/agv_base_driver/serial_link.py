@@ -1,4 +1,5 @@
-"""A serial port that never raises: open with exponential backoff, read/write, close on errors.
+"""
+A serial port that never raises: open with exponential backoff, read/write, close on errors.
 
 No ROS here. Every failure (missing device, permission, device unplugged mid-read, a hung-up
 pty) closes the port and schedules a reopen; the caller only sees ``is_open`` change and

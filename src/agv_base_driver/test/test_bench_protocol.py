@@ -1,5 +1,9 @@
-"""Decoder and driver-core speed (pytest-benchmark). A 115200-baud link carries at most ~11.5 kB/s;
-the decoder must be far faster than that on one core, even on a noisy wire."""
+"""
+Decoder and driver-core speed (pytest-benchmark).
+
+A 115200-baud link carries at most ~11.5 kB/s; the decoder must be far faster than that on one
+core, even on a noisy wire.
+"""
 import numpy as np
 import pytest
 
@@ -48,4 +52,5 @@ def test_bench_one_second_of_closed_loop(benchmark):
         return core
     core = benchmark(second)
     assert core.odometry.distance > 0.1
-    print('\nclosed loop: %.1f ms of CPU per simulated second' % (1000 * benchmark.stats.stats.mean))
+    print('\nclosed loop: %.1f ms of CPU per simulated second'
+          % (1000 * benchmark.stats.stats.mean))

@@ -1,4 +1,4 @@
-"""The default params YAMLs in config/ carry exactly the nodes' declared parameters and defaults."""
+"""The params YAMLs in config/ carry exactly the nodes' declared parameters and defaults."""
 import os
 
 import pytest
@@ -24,4 +24,5 @@ def test_paper_defaults_watchdog_and_firmware_timeout():
     driver = {s.name: s.default for s in base_driver_node.SPECS}
     sim = {s.name: s.default for s in firmware_sim_node.SPECS}
     assert driver['cmd_vel_timeout'] == 0.5 and sim['cmd_timeout'] == 0.2
-    assert driver['wheel_radius'] == sim['wheel_radius'] and driver['track_width'] == sim['track_width']
+    assert driver['wheel_radius'] == sim['wheel_radius']
+    assert driver['track_width'] == sim['track_width']

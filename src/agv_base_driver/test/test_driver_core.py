@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from agv_base_driver import protocol as p
-from agv_base_driver.driver_core import CONNECTED, DISCONNECTED, HANDSHAKE, SILENT, DriverConfig, DriverCore
-from agv_base_driver.firmware_model import (FaultyLink, FirmwareConfig, FirmwareEndpoint, FirmwareModel,
+from agv_base_driver.driver_core import CONNECTED, DriverConfig, DriverCore, SILENT
+from agv_base_driver.firmware_model import (FaultyLink, FirmwareConfig, FirmwareEndpoint,
+                                            FirmwareModel,
                                             LinkFaults, ranges_to_walls)
 from agv_base_driver.kinematics import twist_to_wheel_speeds
 
@@ -207,7 +208,8 @@ def test_battery_drains_and_voltage_sags_under_load():
 
 def test_ranges_to_walls_vectorised_ground_truth():
     room = (-2.0, 4.0, -1.5, 5.0)
-    mounts = ((0.25, 0.0, 0.0), (0.0, 0.2, math.pi / 2), (0.0, -0.2, -math.pi / 2), (-0.25, 0.0, math.pi))
+    mounts = ((0.25, 0.0, 0.0), (0.0, 0.2, math.pi / 2), (0.0, -0.2, -math.pi / 2),
+              (-0.25, 0.0, math.pi))
     d = ranges_to_walls(1.0, 1.0, 0.0, mounts, room)
     np.testing.assert_allclose(d, [4.0 - 1.25, 5.0 - 1.2, 1.0 + 1.5 - 0.2, 1.0 + 2.0 - 0.25])
     d = ranges_to_walls(0.0, 0.0, math.pi / 2, mounts, room)  # facing +y

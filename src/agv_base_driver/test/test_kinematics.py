@@ -38,7 +38,7 @@ def test_speed_limiter_velocity_and_acceleration():
 def test_shaper_ramps_then_holds_and_stops_at_once():
     shaper = CommandShaper(GEOMETRY, 1.0, 2.0, 1.0, 3.0, 20.0)
     speeds = [shaper.step(0.5, 0.0, 0.05) for _ in range(20)]
-    v = [wheel_speeds_to_twist(l, r, GEOMETRY)[0] for l, r in speeds]
+    v = [wheel_speeds_to_twist(left, right, GEOMETRY)[0] for left, right in speeds]
     np.testing.assert_allclose(v[:10], 0.05 * np.arange(1, 11), atol=1e-9)  # 1 m/s^2 ramp
     assert v[-1] == pytest.approx(0.5)
     assert shaper.stop() == (0.0, 0.0) and shaper.v == 0.0
@@ -56,7 +56,8 @@ def test_odometry_circle_matches_closed_form():
     v, w, dt, steps = 0.4, 0.5, 0.02, 500
     left, right = twist_to_wheel_speeds(v, w, GEOMETRY)
     for _ in range(steps):
-        odom.update_distances(left * GEOMETRY.wheel_radius * dt, right * GEOMETRY.wheel_radius * dt)
+        odom.update_distances(left * GEOMETRY.wheel_radius * dt,
+                              right * GEOMETRY.wheel_radius * dt)
     t = dt * steps
     yaw = w * t
     assert odom.x == pytest.approx(v / w * math.sin(yaw), abs=1e-9)

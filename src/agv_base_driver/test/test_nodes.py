@@ -34,19 +34,23 @@ class Graph:
         self.commands = []
         self.diagnostics = []
         self.ranges = {}
-        node.create_subscription(Odometry, '/odom', lambda m: setattr(self, 'odom', m), RELIABLE_QOS)
+        node.create_subscription(Odometry, '/odom',
+                                 lambda m: setattr(self, 'odom', m), RELIABLE_QOS)
         node.create_subscription(Odometry, '/firmware_sim/true_odom',
                                  lambda m: setattr(self, 'truth', m), RELIABLE_QOS)
         # 200 Hz topics: a deep queue so nothing is lost while the probe is not spinning.
         deep = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
         node.create_subscription(JointState, '/firmware_sim/wheels', self.wheels.append, deep)
-        node.create_subscription(JointState, '/firmware_sim/wheel_command', self.commands.append, deep)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE_QOS)
+        node.create_subscription(JointState, '/firmware_sim/wheel_command',
+                                 self.commands.append, deep)
+        node.create_subscription(DiagnosticArray, '/diagnostics',
+                                 self._on_diagnostics, RELIABLE_QOS)
         for name in ('front', 'left', 'right', 'rear'):
             node.create_subscription(Range, '/range/%s' % name,
                                      lambda m, n=name: self.ranges.__setitem__(n, m), SENSOR_QOS)
         self.stamped = stamped
-        self.cmd_pub = node.create_publisher(TwistStamped if stamped else Twist, '/cmd_vel', RELIABLE_QOS)
+        self.cmd_pub = node.create_publisher(TwistStamped if stamped else Twist,
+                                             '/cmd_vel', RELIABLE_QOS)
 
     def _on_diagnostics(self, msg):
         for status in msg.status:
@@ -96,7 +100,8 @@ def _start_pair(node_processes, tmp_path, ros_node, driver_params=None, sim_para
     return sim, driver
 
 
-def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processes, tmp_path, ros_node):
+def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processes,
+                                                                   tmp_path, ros_node):
     sim, driver = _start_pair(node_processes, tmp_path, ros_node)
     graph = Graph(ros_node)
     assert spin_until(ros_node, lambda: graph.link_state() == 'connected', 15.0), \
@@ -116,8 +121,10 @@ def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processe
     graph.commands.clear()
     graph.wheels.clear()
     spin_for(ros_node, 1.2)  # stop publishing: the watchdog must stop the robot
-    zero_cmd = next(_stamp(m) for m in graph.commands if _stamp(m) > last_cmd and not any(m.velocity))
-    zero_speed = next(_stamp(m) for m in graph.wheels if _stamp(m) > last_cmd and not any(m.velocity))
+    zero_cmd = next(_stamp(m) for m in graph.commands if _stamp(m) > last_cmd
+                    and not any(m.velocity))
+    zero_speed = next(_stamp(m) for m in graph.wheels if _stamp(m) > last_cmd
+                      and not any(m.velocity))
     # Measured at the firmware: + up to one sim loop (5 ms) and truth period (5 ms) of resolution.
     assert zero_cmd - last_cmd <= CMD_VEL_TIMEOUT + 1.0 / COMMAND_RATE + 0.03, zero_cmd - last_cmd
     assert zero_cmd - last_cmd >= CMD_VEL_TIMEOUT - 0.05  # and not early
@@ -148,7 +155,8 @@ def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processe
         else:
             assert measured == pytest.approx(distance, abs=0.015), name
 
-    # Shutdown while driving: the driver itself sends zero, well before the firmware's 200 ms timeout.
+    # Shutdown while driving: the driver itself sends
+    # zero, well before the firmware's 200 ms timeout.
     graph.drive(v, 0.0, 1.0)
     graph.commands.clear()
     stop_at = time.time()
@@ -185,7 +193,8 @@ def test_unplug_error_within_1s_replug_reconnect_within_2s(node_processes, tmp_p
         unplugged_at = time.time()
         assert spin_until(ros_node, lambda: any(t > unplugged_at and level == ERROR
                                                 for t, level, _, _ in graph.diagnostics), 3.0)
-        error_at = next(t for t, level, _, _ in graph.diagnostics if t > unplugged_at and level == ERROR)
+        error_at = next(t for t, level, _, _ in graph.diagnostics if t > unplugged_at
+                        and level == ERROR)
         print('\nunplug -> diagnostics ERROR in %.3f s' % (error_at - unplugged_at))
         assert error_at - unplugged_at < 1.0
         spin_for(ros_node, 1.5)  # stays unplugged; the driver keeps retrying with backoff
@@ -195,8 +204,9 @@ def test_unplug_error_within_1s_replug_reconnect_within_2s(node_processes, tmp_p
         assert spin_until(ros_node, future.done, 5.0) and future.result().success
         replugged_at = time.time()
         # (level may still be WARN for a few seconds: the NaN cmd_vel above is held as bad input)
-        assert spin_until(ros_node, lambda: any(t > replugged_at and v.get('link_state') == 'connected'
-                                                for t, _, _, v in graph.diagnostics), 3.0)
+        assert spin_until(ros_node,
+                          lambda: any(t > replugged_at and v.get('link_state') == 'connected'
+                                      for t, _, _, v in graph.diagnostics), 3.0)
         ok_at, ok_level = next((t, level) for t, level, _, v in graph.diagnostics
                                if t > replugged_at and v.get('link_state') == 'connected')
         assert ok_level != ERROR
@@ -208,7 +218,8 @@ def test_unplug_error_within_1s_replug_reconnect_within_2s(node_processes, tmp_p
     assert int(values['disconnects']) == 2
     assert int(values['crc_errors']) > 0 and int(values['skipped_bytes']) > 0
     assert int(values['bad_input_count']) >= 1
-    assert driver.alive() and 'Traceback' not in driver.log() and 'internal error' not in driver.log()
+    assert driver.alive()
+    assert 'Traceback' not in driver.log() and 'internal error' not in driver.log()
 
 
 @pytest.mark.parametrize('executable, params, name', [
@@ -216,7 +227,8 @@ def test_unplug_error_within_1s_replug_reconnect_within_2s(node_processes, tmp_p
     ('base_driver', {'cmd_vel_timeout': -1.0}, 'cmd_vel_timeout'),
     ('firmware_sim', {'cmd_timeout': 0.0}, 'cmd_timeout'),
 ])
-def test_out_of_range_parameter_refused_with_a_clear_reason(node_processes, executable, params, name):
+def test_out_of_range_parameter_refused_with_a_clear_reason(node_processes,
+                                                            executable, params, name):
     proc = node_processes.start('agv_base_driver', executable, params=params)
     assert wait_until(lambda: not proc.alive(), 20.0)
     assert proc.popen.returncode == 2

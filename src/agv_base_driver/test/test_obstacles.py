@@ -23,7 +23,8 @@ def brute_force_range(sensor, heading, fov, disc, samples=20001):
     hits = (along > 0) & (np.abs(across) <= disc[2])
     if not hits.any():
         return math.inf
-    return max(0.0, float((along - np.sqrt(np.maximum(disc[2] ** 2 - across ** 2, 0.0)))[hits].min()))
+    return max(0.0,
+               float((along - np.sqrt(np.maximum(disc[2] ** 2 - across ** 2, 0.0)))[hits].min()))
 
 
 def test_disc_on_axis_and_rotated_robot():
@@ -79,7 +80,8 @@ def test_cone_range_matches_brute_force_ray_marching(bearing, centre, radius, he
     truth = brute_force_range(sensor, heading, FOV, disc)
     if math.isinf(truth):
         # Only a grazing disc (tangent within the sampling resolution) may differ.
-        assert math.isinf(d) or abs(abs(bearing) - 0.25 - math.asin(min(1.0, radius / centre))) < 1e-3
+        assert math.isinf(d) or abs(abs(bearing) - 0.25
+                                    - math.asin(min(1.0, radius / centre))) < 1e-3
     else:
         assert d == pytest.approx(truth, abs=1e-4)
 
@@ -88,7 +90,8 @@ def test_bumper_contact_front_rear_and_clear():
     travel, width = 0.01, 0.40
     # Robot at origin facing +X: front bar at x = 0.25, |y| <= 0.2.
     front_touch = [0.25 + 0.1 + 0.005, 0.1, 0.1]
-    assert list(bumper_contacts(0.0, 0.0, 0.0, BUMPERS, width, travel, front_touch)) == [True, False]
+    assert list(bumper_contacts(0.0, 0.0, 0.0, BUMPERS, width, travel, front_touch)) == [True,
+                                                                                         False]
     front_gap = [0.25 + 0.1 + 0.02, 0.1, 0.1]
     assert not bumper_contacts(0.0, 0.0, 0.0, BUMPERS, width, travel, front_gap).any()
     # Beside the bar's end: distance to the segment's end point counts.
@@ -110,7 +113,8 @@ def test_firmware_ranges_message_sees_obstacles_live():
     assert ranges.front_mm == 900 and ranges.bumpers == 0
     model.set_obstacles([0.355, 0.0, 0.1])  # touching the front bumper
     ranges = model.ranges()
-    assert ranges.bumpers == 1  # 5 mm: inside the sensor's blind zone, so no echo; the bumper tells
+    # 5 mm: inside the sensor's blind zone, so no echo; the bumper tells
+    assert ranges.bumpers == 1
     assert ranges.front_mm == p.NO_ECHO_MM
     model.set_obstacles([])
     assert model.ranges().front_mm == p.NO_ECHO_MM and model.ranges().bumpers == 0

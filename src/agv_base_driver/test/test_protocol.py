@@ -95,7 +95,8 @@ messages = st.one_of(
     st.builds(p.ServoCommand, u8, fl),
     st.builds(p.Enable, u8),
     st.just(p.VersionRequest()),
-    st.builds(p.Version, u8, u8, u8, u8, u32, st.binary(max_size=12).map(lambda b: b.rstrip(b'\0'))),
+    st.builds(p.Version, u8, u8, u8, u8, u32,
+              st.binary(max_size=12).map(lambda b: b.rstrip(b'\0'))),
     st.builds(p.Encoders, u32, i32, i32, fl, fl),
     st.builds(p.Status, u32, fl, u16, u8, u8, u16),
     st.builds(p.Ranges, u32, u8, u16, u16, u16, u16),
@@ -135,7 +136,8 @@ def _corrupt(frame, kind, where, value):
     if kind == 'burst16':  # two adjacent bytes changed: a burst <= 16 bits, always detected
         i = min(i, len(frame) - 2)
         mask = value % 0xFFFF + 1
-        return frame[:i] + bytes((frame[i] ^ (mask >> 8), frame[i + 1] ^ (mask & 0xFF))) + frame[i + 2:]
+        return (frame[:i] + bytes((frame[i] ^ (mask >> 8), frame[i + 1] ^ (mask & 0xFF)))
+                + frame[i + 2:])
     if kind == 'truncate':  # the tail never arrived (the next bytes get read as its tail)
         return frame[:max(1, i)]
     if kind == 'drop_byte':
@@ -153,7 +155,8 @@ stream_items = st.lists(st.tuples(
 @SETTINGS
 @given(items=stream_items, trailing=st.binary(max_size=24),
        cuts=st.lists(st.integers(0, 2000), max_size=10))
-def test_corrupted_stream_recovers_every_intact_frame_and_accepts_no_corrupt_one(items, trailing, cuts):
+def test_corrupted_stream_recovers_every_intact_frame_and_accepts_no_corrupt_one(items,
+                                                                                 trailing, cuts):
     stream = b''
     intact = []
     for seq, (garbage, message, kind, where, value) in enumerate(items):

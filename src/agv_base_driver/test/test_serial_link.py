@@ -67,7 +67,8 @@ def test_unplug_closes_the_link_and_replug_reopens_it(pty):
 
 def test_missing_port_never_raises_and_backs_off():
     now = [0.0]
-    link = SerialLink('/nonexistent/ttyX', initial_backoff=0.1, max_backoff=0.4, clock=lambda: now[0])
+    link = SerialLink('/nonexistent/ttyX', initial_backoff=0.1, max_backoff=0.4,
+                      clock=lambda: now[0])
     attempts = []
     for step in range(200):
         now[0] = step * 0.01
@@ -75,7 +76,8 @@ def test_missing_port_never_raises_and_backs_off():
         link.try_open()
         if link.open_failures > before:
             attempts.append(round(now[0], 2))
-    assert attempts[:6] == pytest.approx([0.0, 0.1, 0.3, 0.7, 1.1, 1.5], abs=0.03)  # 0.1 doubling, capped at 0.4
+    # 0.1 doubling, capped at 0.4
+    assert attempts[:6] == pytest.approx([0.0, 0.1, 0.3, 0.7, 1.1, 1.5], abs=0.03)
     assert link.read() == b'' and link.write(b'x') is False
 
 
