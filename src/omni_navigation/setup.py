@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='Navigation for the omni-vision AGV: odometry/beacon pose fusion (EKF), path following, operation modes, obstacle stop, closed-loop simulation.',
+    description='Navigation for the omni-vision AGV: odometry/beacon pose fusion (EKF), path '
+                'following, operation modes, obstacle stop, closed-loop simulation.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

@@ -1,1 +1,6 @@
-"""Navigation for the omni-vision AGV: odometry/beacon pose fusion (EKF), path following, operation modes, obstacle stop, closed-loop simulation."""
+"""
+Navigation for the omni-vision AGV.
+
+Odometry/beacon pose fusion (EKF), path following, operation modes, obstacle stop, closed-loop
+simulation.
+"""

@@ -1,4 +1,5 @@
-"""EKF fusing wheel odometry with the beacon localizer's pose, with delayed measurements (no ROS).
+"""
+EKF fusing wheel odometry with the beacon localizer's pose, with delayed measurements (no ROS).
 
 State: the robot's pose (x, y, yaw) in `map`. Odometry drives the prediction: each /odom message
 gives the cumulative pose in `odom`; the increment between two of them, expressed in the earlier
@@ -108,7 +109,7 @@ class PoseEkf:
         return None if not self._odom or self._odom[-1] is None else self._odom[-1].copy()
 
     def map_to_odom(self):
-        """The map -> odom transform (x, y, yaw) at the newest odometry time, or None."""
+        """Return the map -> odom transform (x, y, yaw) at the newest odometry time, or None."""
         if not self.initialised or self.odom_pose is None:
             return None
         return compose(self._x[-1], inverse(self._odom[-1]))

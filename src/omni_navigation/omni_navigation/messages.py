@@ -29,7 +29,8 @@ def planar_pose(pose):
 def pose_with_covariance(msg, expected_frame):
     """(stamp s, (x, y, yaw), 3x3 covariance or None) from a PoseWithCovarianceStamped."""
     if expected_frame and msg.header.frame_id != expected_frame:
-        raise MessageError("pose frame is '%s', expected '%s'" % (msg.header.frame_id, expected_frame))
+        raise MessageError("pose frame is '%s', expected '%s'"
+                           % (msg.header.frame_id, expected_frame))
     pose = planar_pose(msg.pose.pose)
     covariance = pose_covariance_3x3(msg.pose.covariance)
     return stamp_to_seconds(msg.header.stamp), pose, covariance
@@ -65,12 +66,14 @@ def transform_message(stamp, parent, child, pose):
 def path_points(msg, expected_frame='map'):
     """(N, 3) waypoints of a nav_msgs/Path; MessageError if unusable."""
     if msg.header.frame_id and expected_frame and msg.header.frame_id != expected_frame:
-        raise MessageError("path frame is '%s', expected '%s'" % (msg.header.frame_id, expected_frame))
+        raise MessageError("path frame is '%s', expected '%s'"
+                           % (msg.header.frame_id, expected_frame))
     if len(msg.poses) < 2:
         raise MessageError('path has %d poses, needs at least two' % len(msg.poses))
     rows = []
     for i, stamped in enumerate(msg.poses):
-        if stamped.header.frame_id and expected_frame and stamped.header.frame_id != expected_frame:
+        frame_id = stamped.header.frame_id
+        if frame_id and expected_frame and frame_id != expected_frame:
             raise MessageError("path pose %d frame is '%s', expected '%s'"
                                % (i, stamped.header.frame_id, expected_frame))
         p = stamped.pose.position

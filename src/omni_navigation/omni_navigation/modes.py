@@ -1,4 +1,5 @@
-"""Operation modes of the navigator (paper §5) as a state machine (no ROS).
+"""
+Operation modes of the navigator (paper §5) as a state machine (no ROS).
 
 idle        robot held still
 remote      teleop /cmd_vel_teleop passes through (with a watchdog)
@@ -63,7 +64,8 @@ class ModeMachine:
         self.mode = mode
         self.stopping = True
         self.switch_time = now
-        return Transition(True, '%s -> %s (stopping first)' % (left, mode), left=left, entered=mode)
+        return Transition(True, '%s -> %s (stopping first)' % (left, mode),
+                          left=left, entered=mode)
 
     def source(self, now, measured_speed=None, measured_turn_rate=0.0):
         """Which input drives the robot now: SOURCE_STOP, SOURCE_TELEOP or SOURCE_FOLLOW."""

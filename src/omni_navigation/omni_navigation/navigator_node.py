@@ -1,4 +1,5 @@
-"""`navigator` node: operation modes, path following and the obstacle stop (paper §5).
+"""
+`navigator` node: operation modes, path following and the obstacle stop (paper §5).
 
 In:  pose (PoseWithCovarianceStamped, default /agv/pose_fused), /odom (measured speed, to know
      the robot has stopped), teleop Twist on /cmd_vel_teleop, a nav_msgs/Path on
@@ -33,28 +34,36 @@ from omni_navigation.path_following import (CONTROLLERS, FollowerConfig, PathErr
 
 PARAMETERS = [
     ParamSpec('initial_mode', IDLE, 'mode at start: one of %s' % ', '.join(MODES)),
-    ParamSpec('path_file', '', 'waypoint YAML followed in autonomous mode (empty: wait for the path topic)'),
+    ParamSpec('path_file', '',
+              'waypoint YAML followed in autonomous mode (empty: wait for the path topic)'),
     ParamSpec('taught_path_file', 'taught_path.yaml',
-              'taught path YAML: loaded at start if it exists; saves go to the next free name-N.yaml'),
+              'taught path YAML: loaded at start if it exists; saves go to the next free '
+              'name-N.yaml'),
     ParamSpec('auto_save_taught_path', True, 'save the taught path when teach mode ends'),
     ParamSpec('teach_spacing', 0.05, 'distance between recorded teach points (m)', 0.005, 5.0),
-    ParamSpec('teach_smoothing_window', 7, 'moving-average window over taught points (points, odd)', 1, 101),
+    ParamSpec('teach_smoothing_window', 7,
+              'moving-average window over taught points (points, odd)', 1, 101),
     ParamSpec('pose_topic', '/agv/pose_fused', 'robot pose in map (PoseWithCovarianceStamped)'),
     ParamSpec('odom_topic', '/odom', 'odometry, for the measured speed'),
     ParamSpec('teleop_topic', '/cmd_vel_teleop', 'hand-driving input (geometry_msgs/Twist)'),
     ParamSpec('cmd_vel_topic', '/cmd_vel', 'velocity command output (geometry_msgs/Twist)'),
-    ParamSpec('path_topic', '/navigator/path', 'path input for autonomous mode (nav_msgs/Path, map)'),
-    ParamSpec('front_range_topics', ['/range/front'], 'forward-looking range sensors (sensor_msgs/Range)'),
-    ParamSpec('rear_range_topics', ['/range/rear'], 'backward-looking range sensors (sensor_msgs/Range)'),
+    ParamSpec('path_topic', '/navigator/path',
+              'path input for autonomous mode (nav_msgs/Path, map)'),
+    ParamSpec('front_range_topics', ['/range/front'],
+              'forward-looking range sensors (sensor_msgs/Range)'),
+    ParamSpec('rear_range_topics', ['/range/rear'],
+              'backward-looking range sensors (sensor_msgs/Range)'),
     ParamSpec('front_bumper_topics', ['/bumper/front'], 'front bumpers (Range, -inf = contact)'),
     ParamSpec('rear_bumper_topics', ['/bumper/rear'], 'rear bumpers (Range, -inf = contact)'),
     ParamSpec('range_timeout', 1.0, 'range readings older than this are ignored (s)', 0.05, 60.0),
     ParamSpec('map_frame', 'map', 'frame of the pose and the paths'),
     ParamSpec('control_rate', 20.0, 'command rate (Hz)', 1.0, 200.0),
-    ParamSpec('pose_timeout', 0.5, 'following stops when the pose is older than this (s)', 0.05, 10.0),
+    ParamSpec('pose_timeout', 0.5,
+              'following stops when the pose is older than this (s)', 0.05, 10.0),
     ParamSpec('controller', 'pid', 'path controller: %s' % ' or '.join(CONTROLLERS)),
     ParamSpec('max_linear_speed', 0.3, 'forward speed limit while following (m/s)', 0.01, 5.0),
-    ParamSpec('min_linear_speed', 0.03, 'creep speed when braking for a corner or the goal (m/s)', 0.0, 1.0),
+    ParamSpec('min_linear_speed', 0.03,
+              'creep speed when braking for a corner or the goal (m/s)', 0.0, 1.0),
     ParamSpec('max_angular_speed', 1.0, 'turn rate limit (rad/s)', 0.05, 10.0),
     ParamSpec('linear_acceleration', 0.5, 'speed-up ramp and braking curve (m/s^2)', 0.01, 10.0),
     ParamSpec('kp_heading', 2.0, 'heading error gain (rad/s per rad)', 0.0, 50.0),
@@ -63,18 +72,24 @@ PARAMETERS = [
     ParamSpec('integral_limit', 0.1, 'cross-track integral clamp (m s)', 0.0, 10.0),
     ParamSpec('max_cross_correction', 0.6, 'limit of the cross-track term (rad/s)', 0.0, 10.0),
     ParamSpec('lookahead', 0.3, 'pure pursuit lookahead distance (m)', 0.02, 5.0),
-    ParamSpec('turn_in_place_angle', 0.6, 'heading error above which the robot turns on the spot (rad)', 0.05, 3.2),
-    ParamSpec('corner_angle', 0.3, 'path turns sharper than this are stop-and-turn corners (rad)', 0.0, 3.2),
+    ParamSpec('turn_in_place_angle', 0.6,
+              'heading error above which the robot turns on the spot (rad)', 0.05, 3.2),
+    ParamSpec('corner_angle', 0.3,
+              'path turns sharper than this are stop-and-turn corners (rad)', 0.0, 3.2),
     ParamSpec('corner_tolerance', 0.02, 'a corner counts as reached this close (m)', 0.001, 1.0),
     ParamSpec('goal_tolerance', 0.05, 'the goal counts as reached this close (m)', 0.005, 2.0),
     ParamSpec('stop_distance', 0.3, 'obstacle nearer than this stops the robot (m)', 0.0, 10.0),
-    ParamSpec('slowdown_distance', 0.8, 'obstacle nearer than this slows the robot (m)', 0.0, 20.0),
+    ParamSpec('slowdown_distance', 0.8,
+              'obstacle nearer than this slows the robot (m)', 0.0, 20.0),
     ParamSpec('teleop_max_linear_speed', 0.5, 'teleop speed limit (m/s)', 0.0, 5.0),
     ParamSpec('teleop_max_angular_speed', 1.5, 'teleop turn rate limit (rad/s)', 0.0, 10.0),
     ParamSpec('teleop_timeout', 0.5, 'teleop older than this -> zero (watchdog, s)', 0.05, 10.0),
-    ParamSpec('stop_hold_time', 0.3, 'zero command held at least this long on a mode switch (s)', 0.0, 10.0),
-    ParamSpec('stopped_speed', 0.02, 'measured speed below which the robot counts as stopped (m/s, rad/s)', 0.0, 1.0),
-    ParamSpec('max_stop_wait', 3.0, 'longest wait for the robot to stop on a switch (s)', 0.0, 60.0),
+    ParamSpec('stop_hold_time', 0.3,
+              'zero command held at least this long on a mode switch (s)', 0.0, 10.0),
+    ParamSpec('stopped_speed', 0.02,
+              'measured speed below which the robot counts as stopped (m/s, rad/s)', 0.0, 1.0),
+    ParamSpec('max_stop_wait', 3.0,
+              'longest wait for the robot to stop on a switch (s)', 0.0, 60.0),
 ]
 
 
@@ -129,14 +144,16 @@ class NavigatorNode(Node):
         self.mode_pub = self.create_publisher(String, '/navigator/mode', LATCHED_QOS)
         self.taught_pub = self.create_publisher(Path, '/navigator/taught_path', LATCHED_QOS)
         self.active_pub = self.create_publisher(Path, '/navigator/active_path', LATCHED_QOS)
-        self.create_subscription(PoseWithCovarianceStamped, prm.pose_topic, self.on_pose, RELIABLE_QOS)
+        self.create_subscription(PoseWithCovarianceStamped, prm.pose_topic,
+                                 self.on_pose, RELIABLE_QOS)
         self.create_subscription(Odometry, prm.odom_topic, self.on_odom, RELIABLE_QOS)
         self.create_subscription(Twist, prm.teleop_topic, self.on_teleop, RELIABLE_QOS)
         self.create_subscription(Path, prm.path_topic, self.on_path, LATCHED_QOS)
         self.front_topics = list(prm.front_range_topics) + list(prm.front_bumper_topics)
         self.rear_topics = list(prm.rear_range_topics) + list(prm.rear_bumper_topics)
         for topic in set(t for t in self.front_topics + self.rear_topics if t):
-            self.create_subscription(Range, topic, lambda m, t=topic: self.on_range(t, m), SENSOR_QOS)
+            self.create_subscription(Range, topic, lambda m,
+                                     t=topic: self.on_range(t, m), SENSOR_QOS)
         for mode in MODES:
             self.create_service(Trigger, '~/mode/%s' % mode,
                                 lambda req, res, m=mode: self.on_mode_request(m, res))
@@ -228,7 +245,8 @@ class NavigatorNode(Node):
         self.taught_path = smooth_path(points, self.prm.teach_smoothing_window)
         self.taught_pub.publish(path_message(self.taught_path, self.get_clock().now().to_msg(),
                                              self.prm.map_frame))
-        self.get_logger().info('taught path: %d points, %.2f m' % (len(points), self.recorder.length))
+        self.get_logger().info('taught path: %d points, %.2f m'
+                               % (len(points), self.recorder.length))
         if self.prm.auto_save_taught_path:
             self.save_taught()
 
@@ -258,7 +276,9 @@ class NavigatorNode(Node):
 
     # ------------------------------------------------------------------ control
     def nearest(self, topics, now):
-        distances = [d for d, t in (self.ranges.get(topic, (math.inf, -math.inf)) for topic in topics)
+        distances = [d
+                     for d, t in (self.ranges.get(topic, (math.inf, -math.inf))
+                                  for topic in topics)
                      if now - t <= self.prm.range_timeout]
         return min(distances, default=math.inf)
 
@@ -282,8 +302,10 @@ class NavigatorNode(Node):
         v = w = 0.0
         if source == SOURCE_TELEOP:
             if self.machine.teleop_fresh(now, self.teleop_time):
-                v = max(-prm.teleop_max_linear_speed, min(prm.teleop_max_linear_speed, self.teleop[0]))
-                w = max(-prm.teleop_max_angular_speed, min(prm.teleop_max_angular_speed, self.teleop[1]))
+                v = max(-prm.teleop_max_linear_speed,
+                        min(prm.teleop_max_linear_speed, self.teleop[0]))
+                w = max(-prm.teleop_max_angular_speed,
+                        min(prm.teleop_max_angular_speed, self.teleop[1]))
                 scale = obstacle_speed_scale(front if v > 0 else rear, prm.stop_distance,
                                              prm.slowdown_distance)
                 v *= scale
@@ -308,7 +330,8 @@ class NavigatorNode(Node):
                     self.goal_reached = True
                     message = '%s: goal reached' % self.machine.mode
                 elif command.blocked:
-                    level, message = WARN, '%s: obstacle at %.2f m, stopped' % (self.machine.mode, front)
+                    level, message = WARN, '%s: obstacle at %.2f m, stopped' % (
+                        self.machine.mode, front)
         elif self.machine.stopping:
             message = '%s: stopping before the switch' % self.machine.mode
         values['goal_reached'] = self.goal_reached

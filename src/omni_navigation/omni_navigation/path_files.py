@@ -1,4 +1,5 @@
-"""Waypoint/taught path YAML files and the teach recorder (no ROS).
+"""
+Waypoint/taught path YAML files and the teach recorder (no ROS).
 
 File format (yaml.safe_load, validated on load):
 
@@ -62,7 +63,8 @@ def load_path(path):
     except OSError as exc:
         raise PathFileError('%s: cannot read: %s' % (path, exc.strerror or exc)) from None
     except yaml.YAMLError as exc:
-        raise PathFileError('%s: not valid YAML: %s' % (path, ' '.join(str(exc).split()))) from None
+        raise PathFileError('%s: not valid YAML: %s'
+                            % (path, ' '.join(str(exc).split()))) from None
     return parse_path(data, where=path)
 
 
@@ -78,7 +80,8 @@ def free_path(path):
 
 
 def save_path(path, waypoints, overwrite=False, metadata=None):
-    """Write waypoints (N, 2|3) as a path YAML; returns the file name actually written.
+    """
+    Write waypoints (N, 2|3) as a path YAML; returns the file name actually written.
 
     Without ``overwrite`` an existing file is kept and the next free ``name-N.yaml`` is used.
     """
@@ -102,7 +105,8 @@ def save_path(path, waypoints, overwrite=False, metadata=None):
 
 
 class TeachRecorder:
-    """Keeps the localized poses of a hand-driven run, one every ``spacing`` metres.
+    """
+    Keeps the localized poses of a hand-driven run, one every ``spacing`` metres.
 
     Turning on the spot adds no point: a few-millimetre segment would carry a random heading.
     """
@@ -126,7 +130,7 @@ class TeachRecorder:
         return True
 
     def finish(self, x, y, yaw):
-        """Always keep the final pose (where the teacher stopped)."""
+        """Keep the final pose (where the teacher stopped) as the last point."""
         if self._points and math.hypot(x - self._points[-1][0], y - self._points[-1][1]) \
                 < 0.2 * self.spacing:
             return
@@ -144,7 +148,8 @@ class TeachRecorder:
 
 
 def smooth_path(points, window=5):
-    """Moving average of (N, 2|3) path points over ``window`` neighbours, ends kept in place.
+    """
+    Smooth (N, 2|3) path points by a moving average over ``window`` neighbours, ends kept.
 
     Localization noise on taught points (~1 cm at 5 cm spacing) would otherwise give every
     segment a different heading and the follower would brake at each one as at a corner.
@@ -159,7 +164,8 @@ def smooth_path(points, window=5):
     # Odd reflection about the end points keeps them fixed and the end directions unbiased.
     padded = np.vstack([2 * xy[0] - xy[half:0:-1], xy, 2 * xy[-1] - xy[-2:-half - 2:-1]])
     kernel = np.ones(window) / window
-    smoothed = np.stack([np.convolve(padded[:, k], kernel, mode='valid') for k in range(2)], axis=1)
+    smoothed = np.stack([np.convolve(padded[:, k], kernel, mode='valid') for k in range(2)],
+                        axis=1)
     out = points.copy()
     out[:, :2] = smoothed
     return out

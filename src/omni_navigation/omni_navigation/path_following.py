@@ -1,4 +1,5 @@
-"""Path following for a differential-drive robot: PID cross-track/heading or pure pursuit (no ROS).
+"""
+Path following for a differential-drive robot: PID cross-track/heading or pure pursuit (no ROS).
 
 The path is a polyline of waypoints in `map`. Progress is tracked segment by segment (never by
 the nearest point of the whole path: a closed loop passes its start again at the end). Speed is
@@ -35,7 +36,8 @@ class Polyline:
     def __init__(self, points):
         points = np.asarray(points, dtype=float)
         if points.ndim != 2 or points.shape[1] < 2:
-            raise PathError('a path needs (x, y) points, got an array of shape %s' % (points.shape,))
+            raise PathError('a path needs (x, y) points, got an array of shape %s'
+                            % (points.shape,))
         points = points[:, :2]
         if not np.all(np.isfinite(points)):
             raise PathError('path points must be finite numbers')
@@ -68,7 +70,8 @@ class Polyline:
         return float(offset @ d), float(d[0] * offset[1] - d[1] * offset[0])
 
     def reference(self, segment, along, corner_angle):
-        """Path heading and curvature at ``along`` on ``segment``.
+        """
+        Path heading and curvature at ``along`` on ``segment``.
 
         A gentle vertex (turn <= corner_angle, e.g. a taught curve) is rounded: the heading
         blends linearly over the half segments either side of it and the curvature is that
@@ -89,7 +92,7 @@ class Polyline:
         return heading, curvature
 
     def point_at(self, segment, along):
-        """The point ``along`` metres after the start of ``segment``, continuing onto later ones."""
+        """Return the point ``along`` metres past the start of ``segment`` (or of a later one)."""
         while segment < self.segment_count - 1 and along > self.lengths[segment]:
             along -= self.lengths[segment]
             segment += 1
@@ -109,7 +112,8 @@ def distance_to_polyline(positions, points):
 
 
 def obstacle_speed_scale(distance, stop_distance, slowdown_distance):
-    """1 when the nearest obstacle is beyond slowdown_distance, 0 inside stop_distance.
+    """
+    1 when the nearest obstacle is beyond slowdown_distance, 0 inside stop_distance.
 
     REP-117 ranges: +inf = nothing in range, -inf = contact (a bumper); NaN is not a reading and
     is treated as clear here (the node reports it as bad input instead).
@@ -232,7 +236,8 @@ class PathFollower:
         along, cross = path.project(self.segment, (x, y))
         heading, curvature = path.reference(self.segment, along, c.corner_angle)
         heading_error = float(wrap_angle(heading - yaw))
-        self._integral = float(np.clip(self._integral + cross * dt, -c.integral_limit, c.integral_limit))
+        self._integral = float(np.clip(self._integral + cross * dt, -c.integral_limit,
+                                       c.integral_limit))
 
         if c.controller == PURE_PURSUIT:
             target = path.point_at(self.segment, max(along, 0.0) + c.lookahead)

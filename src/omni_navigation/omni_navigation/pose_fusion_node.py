@@ -1,4 +1,5 @@
-"""`pose_fusion` node: /odom + /agv/pose -> /agv/pose_fused and the map->odom correction.
+"""
+`pose_fusion` node: /odom + /agv/pose -> /agv/pose_fused and the map->odom correction.
 
 The EKF (omni_navigation.ekf) runs on every odometry message, so the fused pose comes at the
 odometry rate and keeps going through a beacon loss. map->odom (REP-105) is published as
@@ -22,25 +23,39 @@ from omni_navigation.messages import (MessageError, fused_pose_message, planar_p
 
 PARAMETERS = [
     ParamSpec('odom_topic', '/odom', 'wheel odometry input (nav_msgs/Odometry, frame odom)'),
-    ParamSpec('pose_topic', '/agv/pose', 'beacon localizer pose input (PoseWithCovarianceStamped, map)'),
-    ParamSpec('fused_topic', '/agv/pose_fused', 'fused pose output (PoseWithCovarianceStamped, map)'),
+    ParamSpec('pose_topic', '/agv/pose',
+              'beacon localizer pose input (PoseWithCovarianceStamped, map)'),
+    ParamSpec('fused_topic', '/agv/pose_fused',
+              'fused pose output (PoseWithCovarianceStamped, map)'),
     ParamSpec('correction_topic', '/agv/map_to_odom', 'map->odom correction (TransformStamped)'),
     ParamSpec('map_frame', 'map', 'global frame of the localizer pose'),
     ParamSpec('odom_frame', 'odom', 'frame of the odometry'),
-    ParamSpec('translation_variance_per_m', 1e-4, 'odometry position variance per metre travelled (m^2/m)', 0.0, 1.0),
-    ParamSpec('rotation_variance_per_rad', 1e-4, 'odometry yaw variance per radian turned (rad^2/rad)', 0.0, 1.0),
-    ParamSpec('yaw_variance_per_m', 1e-4, 'odometry yaw variance per metre travelled (rad^2/m)', 0.0, 1.0),
-    ParamSpec('position_random_walk', 1e-5, 'position variance growth per second, even standing (m^2/s)', 0.0, 1.0),
+    ParamSpec('translation_variance_per_m', 1e-4,
+              'odometry position variance per metre travelled (m^2/m)', 0.0, 1.0),
+    ParamSpec('rotation_variance_per_rad', 1e-4,
+              'odometry yaw variance per radian turned (rad^2/rad)', 0.0, 1.0),
+    ParamSpec('yaw_variance_per_m', 1e-4,
+              'odometry yaw variance per metre travelled (rad^2/m)', 0.0, 1.0),
+    ParamSpec('position_random_walk', 1e-5,
+              'position variance growth per second, even standing (m^2/s)', 0.0, 1.0),
     ParamSpec('yaw_random_walk', 1e-5, 'yaw variance growth per second (rad^2/s)', 0.0, 1.0),
-    ParamSpec('measurement_variance_floor', 1e-5, 'variance added to every localizer pose (m^2, rad^2)', 0.0, 1.0),
-    ParamSpec('default_position_variance', 0.0025, 'localizer position variance when its covariance is unusable (m^2)', 1e-8, 10.0),
-    ParamSpec('default_yaw_variance', 0.0012, 'localizer yaw variance when its covariance is unusable (rad^2)', 1e-8, 10.0),
-    ParamSpec('gate_chi2', 16.27, 'Mahalanobis gate on the pose innovation (chi-square, 3 dof)', 0.1, 1e6),
-    ParamSpec('reinit_after_rejections', 10, 'consecutive gated poses after which the filter restarts from the pose', 1, 1000),
+    ParamSpec('measurement_variance_floor', 1e-5,
+              'variance added to every localizer pose (m^2, rad^2)', 0.0, 1.0),
+    ParamSpec('default_position_variance', 0.0025,
+              'localizer position variance when its covariance is unusable (m^2)', 1e-8, 10.0),
+    ParamSpec('default_yaw_variance', 0.0012,
+              'localizer yaw variance when its covariance is unusable (rad^2)', 1e-8, 10.0),
+    ParamSpec('gate_chi2', 16.27,
+              'Mahalanobis gate on the pose innovation (chi-square, 3 dof)', 0.1, 1e6),
+    ParamSpec('reinit_after_rejections', 10,
+              'consecutive gated poses after which the filter restarts from the pose', 1, 1000),
     ParamSpec('history_seconds', 2.0, 'odometry history kept to apply late poses (s)', 0.1, 30.0),
-    ParamSpec('max_odom_step', 0.5, 'larger jumps between odometry messages are resets, not motion (m)', 0.01, 100.0),
-    ParamSpec('camera_timeout', 1.0, 'no accepted pose for this long -> diagnostics WARN (s)', 0.05, 60.0),
-    ParamSpec('camera_only_publish_age', 0.5, 'publish on pose updates when odometry is older than this (s)', 0.01, 60.0),
+    ParamSpec('max_odom_step', 0.5,
+              'larger jumps between odometry messages are resets, not motion (m)', 0.01, 100.0),
+    ParamSpec('camera_timeout', 1.0,
+              'no accepted pose for this long -> diagnostics WARN (s)', 0.05, 60.0),
+    ParamSpec('camera_only_publish_age', 0.5,
+              'publish on pose updates when odometry is older than this (s)', 0.01, 60.0),
 ]
 
 
@@ -60,10 +75,13 @@ class PoseFusionNode(Node):
             history_seconds=prm.history_seconds, max_odom_step=prm.max_odom_step))
         self.diagnostics = DiagnosticsReporter(self, 'pose_fusion')
         self.diagnostics.set(WARN, 'waiting for a localizer pose')
-        self.fused_pub = self.create_publisher(PoseWithCovarianceStamped, prm.fused_topic, RELIABLE_QOS)
-        self.correction_pub = self.create_publisher(TransformStamped, prm.correction_topic, RELIABLE_QOS)
+        self.fused_pub = self.create_publisher(PoseWithCovarianceStamped,
+                                               prm.fused_topic, RELIABLE_QOS)
+        self.correction_pub = self.create_publisher(TransformStamped,
+                                                    prm.correction_topic, RELIABLE_QOS)
         self.create_subscription(Odometry, prm.odom_topic, self.on_odom, RELIABLE_QOS)
-        self.create_subscription(PoseWithCovarianceStamped, prm.pose_topic, self.on_pose, RELIABLE_QOS)
+        self.create_subscription(PoseWithCovarianceStamped, prm.pose_topic,
+                                 self.on_pose, RELIABLE_QOS)
         self.create_timer(0.5, self.update_health)
         self._last_odom_wall = None
 
@@ -116,11 +134,14 @@ class PoseFusionNode(Node):
         if not ekf.initialised:
             self.diagnostics.set(WARN, 'waiting for a localizer pose', **values)
             return
-        age = math.inf if ekf.last_update_time is None else max(0.0, ekf.time - ekf.last_update_time)
+        age = math.inf
+        if ekf.last_update_time is not None:
+            age = max(0.0, ekf.time - ekf.last_update_time)
         std = [math.sqrt(max(v, 0.0)) for v in ekf.covariance.diagonal()]
         values.update(pose_age=age, std_x=std[0], std_y=std[1], std_yaw_deg=math.degrees(std[2]))
         if age > self.prm.camera_timeout:
-            self.diagnostics.set(WARN, 'odometry only for %.1f s (no localizer pose)' % age, **values)
+            self.diagnostics.set(WARN,
+                                 'odometry only for %.1f s (no localizer pose)' % age, **values)
         else:
             self.diagnostics.set(OK, 'fusing', **values)
 

@@ -10,7 +10,7 @@ def wrap_angle(angle):
 
 
 def compose(a, b):
-    """a ∘ b: the pose b (expressed in frame a) in a's parent frame."""
+    """Compose a ∘ b: the pose b (expressed in frame a) in a's parent frame."""
     ax, ay, ayaw = a
     bx, by, byaw = b
     c, s = math.cos(ayaw), math.sin(ayaw)
@@ -24,7 +24,7 @@ def inverse(a):
 
 
 def between(a, b):
-    """The pose b expressed in frame a: inverse(a) ∘ b (e.g. an odometry increment)."""
+    """Return the pose b expressed in frame a: inverse(a) ∘ b (e.g. an odometry increment)."""
     return compose(inverse(a), b)
 
 

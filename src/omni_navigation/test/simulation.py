@@ -67,7 +67,7 @@ def front_range(pose, obstacle, radius, mount=0.25, max_range=4.0):
 
 def run_follower(follower, start, duration, rate=20.0, pose_noise=0.0, seed=0,
                  obstacle=None, obstacle_active=lambda t: False, radius=0.1):
-    """Closed loop in software; returns times, true poses, commands."""
+    """Run the closed loop in software; return times, true poses, commands."""
     rng = np.random.default_rng(seed)
     robot = LaggedRobot(start)
     times, poses, commands = [], [], []

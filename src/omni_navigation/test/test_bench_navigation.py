@@ -1,5 +1,9 @@
-"""Benchmarks: one EKF odometry step, a late pose re-applied over 0.15 s of history, one
-follower step (the node budgets: 50 Hz odometry, 10 Hz poses, 20 Hz control)."""
+"""
+Benchmarks of the navigation cores against the node budgets.
+
+One EKF odometry step, a late pose re-applied over 0.15 s of history, one follower step (the
+node budgets: 50 Hz odometry, 10 Hz poses, 20 Hz control).
+"""
 import numpy as np
 import pytest
 

@@ -1,8 +1,6 @@
 import math
 
 import numpy as np
-import pytest
-
 from omni_navigation.ekf import (ACCEPTED, GATED, INITIALISED, INVALID, REINITIALISED, TOO_OLD,
                                  EkfConfig, PoseEkf, pose_covariance_3x3)
 from omni_navigation.se2 import between, compose, wrap_angle
@@ -70,11 +68,13 @@ def test_fused_pose_beats_the_camera_and_stays_smooth():
 
 def test_two_second_occlusion_drifts_less_than_5_cm():
     occlusion = (10.0, 12.0)
-    _, times, truth, fused = drive(14.0, 0.3, 0.2, occluded=lambda t: occlusion[0] <= t < occlusion[1])
+    _, times, truth, fused = drive(14.0, 0.3, 0.2,
+                                   occluded=lambda t: occlusion[0] <= t < occlusion[1])
     during = (times >= occlusion[0]) & (times < occlusion[1] + 0.12)
     errors = position_errors(truth[during], fused[during])
     assert errors.max() <= 0.05
-    start_error = position_errors(truth[times == times[during][0]], fused[times == times[during][0]])
+    start_error = position_errors(truth[times == times[during][0]],
+                                  fused[times == times[during][0]])
     assert errors.max() - start_error[0] < 0.05
 
 

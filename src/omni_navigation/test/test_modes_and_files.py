@@ -83,7 +83,7 @@ def test_closed_path_and_validation(tmp_path):
 
 
 def hand_driven_run(seed=0, noise=0.01):
-    """A teacher drives an S-curve by hand; returns true poses and noisy localized poses."""
+    """Drive an S-curve by hand, as a teacher; return true poses and noisy localized poses."""
     rng = np.random.default_rng(seed)
     pose = np.array([0.0, 0.5, 0.0])
     truth, localized = [], []

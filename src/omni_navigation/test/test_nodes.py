@@ -28,13 +28,15 @@ class SimulatedRobot:
         self.commands = []
         self.trace = []
         self.modes = []
-        self.pose_pub = node.create_publisher(PoseWithCovarianceStamped, '/agv/pose_fused', RELIABLE_QOS)
+        self.pose_pub = node.create_publisher(PoseWithCovarianceStamped,
+                                              '/agv/pose_fused', RELIABLE_QOS)
         self.odom_pub = node.create_publisher(Odometry, '/odom', RELIABLE_QOS)
         self.teleop_pub = node.create_publisher(Twist, '/cmd_vel_teleop', RELIABLE_QOS)
         self.range_pub = node.create_publisher(Range, '/range/front', SENSOR_QOS)
         self.path_pub = node.create_publisher(Path, '/navigator/path', LATCHED_QOS)
         node.create_subscription(Twist, '/cmd_vel', self.on_cmd, RELIABLE_QOS)
-        node.create_subscription(String, '/navigator/mode', lambda m: self.modes.append(m.data), LATCHED_QOS)
+        node.create_subscription(String, '/navigator/mode',
+                                 lambda m: self.modes.append(m.data), LATCHED_QOS)
         self.front_range = math.inf
         self.teleop = None
         node.create_timer(0.02, self.tick)
@@ -93,7 +95,8 @@ def test_modes_teleop_watchdog_teach_playback_and_obstacle(node_processes, ros_n
         'rear_range_topics': ['']})
     assert wait_for_node(ros_node, '/navigator', 20.0), proc.log()
     robot = SimulatedRobot(ros_node)
-    assert spin_until(ros_node, lambda: robot.modes and robot.modes[-1] == 'idle', 10.0), proc.log()
+    assert spin_until(ros_node, lambda: robot.modes and robot.modes[-1] == 'idle',
+                      10.0), proc.log()
 
     # Preconditions: nothing taught, no path.
     assert not call(ros_node, '/navigator/mode/playback').success
@@ -169,7 +172,9 @@ def test_modes_teleop_watchdog_teach_playback_and_obstacle(node_processes, ros_n
     assert np.hypot(*(robot.pose[:2] - held[:2])) < 0.005
     robot.front_range = math.inf
     assert spin_until(ros_node, lambda: robot.v > 0.1, 5.0)
-    assert spin_until(ros_node, lambda: np.hypot(*(robot.pose[:2] - goal)) < 0.08 and abs(robot.v) < 0.01, 20.0)
+    assert spin_until(ros_node,
+                      lambda: np.hypot(*(robot.pose[:2] - goal)) < 0.08 and abs(robot.v) < 0.01,
+                      20.0)
     assert proc.alive()
     assert robot.modes[-1] == 'autonomous'
 
@@ -178,11 +183,15 @@ def test_pose_fusion_smooths_delayed_poses_and_survives_bad_input(node_processes
     proc = node_processes.start('omni_navigation', 'pose_fusion')
     assert wait_for_node(ros_node, '/pose_fusion', 20.0), proc.log()
     fused, corrections = [], []
-    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose_fused', fused.append, RELIABLE_QOS)
-    ros_node.create_subscription(TransformStamped, '/agv/map_to_odom', corrections.append, RELIABLE_QOS)
+    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose_fused',
+                                 fused.append, RELIABLE_QOS)
+    ros_node.create_subscription(TransformStamped, '/agv/map_to_odom',
+                                 corrections.append, RELIABLE_QOS)
     odom_pub = ros_node.create_publisher(Odometry, '/odom', RELIABLE_QOS)
     pose_pub = ros_node.create_publisher(PoseWithCovarianceStamped, '/agv/pose', RELIABLE_QOS)
-    assert spin_until(ros_node, lambda: pose_pub.get_subscription_count() and odom_pub.get_subscription_count(), 10.0)
+    assert spin_until(ros_node,
+                      lambda: pose_pub.get_subscription_count()
+                      and odom_pub.get_subscription_count(), 10.0)
     # Truth: 0.2 m/s along +X from (1, 1) in map; odometry starts at its own origin.
     clock = ros_node.get_clock()
     t0 = clock.now().nanoseconds * 1e-9
@@ -198,7 +207,8 @@ def test_pose_fusion_smooths_delayed_poses_and_survives_bad_input(node_processes
         if not pending or t - pending[-1][0] > 0.1:
             msg = PoseWithCovarianceStamped()
             msg.header.stamp, msg.header.frame_id = now_msg, 'map'
-            fill_pose(msg.pose.pose, 1.0 + 0.2 * t + rng.normal(0, 0.01), 1.0 + rng.normal(0, 0.01), 0.0)
+            fill_pose(msg.pose.pose, 1.0 + 0.2 * t + rng.normal(0, 0.01),
+                      1.0 + rng.normal(0, 0.01), 0.0)
             msg.pose.covariance = list(np.diag([1e-4, 1e-4, 0, 0, 0, 1e-3]).ravel())
             pending.append((t, msg))
         for item in [p for p in pending if t - p[0] >= 0.12 and p[1] is not None]:
