@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='Fisheye lens calibration (lens centre, SVR mapping, radius-to-angle model, checkerboard) and the rectifier node.',
+    description='Fisheye lens calibration (lens centre, SVR mapping, radius-to-angle model, '
+                'checkerboard) and the rectifier node.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

@@ -1,1 +1,5 @@
-"""Fisheye lens calibration (lens centre, SVR mapping, radius-to-angle model, checkerboard) and the rectifier node."""
+"""
+Fisheye lens calibration and the rectifier node.
+
+Lens centre, SVR mapping, radius-to-angle model, checkerboard.
+"""

@@ -1,10 +1,11 @@
-"""``calibrate``: build the calibration file from cylinder/grid images or checkerboard views.
+"""
+``calibrate``: build the calibration file from cylinder/grid images or checkerboard views.
 
-    calibrate --cylinder cyl.png --grid grid.png --out lens.yaml [--json summary.json] [--plots DIR]
-    calibrate --bag calib_bag/ --out lens.yaml                   # /calib/{cylinder,grid,checkerboard}/image_raw
+    calibrate --cylinder cyl.png --grid grid.png --out lens.yaml [--json FILE] [--plots DIR]
+    calibrate --bag calib_bag/ --out lens.yaml    # /calib/{cylinder,grid,checkerboard}/image_raw
     calibrate --checkerboard FOLDER_OR_BAG --board 9x6 --square 0.04 --out lens.yaml
-    calibrate ... --truth truth.yaml        # simulator truth: adds exact-truth columns (a bag's own
-                                            # truth.yaml is used when there is one)
+    calibrate ... --truth truth.yaml    # simulator truth: adds exact-truth columns (a bag's own
+                                        # truth.yaml is used when there is one)
 
 Prints the lens centre, the SVR / OpenCV / equidistant / radial-model hold-out table and the
 per-view checkerboard table; writes the YAML (+ .npz), an optional JSON summary and PNG plots.
@@ -22,7 +23,8 @@ import numpy as np
 CYLINDER_TOPIC = '/calib/cylinder/image_raw'
 GRID_TOPIC = '/calib/grid/image_raw'
 CHECKERBOARD_TOPIC = '/calib/checkerboard/image_raw'
-QUICK_SVR_GRID = {'C': [0.003, 0.03], 'gamma': [0.5, 2.0]}   # residual form (svr_mapping.RESIDUAL_GRID)
+# residual form (svr_mapping.RESIDUAL_GRID)
+QUICK_SVR_GRID = {'C': [0.003, 0.03], 'gamma': [0.5, 2.0]}
 IMAGE_EXTENSIONS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff')
 
 
@@ -41,7 +43,7 @@ def read_image(path):
 
 
 def bag_images(path, topic, limit=None):
-    """Decoded BGR frames on ``topic`` of a bag, with names '<topic>#<index>'."""
+    """Decode the BGR frames on ``topic`` of a bag, with names '<topic>#<index>'."""
     from omni_common.bag_io import BagReader
     from omni_common.image_codec import image_to_bgr
     images, names = [], []
@@ -50,7 +52,8 @@ def bag_images(path, topic, limit=None):
             return images, names
         for index, (_, _, msg) in enumerate(reader.decoded([topic])):
             images.append(np.array(image_to_bgr(msg)))
-            names.append('%s#%d' % (topic.strip('/').split('/')[1 if topic.count('/') > 2 else 0], index))
+            names.append('%s#%d'
+                         % (topic.strip('/').split('/')[1 if topic.count('/') > 2 else 0], index))
             if limit and len(images) >= limit:
                 break
     return images, names
@@ -65,9 +68,11 @@ def checkerboard_images(path):
     if is_bag(path):
         return bag_images(path, CHECKERBOARD_TOPIC)
     if os.path.isdir(path):
-        files = sorted(f for f in glob.glob(os.path.join(path, '*')) if f.lower().endswith(IMAGE_EXTENSIONS))
+        files = sorted(f for f in glob.glob(os.path.join(path, '*'))
+                       if f.lower().endswith(IMAGE_EXTENSIONS))
         if not files:
-            raise UsageError('%s: no images (%s) in this folder' % (path, ', '.join(IMAGE_EXTENSIONS)))
+            raise UsageError('%s: no images (%s) in this folder'
+                             % (path, ', '.join(IMAGE_EXTENSIONS)))
         import cv2
         images, names = [], []
         for name in files:
@@ -82,14 +87,15 @@ def parse_board(text):
     try:
         cols, rows = (int(part) for part in text.lower().split('x'))
     except ValueError:
-        raise UsageError('--board must look like COLSxROWS (inner corners), e.g. 9x6; got %r' % text) from None
+        raise UsageError('--board must look like COLSxROWS (inner corners), e.g. 9x6; got %r'
+                         % text) from None
     if cols < 2 or rows < 2:
         raise UsageError('--board needs at least 2x2 inner corners')
     return cols, rows
 
 
 def _json_safe(value):
-    """NaN / inf (e.g. the RMS of a rejected view) -> null, so the file is strict JSON."""
+    """Turn NaN / inf (e.g. the RMS of a rejected view) into null, so the file is strict JSON."""
     if isinstance(value, dict):
         return {k: _json_safe(v) for k, v in value.items()}
     if isinstance(value, list):
@@ -100,7 +106,7 @@ def _json_safe(value):
 
 
 def read_grid_truth(path):
-    """The 'grid' section of a simulator truth.yaml, validated (UsageError with the reason)."""
+    """Read and check the 'grid' section of a simulator truth.yaml (UsageError with the reason)."""
     import yaml
     try:
         with open(path) as stream:
@@ -108,20 +114,28 @@ def read_grid_truth(path):
     except FileNotFoundError:
         raise UsageError('%s: no such truth file' % path) from None
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise UsageError('%s: not a readable YAML truth file (%s)' % (path, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)) from None
+        raise UsageError('%s: not a readable YAML truth file (%s)'
+                         % (path,
+                            str(exc).splitlines()[0] if str(exc)
+                            else type(exc).__name__)) from None
     grid = document.get('grid') if isinstance(document, dict) else None
     if not isinstance(grid, dict):
-        raise UsageError('%s: no grid section (target_points, image_points, ideal_points, ideal_reference)' % path)
+        raise UsageError(
+            '%s: no grid section (target_points, image_points, ideal_points, ideal_reference)'
+            % path)
     try:
-        arrays = [np.asarray(grid[key], dtype=float) for key in ('target_points', 'image_points', 'ideal_points')]
+        arrays = [np.asarray(grid[key], dtype=float)
+                  for key in ('target_points', 'image_points', 'ideal_points')]
         reference = [float(grid['ideal_reference'][key]) for key in ('f', 'cx', 'cy')]
     except (KeyError, TypeError, ValueError) as exc:
         raise UsageError('%s: grid truth lacks or mangles %s' % (path, exc)) from None
     n = len(arrays[0])
-    if not (arrays[0].shape == (n, 3) and arrays[1].shape == (n, 2) and arrays[2].shape == (n, 2) and n > 0) \
-            or not all(np.all(np.isfinite(a)) for a in arrays) or not all(map(math.isfinite, reference)) \
-            or reference[0] <= 0:
-        raise UsageError('%s: grid truth needs finite target_points (n, 3), image_points and ideal_points (n, 2) '
+    shapes_ok = n > 0 and arrays[0].shape == (n, 3) \
+        and arrays[1].shape == (n, 2) and arrays[2].shape == (n, 2)
+    if not shapes_ok or not all(np.all(np.isfinite(a)) for a in arrays) \
+            or not all(map(math.isfinite, reference)) or reference[0] <= 0:
+        raise UsageError('%s: grid truth needs finite target_points (n, 3), image_points and '
+                         'ideal_points (n, 2) '
                          'and a positive ideal_reference.f' % path)
     return grid
 
@@ -130,20 +144,27 @@ def build_parser():
     parser = argparse.ArgumentParser(prog='calibrate', description=__doc__.split('\n\n')[0])
     parser.add_argument('--cylinder', help='cylinder image (lens centre, paper §2)')
     parser.add_argument('--grid', help='grid-box target image (SVR mapping and angle model, §3)')
-    parser.add_argument('--bag', help='calibration bag with %s, %s and/or %s' % (CYLINDER_TOPIC, GRID_TOPIC, CHECKERBOARD_TOPIC))
+    parser.add_argument('--bag',
+                        help='calibration bag with %s, %s and/or %s'
+                        % (CYLINDER_TOPIC, GRID_TOPIC, CHECKERBOARD_TOPIC))
     parser.add_argument('--checkerboard', help='folder of checkerboard images, or a bag')
-    parser.add_argument('--board', default='9x6', help='checkerboard inner corners COLSxROWS (default 9x6)')
-    parser.add_argument('--square', type=float, default=0.04, help='checkerboard square size, metres')
-    parser.add_argument('--out', required=True, help='calibration YAML to write (.svr.npz beside it)')
+    parser.add_argument('--board', default='9x6',
+                        help='checkerboard inner corners COLSxROWS (default 9x6)')
+    parser.add_argument('--square', type=float, default=0.04,
+                        help='checkerboard square size, metres')
+    parser.add_argument('--out', required=True,
+                        help='calibration YAML to write (.svr.npz beside it)')
     parser.add_argument('--force', action='store_true', help='replace an existing --out')
     parser.add_argument('--json', help='write a JSON summary here')
     parser.add_argument('--plots', help='folder for PNG plots')
-    parser.add_argument('--truth', help="simulator truth.yaml: also score the grid mappings against its exact "
-                        "'ideal_points' (default: the bag's truth.yaml, when --bag has one)")
+    parser.add_argument('--truth',
+                        help="simulator truth.yaml: also score the grid mappings against its "
+                        "exact 'ideal_points' (default: the bag's truth.yaml, when --bag has one)")
     parser.add_argument('--seed', type=int, default=0, help='seed of the hold-out split')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
     parser.add_argument('--quick', action='store_true',
-                        help='smaller SVR cross-validation grid (smoke tests; slightly less accurate)')
+                        help='smaller SVR cross-validation grid (smoke tests; a little less '
+                        'accurate)')
     return parser
 
 
@@ -162,7 +183,8 @@ def _plots(folder, grid_result, checker_result, model):
     if grid_result is not None:
         pts = grid_result.points
         rays = pts['target_points']
-        radius = np.hypot(pts['image_points'][:, 0] - model.cx, pts['image_points'][:, 1] - model.cy)
+        radius = np.hypot(pts['image_points'][:, 0] - model.cx,
+                          pts['image_points'][:, 1] - model.cy)
         ax.plot(np.degrees(incidence(rays)), radius, '.', ms=2, label='grid crossings')
     ax.axvline(90, color='grey', lw=0.5)
     ax.set_xlabel('incidence angle (deg)')
@@ -192,7 +214,8 @@ def _plots(folder, grid_result, checker_result, model):
         fig, axes = plt.subplots(1, 2, figsize=(10, 5))
         for ax, name in zip(axes, ('svr', 'radial_polynomial')):
             err = pts['holdout_errors'][name]
-            sc = ax.scatter(pts['image_points'][test, 0], pts['image_points'][test, 1], c=err, s=10, cmap='viridis')
+            sc = ax.scatter(pts['image_points'][test, 0], pts['image_points'][test, 1], c=err,
+                            s=10, cmap='viridis')
             ax.set_xlim(0, model.width)
             ax.set_ylim(model.height, 0)
             ax.set_aspect('equal')
@@ -221,7 +244,7 @@ def _plots(folder, grid_result, checker_result, model):
 def run(args):
     from tqdm import tqdm
 
-    from omni_calib.calibration import calibrate_grid, comparison_table, rms
+    from omni_calib.calibration import calibrate_grid, comparison_table
     from omni_calib.calibration_file import save_calibration
     from omni_calib.checkerboard import calibrate_checkerboard
     from omni_calib.lens_centre import estimate_lens_centre
@@ -268,23 +291,27 @@ def run(args):
             steps.set_postfix_str(message)
             steps.update(1)
         grid_result = calibrate_grid(grid, cylinder, seed=args.seed, progress=step,
-                                     svr_grid=QUICK_SVR_GRID if args.quick else None, truth=grid_truth)
+                                     svr_grid=QUICK_SVR_GRID if args.quick else None,
+                                     truth=grid_truth)
         steps.close()
         table = comparison_table(grid_result.comparison)
         print('\n== lens centre')
         if grid_result.lens_centre is not None:
             lc = grid_result.lens_centre
-            print('cylinder: (%.3f, %.3f) px +- (%.3f, %.3f), %d lines, worst line residual %.3f px'
+            print('cylinder: (%.3f, %.3f) px +- (%.3f, %.3f), %d lines, worst line residual '
+                  '%.3f px'
                   % (lc.centre[0], lc.centre[1], lc.sigma[0], lc.sigma[1], len(lc.line_azimuths),
                      lc.line_residuals.max()))
-        print('radial model: (%.3f, %.3f) px' % (grid_result.camera_model.cx, grid_result.camera_model.cy))
+        print('radial model: (%.3f, %.3f) px'
+              % (grid_result.camera_model.cx, grid_result.camera_model.cy))
         print('\n== undistortion mapping, hold-out (undistorted equidistant image)%s'
               % ('' if grid_truth is None else '; exact truth from %s' % truth_path))
         print(table)
         summary['grid'] = grid_result.comparison
         summary['grid']['svr_hyper_parameters'] = {'forward': grid_result.svr.forward.hyper,
-                                                  'inverse': grid_result.svr.inverse.hyper}
-        summary['views'].append({'name': 'grid', 'rms_px': grid_result.comparison['radial_polynomial']['holdout_rms_px'],
+                                                   'inverse': grid_result.svr.inverse.hyper}
+        radial = grid_result.comparison['radial_polynomial']
+        summary['views'].append({'name': 'grid', 'rms_px': radial['holdout_rms_px'],
                                  'points': grid_result.comparison['n_points']})
     elif cylinder is not None:
         summary['lens_centre'] = estimate_lens_centre(cylinder).summary()
@@ -292,20 +319,22 @@ def run(args):
         summary['lens_centre'] = grid_result.lens_centre.summary()
 
     if checker_images:
-        progress = (lambda items: tqdm(items, desc='checkerboard corners', disable=not show, file=sys.stderr))
+        progress = (lambda items: tqdm(items, desc='checkerboard corners',
+                                       disable=not show, file=sys.stderr))
         image_circle = None
         if grid_result is not None:
             from omni_calib.lens_centre import estimate_image_circle
             image_circle = estimate_image_circle(grid)
-        checker_result = calibrate_checkerboard(checker_images, board, args.square, names=checker_names,
+        checker_result = calibrate_checkerboard(checker_images, board, args.square,
+                                                names=checker_names,
                                                 image_circle=image_circle, progress=progress)
         print('\n== checkerboard %dx%d, %.3f m squares: %d of %d views used' % (
             board[0], board[1], args.square, len(checker_result.used), len(checker_result.views)))
         print('%-28s %-14s %8s %10s  %s' % ('view', 'status', 'corners', 'RMS px', 'note'))
         for row in checker_result.summary()['per_view']:
-            print('%-28s %-14s %8d %10.4f  %s' % (row['name'][-28:], row['status'][:14], row['corners'],
-                                                 row['rms_px'], row['rejected'] or
-                                                 (row['status'] if row['status'] != 'detected' else '')))
+            note = row['rejected'] or (row['status'] if row['status'] != 'detected' else '')
+            print('%-28s %-14s %8d %10.4f  %s' % (row['name'][-28:], row['status'][:14],
+                                                  row['corners'], row['rms_px'], note))
         print('overall reprojection RMS: %.4f px' % checker_result.rms_px)
         summary['checkerboard'] = checker_result.summary()
         summary['views'].extend({'name': r['name'], 'rms_px': r['rms_px'], 'corners': r['corners'],
@@ -328,7 +357,8 @@ def run(args):
     save_calibration(args.out, model, svr=svr, lens_centre=summary.get('lens_centre'),
                      figures={'rms_px': figures['rms_px'], 'rms_source': figures['rms_source'],
                               'grid': figures.get('grid'),
-                              'checkerboard_rms_px': checker_result.rms_px if checker_result else None},
+                              'checkerboard_rms_px': checker_result.rms_px
+                              if checker_result else None},
                      overwrite=args.force)
     print('wrote %s' % args.out)
     if args.json:
@@ -363,7 +393,8 @@ def main(argv=None):
         return 1
     except (ValueError, np.linalg.LinAlgError, cv2.error) as exc:
         # An image that passed the checks but cannot be calibrated (e.g. degenerate geometry).
-        print('calibrate: error: calibration failed on these inputs: %s' % ' '.join(str(exc).split())[:300],
+        print('calibrate: error: calibration failed on these inputs: %s'
+              % ' '.join(str(exc).split())[:300],
               file=sys.stderr)
         return 3
 

@@ -1,4 +1,5 @@
-"""The cylinder + grid calibration pipeline (paper §2-§3 and the angle model of §4.3), no ROS.
+"""
+The cylinder + grid calibration pipeline (paper §2-§3 and the angle model of §4.3), no ROS.
 
 From the cylinder image: the lens centre. From the grid-box image: the crossings, split into a
 training and a hold-out set (seeded), then on the same training points
@@ -48,22 +49,28 @@ def _progress(progress, message):
 
 
 def match_truth(target_points, truth, tolerance=1e-6):
-    """Rows of a grid truth (``target_points``, ``image_points``, ``ideal_points``, ``ideal_reference``
-    as in the simulator's truth.yaml) for each detected target point: (exact pixels, exact ideal
-    points, found mask, (f, cx, cy) of the truth's ideal reference)."""
+    """
+    Match detected target points to the rows of a grid truth.
+
+    The truth has ``target_points``, ``image_points``, ``ideal_points``, ``ideal_reference`` as in
+    the simulator's truth.yaml. Returns (exact pixels, exact ideal points, found mask, (f, cx, cy)
+    of the truth's ideal reference).
+    """
     from scipy.spatial import cKDTree
     truth_targets = np.asarray(truth['target_points'], dtype=float)
     distance, index = cKDTree(truth_targets).query(np.asarray(target_points, dtype=float))
     found = distance < tolerance
     index = np.where(found, index, 0)
     reference = truth['ideal_reference']
-    return (np.asarray(truth['image_points'], float)[index], np.asarray(truth['ideal_points'], float)[index],
+    return (np.asarray(truth['image_points'], float)[index],
+            np.asarray(truth['ideal_points'], float)[index],
             found, (float(reference['f']), float(reference['cx']), float(reference['cy'])))
 
 
 def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0.2, seed=0,
                    svr_grid=None, progress=None, truth=None):
-    """Run the whole cylinder + grid calibration; ``progress(message)`` is called per step.
+    """
+    Run the whole cylinder + grid calibration; ``progress(message)`` is called per step.
 
     ``truth``: optional grid truth (see ``match_truth``) for the extra exact-truth scores.
     """
@@ -89,13 +96,17 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
     camera_model, _ = fit_fisheye_model(pixels[train], rays[train], n_k=4,
                                         initial=detection['guide_params'][:3], width=width,
                                         height=height, max_incidence=MAX_INCIDENCE_RAD)
-    centre = lens_centre.centre if lens_centre is not None else np.array([camera_model.cx, camera_model.cy])
+    if lens_centre is not None:
+        centre = lens_centre.centre
+    else:
+        centre = np.array([camera_model.cx, camera_model.cy])
     f_ideal = camera_model.f
     ideal = ideal_equidistant(rays, f_ideal, centre)
 
     _progress(progress, 'SVR mapping (cross-validated)')
     svr = fit_svr_mapping(pixels[train], ideal[train], f_ideal, centre,
-                          scale=float(detection['circle'][2]), base=camera_model, grid=svr_grid, seed=seed)
+                          scale=float(detection['circle'][2]), base=camera_model,
+                          grid=svr_grid, seed=seed)
     _progress(progress, 'OpenCV fisheye and equidistant fits')
     opencv, _ = fit_opencv_fisheye(pixels[train], rays[train], f_ideal, centre)
     equidistant, _ = fit_equidistant(pixels[train], rays[train], width=width, height=height,
@@ -109,7 +120,8 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
         'svr': svr.to_ideal,
         'opencv_fisheye': lambda p: ideal_equidistant(opencv.pixel_to_ray(p), f_ideal, centre),
         'equidistant': lambda p: ideal_equidistant(equidistant.pixel_to_ray(p), f_ideal, centre),
-        'radial_polynomial': lambda p: ideal_equidistant(camera_model.pixel_to_ray(p), f_ideal, centre),
+        'radial_polynomial': lambda p: ideal_equidistant(camera_model.pixel_to_ray(p),
+                                                         f_ideal, centre),
     }
     mappable = {name: np.ones(len(test), bool) for name in to_ideal}
     mappable['opencv_fisheye'] = below_90        # OpenCV's pinhole core: nothing at or past 90 deg
@@ -123,8 +135,10 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
               for name in to_ideal}
     exact_errors = {}
     if truth is not None:
-        exact_pixels, exact_ideal, found, (f_true, cx_true, cy_true) = match_truth(targets[test], truth)
-        # Exact ideal points live in the truth's reference (its f and centre): map through the rays.
+        exact_pixels, exact_ideal, found, (f_true, cx_true, cy_true) = match_truth(
+            targets[test], truth)
+        # Exact ideal points live in the truth's reference
+        # (its f and centre): map through the rays.
         for name in to_ideal:
             err = np.full(len(test), np.nan)
             ok = mappable[name] & found
@@ -144,8 +158,10 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
         }
         if name in exact_errors:
             exact = exact_errors[name]
-            comparison[name]['exact_rms_px'] = rms(exact) if np.isfinite(exact).all() else float('nan')
-            comparison[name]['exact_rms_below_89deg_px'] = rms(exact[below_90 & np.isfinite(exact)])
+            all_finite = np.isfinite(exact).all()
+            comparison[name]['exact_rms_px'] = rms(exact) if all_finite else float('nan')
+            comparison[name]['exact_rms_below_89deg_px'] = rms(
+                exact[below_90 & np.isfinite(exact)])
     comparison['svr']['inverse_holdout_rms_px'] = rms(inverse_errors)
     comparison['n_points'] = int(len(pixels))
     comparison['n_holdout'] = int(len(test))
@@ -156,9 +172,10 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
 
 
 def comparison_table(comparison):
-    """The side-by-side hold-out table, as text (with the exact-truth columns when scored)."""
+    """Return the side-by-side hold-out table as text (exact-truth columns when scored)."""
     exact = 'exact_rms_px' in comparison['svr']
-    header = '%-20s %12s %14s %10s %9s' % ('model', 'holdout RMS', 'RMS (<89 deg)', 'max', 'coverage')
+    header = '%-20s %12s %14s %10s %9s' % ('model', 'holdout RMS', 'RMS (<89 deg)',
+                                           'max', 'coverage')
     if exact:
         header += ' %12s %14s' % ('exact RMS', 'exact (<89)')
     lines = [header, '-' * len(header)]
@@ -170,9 +187,10 @@ def comparison_table(comparison):
         if exact:
             line += ' %9.4f px %11.4f px' % (row['exact_rms_px'], row['exact_rms_below_89deg_px'])
         lines.append(line)
-    lines.append('(%d crossings up to %.1f deg incidence, %d held out; OpenCV cannot map >= 90 deg)' % (
-        comparison['n_points'], comparison['max_incidence_deg'], comparison['n_holdout']))
+    lines.append('(%d crossings up to %.1f deg incidence, %d held out; OpenCV cannot map >= 90 '
+                 'deg)' % (comparison['n_points'], comparison['max_incidence_deg'],
+                           comparison['n_holdout']))
     if exact:
-        lines.append('(holdout: detected crossings in; exact: the exact projections in, against the '
-                     "truth's exact ideal points)")
+        lines.append('(holdout: detected crossings in; exact: the exact projections in, against '
+                     "the truth's exact ideal points)")
     return '\n'.join(lines)

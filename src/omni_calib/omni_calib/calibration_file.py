@@ -1,4 +1,5 @@
-"""The calibration file: versioned, human-readable YAML plus a sibling .npz for the SVR arrays.
+"""
+The calibration file: versioned, human-readable YAML plus a sibling .npz for the SVR arrays.
 
 Layout (``schema_version: 2``; version 1 files, whose SVR maps the whole distortion, still load)::
 
@@ -41,14 +42,16 @@ def npz_path_for(path):
     return root + '.svr.npz'
 
 
-def save_calibration(path, camera_model, svr=None, lens_centre=None, figures=None, overwrite=False):
+def save_calibration(path, camera_model, svr=None, lens_centre=None,
+                     figures=None, overwrite=False):
     """Write the YAML (and the .npz when there is an SVR). Refuses to replace files unless told."""
     npz_path = npz_path_for(path) if svr is not None else None
     for target in filter(None, (path, npz_path)):
         if os.path.exists(target) and not overwrite:
             raise FileExistsError('%s exists; refusing to overwrite it (use --force)' % target)
     document = {'schema_version': SCHEMA_VERSION, 'kind': KIND,
-                'created': datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds'),
+                'created': datetime.datetime.now(datetime.timezone.utc).isoformat(
+                    timespec='seconds'),
                 'camera_model': camera_model.to_dict()}
     if lens_centre is not None:
         document['lens_centre'] = lens_centre
@@ -82,16 +85,18 @@ def _number(mapping, key, where, low, high, integer=False):
     if integer and int(value) != value:
         raise CalibrationFileError('%s.%s must be an integer, got %r' % (where, key, value))
     if not (math.isfinite(value) and low <= value <= high):
-        raise CalibrationFileError('%s.%s = %r is outside [%g, %g]' % (where, key, value, low, high))
+        raise CalibrationFileError('%s.%s = %r is outside [%g, %g]'
+                                   % (where, key, value, low, high))
     return int(value) if integer else float(value)
 
 
 def validate_camera_model(data, where='camera_model'):
-    """A FisheyeModel from a YAML mapping, with every field checked."""
+    """Build a FisheyeModel from a YAML mapping, with every field checked."""
     if not isinstance(data, dict):
         raise CalibrationFileError('%s must be a mapping' % where)
     if data.get('model') != 'odd_polynomial_equidistant':
-        raise CalibrationFileError("%s.model must be 'odd_polynomial_equidistant', got %r" % (where, data.get('model')))
+        raise CalibrationFileError("%s.model must be 'odd_polynomial_equidistant', got %r"
+                                   % (where, data.get('model')))
     width = _number(data, 'width', where, 16, 20000, integer=True)
     height = _number(data, 'height', where, 16, 20000, integer=True)
     f = _number(data, 'f', where, 1.0, 1e5)
@@ -100,10 +105,13 @@ def validate_camera_model(data, where='camera_model'):
     max_incidence = _number(data, 'max_incidence_deg', where, 1.0, 179.0)
     k = data.get('k', [])
     if not isinstance(k, list) or len(k) > 8 or not all(
-            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) and abs(c) < 10 for c in k):
-        raise CalibrationFileError('%s.k must be a list of at most 8 finite numbers below 10 in magnitude' % where)
+            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+            and abs(c) < 10 for c in k):
+        raise CalibrationFileError(
+            '%s.k must be a list of at most 8 finite numbers below 10 in magnitude' % where)
     try:
-        return FisheyeModel(f, cx, cy, k=k, width=width, height=height, max_incidence=math.radians(max_incidence))
+        return FisheyeModel(f, cx, cy, k=k, width=width, height=height,
+                            max_incidence=math.radians(max_incidence))
     except ValueError as exc:
         raise CalibrationFileError('%s: %s' % (where, exc)) from None
 
@@ -114,7 +122,8 @@ def _load_svr(section, yaml_path):
         raise CalibrationFileError('svr must be a mapping')
     name = section.get('arrays')
     if not isinstance(name, str) or os.path.basename(name) != name or not name.endswith('.npz'):
-        raise CalibrationFileError('svr.arrays must be a bare .npz file name next to the YAML, got %r' % (name,))
+        raise CalibrationFileError(
+            'svr.arrays must be a bare .npz file name next to the YAML, got %r' % (name,))
     npz_path = os.path.join(os.path.dirname(os.path.abspath(yaml_path)), name)
     try:
         with np.load(npz_path, allow_pickle=False) as archive:
@@ -129,16 +138,20 @@ def _load_svr(section, yaml_path):
             sv = arrays.get(direction + 'support_vectors_' + axis)
             dual = arrays.get(direction + 'dual_coef_' + axis)
             if sv is None or dual is None:
-                raise CalibrationFileError('%s lacks %ssupport_vectors_%s / dual_coef_%s' % (npz_path, direction, axis, axis))
+                raise CalibrationFileError('%s lacks %ssupport_vectors_%s / dual_coef_%s'
+                                           % (npz_path, direction, axis, axis))
             if sv.ndim != 2 or sv.shape[1] != 2 or not (0 < sv.shape[0] <= MAX_SUPPORT_VECTORS):
-                raise CalibrationFileError('%s: %ssupport_vectors_%s must be (n, 2), got %s' % (npz_path, direction, axis, sv.shape))
+                raise CalibrationFileError('%s: %ssupport_vectors_%s must be (n, 2), got %s'
+                                           % (npz_path, direction, axis, sv.shape))
             if dual.size != sv.shape[0]:
-                raise CalibrationFileError('%s: %sdual_coef_%s has %d entries for %d support vectors'
+                raise CalibrationFileError('%s: %sdual_coef_%s has %d entries for %d support '
+                                           'vectors'
                                            % (npz_path, direction, axis, dual.size, sv.shape[0]))
         for key, size in (('intercept', 2), ('gamma', 2), ('offset', 2), ('scale', 1)):
             value = arrays.get(direction + key)
             if value is None or value.size != size:
-                raise CalibrationFileError('%s: %s%s must hold %d numbers' % (npz_path, direction, key, size))
+                raise CalibrationFileError('%s: %s%s must hold %d numbers'
+                                           % (npz_path, direction, key, size))
     for key, value in arrays.items():
         if value.dtype.kind not in 'fiu' or not np.all(np.isfinite(value)):
             raise CalibrationFileError('%s: array %s must be finite numbers' % (npz_path, key))
@@ -147,7 +160,8 @@ def _load_svr(section, yaml_path):
         raise CalibrationFileError('%s: gamma and scale must be positive' % npz_path)
     arrays['f_ideal'] = np.array([_number(section, 'f_ideal', 'svr', 1.0, 1e5)])
     centre = section.get('ideal_centre')
-    if not (isinstance(centre, list) and len(centre) == 2 and all(isinstance(c, (int, float)) for c in centre)):
+    if not (isinstance(centre, list) and len(centre) == 2
+            and all(isinstance(c, (int, float)) for c in centre)):
         raise CalibrationFileError('svr.ideal_centre must be a list [x, y]')
     arrays['ideal_centre'] = np.array(centre, float)
     try:
@@ -161,9 +175,11 @@ def load_calibration(path, load_svr=True):
     try:
         size = os.path.getsize(path)
     except OSError as exc:
-        raise CalibrationFileError('cannot read calibration file %s: %s' % (path, exc.strerror)) from None
+        raise CalibrationFileError('cannot read calibration file %s: %s'
+                                   % (path, exc.strerror)) from None
     if size > MAX_FILE_BYTES:
-        raise CalibrationFileError('%s is %d bytes; a calibration file is at most %d' % (path, size, MAX_FILE_BYTES))
+        raise CalibrationFileError('%s is %d bytes; a calibration file is at most %d'
+                                   % (path, size, MAX_FILE_BYTES))
     try:
         with open(path, 'rb') as stream:
             document = yaml.safe_load(stream)
@@ -178,19 +194,23 @@ def load_calibration(path, load_svr=True):
     version = document.get('schema_version')
     if version not in READABLE_SCHEMA_VERSIONS:
         raise CalibrationFileError('%s: schema_version must be one of %s, got %r'
-                                   % (path, ', '.join(map(str, READABLE_SCHEMA_VERSIONS)), version))
+                                   % (path,
+                                      ', '.join(map(str, READABLE_SCHEMA_VERSIONS)), version))
     if document.get('kind', KIND) != KIND:
-        raise CalibrationFileError('%s: kind must be %r, got %r' % (path, KIND, document.get('kind')))
+        raise CalibrationFileError('%s: kind must be %r, got %r'
+                                   % (path, KIND, document.get('kind')))
     if 'camera_model' not in document:
         raise CalibrationFileError('%s: missing section camera_model' % path)
     try:
         model = validate_camera_model(document['camera_model'])
-        svr = _load_svr(document['svr'], path) if load_svr and document.get('svr') is not None else None
+        svr = None
+        if load_svr and document.get('svr') is not None:
+            svr = _load_svr(document['svr'], path)
     except CalibrationFileError as exc:
         raise CalibrationFileError('%s: %s' % (path, exc)) from None
     return Calibration(model, svr, document.get('lens_centre'), document.get('figures'), document)
 
 
 def load_camera_model(path):
-    """The radius->incidence FisheyeModel (pixel_to_ray / ray_to_pixel) from a calibration file."""
+    """Load the radius->incidence FisheyeModel (pixel_to_ray / ray_to_pixel) from a calibration."""
     return load_calibration(path, load_svr=False).camera_model

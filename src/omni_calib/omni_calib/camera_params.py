@@ -1,4 +1,5 @@
-"""The camera-model parameters every image-geometry node declares, and the model they give.
+"""
+The camera-model parameters every image-geometry node declares, and the model they give.
 
 One table so the rectifier, the detector and the localizer agree on names, ranges and defaults
 (the simulator's true lens) and a whole-graph parameter file can set them once under ``/**``.
@@ -12,21 +13,25 @@ from omni_calib.fisheye_model import FULL_FIELD_DEG, NOMINAL_LENS, FisheyeModel
 
 CAMERA_PARAMETERS = [
     ParamSpec('calibration_file', '',
-              'camera calibration YAML written by `calibrate`; empty: use the camera_* parameters'),
+              'camera calibration YAML written by `calibrate`; empty: use the camera_* '
+              'parameters'),
     ParamSpec('camera_f', NOMINAL_LENS['f'], 'nominal lens focal length, px/rad', 10.0, 10000.0),
     ParamSpec('camera_cx', NOMINAL_LENS['cx'], 'nominal principal point u, px', 0.0, 20000.0),
     ParamSpec('camera_cy', NOMINAL_LENS['cy'], 'nominal principal point v, px', 0.0, 20000.0),
     ParamSpec('camera_k', list(NOMINAL_LENS['k']),
-              'nominal radial coefficients k1.. of r = f w (1 + k1 w^2 + k2 w^4 + ...)', -10.0, 10.0),
-    ParamSpec('image_width', NOMINAL_LENS['width'], 'image width the lens model describes, px', 16, 20000),
-    ParamSpec('image_height', NOMINAL_LENS['height'], 'image height the lens model describes, px', 16, 20000),
+              'nominal radial coefficients k1.. of r = f w (1 + k1 w^2 + k2 w^4 + ...)',
+              -10.0, 10.0),
+    ParamSpec('image_width', NOMINAL_LENS['width'],
+              'image width the lens model describes, px', 16, 20000),
+    ParamSpec('image_height', NOMINAL_LENS['height'],
+              'image height the lens model describes, px', 16, 20000),
     ParamSpec('camera_max_incidence_deg', FULL_FIELD_DEG / 2.0,
               'half field of view of the nominal lens, deg', 10.0, 179.0),
 ]
 
 
 def camera_model_from_parameters(values):
-    """The FisheyeModel of a calibration file, or the nominal one; ParameterError on failure."""
+    """Return the FisheyeModel of a calibration file, or the nominal one; ParameterError if bad."""
     try:
         if values.calibration_file:
             return load_camera_model(values.calibration_file)

@@ -1,4 +1,5 @@
-"""Checkerboard calibration for lenses beyond 180 degrees (the usual field workflow), no ROS.
+"""
+Checkerboard calibration for lenses beyond 180 degrees (the usual field workflow), no ROS.
 
 Model: our FisheyeModel, r = f * omega * (1 + k1 w^2 + ... + k4 w^8) with omega = atan2(rho, z)
 -- a generic radial polynomial in the incidence angle (Kannala-Brandt / OCamCalib style) that,
@@ -6,7 +7,8 @@ unlike cv2.fisheye, stays valid past 90 degrees because omega comes from atan2, 
 
 Steps
 1. Corners: ``cv2.findChessboardCornersSB`` for the whole board; failing that,
-   ``cv2.findChessboardCornersSBWithMeta`` with CALIB_CB_LARGER on a small sub-pattern, so boards cut by the image circle still give their visible inner-corner grid (any visible
+   ``cv2.findChessboardCornersSBWithMeta`` with CALIB_CB_LARGER on a small sub-pattern, so boards
+   cut by the image circle still give their visible inner-corner grid (any visible
    sub-grid of a checkerboard is itself a planar grid of known spacing; its offset on the board
    does not matter for calibration). Views where no board is found are recorded and skipped.
 2. Initial lens: equidistant, filling the image circle. Initial board poses: corners unprojected
@@ -15,7 +17,6 @@ Steps
 3. Joint non-linear least squares over lens + all board poses (robust loss first), reject views
    whose RMS is far above the rest or whose pose failed, refit with a plain quadratic loss.
 """
-import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -39,7 +40,7 @@ class BoardView:
 
 
 def detect_board(image, board, square, name='', min_pattern=(4, 3)):
-    """BoardView with the visible inner-corner grid of a (cols, rows) board, or status why not."""
+    """Detect the visible inner-corner grid of a (cols, rows) board (a BoardView, or why not)."""
     view = BoardView(name)
     try:
         gray = to_gray(image)
@@ -51,11 +52,13 @@ def detect_board(image, board, square, name='', min_pattern=(4, 3)):
         return view
     try:
         # The whole board first (most reliable labelling); the visible sub-grid only if that fails.
-        ok, corners = cv2.findChessboardCornersSB(gray, tuple(board), flags=DETECT_FLAGS & ~cv2.CALIB_CB_LARGER)
+        ok, corners = cv2.findChessboardCornersSB(gray, tuple(board),
+                                                  flags=DETECT_FLAGS & ~cv2.CALIB_CB_LARGER)
         if ok and corners is not None:
             rows, cols = board[1], board[0]
         else:
-            ok, corners, meta = cv2.findChessboardCornersSBWithMeta(gray, tuple(min_pattern), flags=DETECT_FLAGS)
+            ok, corners, meta = cv2.findChessboardCornersSBWithMeta(
+                gray, tuple(min_pattern), flags=DETECT_FLAGS)
             if not ok or corners is None or meta is None:
                 view.status = 'board not found'
                 return view
@@ -68,10 +71,12 @@ def detect_board(image, board, square, name='', min_pattern=(4, 3)):
         return view
     # The visible grid can be transposed relative to the board; it must fit on the board.
     if max(rows, cols) > max(board) or min(rows, cols) > min(board):
-        view.status = 'detected a %dx%d grid, larger than the %dx%d board' % (cols, rows, board[0], board[1])
+        view.status = 'detected a %dx%d grid, larger than the %dx%d board' % (
+            cols, rows, board[0], board[1])
         return view
     r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing='ij')
-    view.object_points = np.stack([c.ravel() * square, r.ravel() * square, np.zeros(rows * cols)], -1)
+    view.object_points = np.stack([c.ravel() * square, r.ravel() * square, np.zeros(rows * cols)],
+                                  -1)
     view.image_points = corners.reshape(-1, 2).astype(float)
     view.grid = (int(rows), int(cols))
     view.status = 'detected'
@@ -114,7 +119,8 @@ def initial_pose(model, view):
     if np.any(turned[:, 2] <= 0.05):
         return None
     normalised = (turned[:, :2] / turned[:, 2:3]).reshape(-1, 1, 2)
-    ok, rvec, tvec = cv2.solvePnP(view.object_points.reshape(-1, 1, 3), normalised, np.eye(3), None,
+    ok, rvec, tvec = cv2.solvePnP(view.object_points.reshape(-1, 1, 3), normalised, np.eye(3),
+                                  None,
                                   flags=cv2.SOLVEPNP_IPPE)
     if not ok:
         return None
@@ -165,7 +171,8 @@ def _bundle(views, lens, poses, n_k, loss):
     rows = np.arange(2 * len(observed))
     for j in range(6):
         sparsity[rows, n_lens + 6 * np.repeat(owner, 2) + j] = 1
-    result = least_squares(residual, x0, loss=loss, f_scale=0.5, jac_sparsity=sparsity, x_scale='jac',
+    result = least_squares(residual, x0, loss=loss, f_scale=0.5, jac_sparsity=sparsity,
+                           x_scale='jac',
                            method='trf', max_nfev=200)
     errors = np.linalg.norm(result.fun.reshape(-1, 2), axis=1)
     per_view = np.sqrt(np.bincount(owner, errors ** 2) / np.bincount(owner))
@@ -196,7 +203,9 @@ def calibrate_checkerboard(images, board, square, names=None, n_k=4, image_circl
     if len(detected) < 3:
         raise CalibrationInputError('the board was found in %d of %d images; need at least 3'
                                     % (len(detected), len(views)))
-    cx, cy, radius = image_circle if image_circle is not None else np.median(np.array(circles), axis=0)
+    if image_circle is None:
+        image_circle = np.median(np.array(circles), axis=0)
+    cx, cy, radius = image_circle
     lens = np.zeros(3 + n_k)
     lens[:3] = [radius / MAX_INCIDENCE_RAD, cx, cy]
     rejected = {}
@@ -223,6 +232,7 @@ def calibrate_checkerboard(images, board, square, names=None, n_k=4, image_circl
     lens, poses, per_view, errors = _bundle([views[i] for i in used], lens, poses, n_k, 'linear')
     model = FisheyeModel(lens[0], lens[1], lens[2], k=lens[3:], width=width, height=height)
     per_view_rms = {views[i].name: float(r) for i, r in zip(used, per_view)}
-    return CheckerboardCalibration(model, views, used, per_view_rms, float(np.sqrt(np.mean(errors ** 2))),
+    return CheckerboardCalibration(model, views, used, per_view_rms,
+                                   float(np.sqrt(np.mean(errors ** 2))),
                                    rejected, {views[i].name: (p[0].tolist(), p[1].tolist())
                                               for i, p in zip(used, poses)})

@@ -1,10 +1,11 @@
-"""Upward fisheye camera model: odd-polynomial radial distortion on an equidistant projection.
+"""
+Upward fisheye camera model: odd-polynomial radial distortion on an equidistant projection.
 
     r = f * theta_d(omega),   theta_d = omega * (1 + k1*omega^2 + k2*omega^4 + ...)
 
 omega is the incidence angle from the optical axis and r the pixel distance from the principal
-point (cx, cy). With all k = 0 this is the ideal equidistant lens (r = f*omega) of the paper's §4.3;
-the polynomial is the Kannala-Brandt form, but it is evaluated (and inverted) over the whole
+point (cx, cy). With all k = 0 this is the ideal equidistant lens (r = f*omega) of the paper's
+§4.3; the polynomial is the Kannala-Brandt form, but it is evaluated (and inverted) over the whole
 185-degree field, past the 90 degrees where OpenCV's cv2.fisheye stops.
 
 Frames (developers' guide contract): the optical frame has z up along the optical axis, x to image
@@ -38,7 +39,8 @@ def optical_to_base(vectors):
 
 
 class FisheyeModel:
-    """Vectorised ray <-> pixel mapping for an upward fisheye lens.
+    """
+    Vectorised ray <-> pixel mapping for an upward fisheye lens.
 
     Parameters: focal length ``f`` in px/rad, principal point ``(cx, cy)`` in px, radial
     coefficients ``k`` (any length), image size, and the largest incidence angle the lens sees.
@@ -56,12 +58,14 @@ class FisheyeModel:
             raise ValueError('focal length f must be a positive finite number, got %r' % f)
         if not (0 < self.max_incidence < math.pi):
             raise ValueError('max_incidence must lie in (0, pi), got %r' % max_incidence)
-        if not np.all(np.isfinite(self.k)) or not (math.isfinite(self.cx) and math.isfinite(self.cy)):
+        if not np.all(np.isfinite(self.k)) \
+                or not (math.isfinite(self.cx) and math.isfinite(self.cy)):
             raise ValueError('principal point and distortion coefficients must be finite')
         # The inverse exists only where theta_d is strictly increasing over the field.
         omegas = np.linspace(0.0, self.max_incidence, 512)
         if np.any(self._dtheta_d(omegas) <= 0):
-            raise ValueError('distortion coefficients make r(omega) non-monotonic within the field')
+            raise ValueError(
+                'distortion coefficients make r(omega) non-monotonic within the field')
         self.max_radius = float(self.f * self._theta_d(self.max_incidence))
 
     # polynomial and its derivative in omega
@@ -101,7 +105,7 @@ class FisheyeModel:
         return omega
 
     def ray_to_pixel(self, rays):
-        """(N, 3) rays in the optical frame -> (N, 2) pixels (u, v). Any length; need not be unit."""
+        """Map (N, 3) rays in the optical frame (any length) to (N, 2) pixels (u, v)."""
         rays = np.asarray(rays, dtype=float)
         x, y, z = rays[..., 0], rays[..., 1], rays[..., 2]
         rho = np.hypot(x, y)
@@ -145,7 +149,8 @@ class FisheyeModel:
             return cls(f=float(data['f']), cx=float(data['cx']), cy=float(data['cy']),
                        k=[float(c) for c in data.get('k', [])],
                        width=int(data.get('width', 800)), height=int(data.get('height', 800)),
-                       max_incidence=math.radians(float(data.get('max_incidence_deg', FULL_FIELD_DEG / 2))))
+                       max_incidence=math.radians(
+                           float(data.get('max_incidence_deg', FULL_FIELD_DEG / 2))))
         except KeyError as exc:
             raise ValueError('camera model lacks required field %s' % exc) from None
         except (TypeError, ValueError) as exc:
@@ -153,4 +158,5 @@ class FisheyeModel:
 
     def __repr__(self):
         return 'FisheyeModel(f=%.4f, cx=%.4f, cy=%.4f, k=%s, %dx%d)' % (
-            self.f, self.cx, self.cy, np.array2string(self.k, precision=6), self.width, self.height)
+            self.f, self.cx, self.cy, np.array2string(self.k, precision=6),
+            self.width, self.height)

@@ -1,4 +1,5 @@
-"""Strip-crossing detection on the grid-box target image (paper §3, Fig. 2).
+"""
+Strip-crossing detection on the grid-box target image (paper §3, Fig. 2).
 
 The rig's geometry is known (``targets.GRID_TARGET``), so every crossing has a known ray. We grow
 the set of located crossings outward from the optical axis: predict the next ring of crossings
@@ -21,7 +22,7 @@ STAGES_DEG = (20, 35, 50, 62, 72, 80, 86, 90, 93)
 
 
 def x_junction_mask(gray, points, radius=3.5, n_samples=24, min_contrast=25.0):
-    """True where the ring around a point alternates light/dark exactly four times (an X)."""
+    """Mark points whose surrounding ring alternates light/dark exactly four times (an X)."""
     angles = np.arange(n_samples) * 2 * np.pi / n_samples
     xs = (points[:, 0:1] + radius * np.cos(angles)).astype(np.float32)
     ys = (points[:, 1:2] + radius * np.sin(angles)).astype(np.float32)
@@ -42,8 +43,11 @@ def refine_junctions(gray, guesses, window=4):
 
 def detect_grid_points(image, rig=None, centre=None, max_shift_px=2.5, edge_margin_px=7.0,
                        window=4):
-    """Locate the grid box's crossings. Returns dict with 'image_points' (M,2), 'target_points'
-    (M,3), 'ids' (M,) indices into ``targets.grid_target_points(rig)``, and 'circle' (cx, cy, R).
+    """
+    Locate the grid box's crossings.
+
+    Returns a dict with 'image_points' (M,2), 'target_points' (M,3), 'ids' (M,) indices into
+    ``targets.grid_target_points(rig)``, and 'circle' (cx, cy, R).
     """
     gray = to_gray(image)
     circle = estimate_image_circle(gray)
@@ -64,27 +68,30 @@ def detect_grid_points(image, rig=None, centre=None, max_shift_px=2.5, edge_marg
         radius = np.hypot(predicted[:, 0] - circle[0], predicted[:, 1] - circle[1])
         height, width = gray.shape[:2]
         margin = window + 2
-        inside = ((radius < circle_radius - edge_margin_px) & np.all(np.isfinite(predicted), axis=1)
+        inside = ((radius < circle_radius - edge_margin_px)
+                  & np.all(np.isfinite(predicted), axis=1)
                   & (predicted[:, 0] >= margin) & (predicted[:, 0] < width - margin)
                   & (predicted[:, 1] >= margin) & (predicted[:, 1] < height - margin))
         candidates, predicted = candidates[inside], predicted[inside]
         if len(candidates) == 0:
             continue
         refined = refine_junctions(gray, predicted, window)
-        good = (np.linalg.norm(refined - predicted, axis=1) < max_shift_px) & x_junction_mask(gray, refined)
+        good = (np.linalg.norm(refined - predicted, axis=1) < max_shift_px) & x_junction_mask(
+            gray, refined)
         located[candidates[good]] = refined[good]
         found[candidates[good]] = True
         if found.sum() >= 12:
             # More radial terms only once the crossings reach far enough out to pin them down.
             n_k = 1 if limit <= 35 else (2 if limit <= 62 else 4)
-            params, errors = fit_radial_params(located[found], rays[found], n_k=n_k, initial=params)
+            params, errors = fit_radial_params(located[found], rays[found],
+                                               n_k=n_k, initial=params)
             # Drop crossings the smooth model cannot explain (a wrong junction).
             bad = np.nonzero(found)[0][errors > max(0.5, 5 * np.median(errors))]
             found[bad] = False
             located[bad] = np.nan
     if found.sum() < 30:
-        raise CalibrationInputError('found only %d grid crossings; is this the grid-box target image?'
-                                    % found.sum())
+        raise CalibrationInputError('found only %d grid crossings; is this the grid-box target '
+                                    'image?' % found.sum())
     ids = np.nonzero(found)[0]
     return {'image_points': located[ids], 'target_points': targets[ids], 'ids': ids,
             'circle': circle, 'guide_params': params}

@@ -1,4 +1,5 @@
-"""Lens centre from the cylinder image (paper §2) and the image-circle estimate.
+"""
+Lens centre from the cylinder image (paper §2) and the image-circle estimate.
 
 Lines drawn on a cylinder's inner wall parallel to the optical axis image as straight radial lines
 through the principal point. We sample the image on concentric circles around a guess (a polar
@@ -23,7 +24,8 @@ def to_gray(image):
     if image.ndim == 3:
         return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     if image.ndim != 2:
-        raise CalibrationInputError('expected a 2-D grey or 3-channel image, got shape %s' % (image.shape,))
+        raise CalibrationInputError('expected a 2-D grey or 3-channel image, got shape %s'
+                                    % (image.shape,))
     return image
 
 
@@ -58,7 +60,8 @@ class LensCentre:
 
     def summary(self):
         return {'cx': float(self.centre[0]), 'cy': float(self.centre[1]),
-                'sigma_px': [float(s) for s in self.sigma], 'n_lines': int(len(self.line_azimuths)),
+                'sigma_px': [float(s) for s in self.sigma],
+                'n_lines': int(len(self.line_azimuths)),
                 'line_residual_rms_px': [float(r) for r in self.line_residuals],
                 'line_offset_px': [float(d) for d in self.line_offsets]}
 
@@ -86,21 +89,24 @@ def _line_crossings(gray, centre, radii, n_angles):
         if len(np.unique(rows)) < 0.5 * len(radii):
             continue   # a blob, not a line spanning the radii
         weight = darkness[rows, cols]
-        # Unwrap the angle around the label's first sample, so a line straddling 0 stays contiguous.
+        # Unwrap the angle around the label's first
+        # sample, so a line straddling 0 stays contiguous.
         ref = angles[cols[0]]
         delta = (angles[cols] - ref + np.pi) % (2 * np.pi) - np.pi
         sum_w = np.bincount(rows, weight, minlength=len(radii))
         sum_wa = np.bincount(rows, weight * delta, minlength=len(radii))
         good = sum_w > 0
-        # Circle rows fully covered by the band only: drop rows where the band touches an edge sample.
+        # Circle rows fully covered by the band only: drop
+        # rows where the band touches an edge sample.
         theta = ref + sum_wa[good] / sum_w[good]
         r = radii[good]
-        lines.append(np.column_stack([centre[0] + r * np.cos(theta), centre[1] + r * np.sin(theta)]))
+        lines.append(np.column_stack([centre[0] + r * np.cos(theta),
+                                      centre[1] + r * np.sin(theta)]))
     return lines
 
 
 def _fit_lines(lines):
-    """Total-least-squares line per point set: (points on lines (L,2), unit normals (L,2), rms (L,))."""
+    """Fit a total-least-squares line per point set: (points (L,2), normals (L,2), rms (L,))."""
     anchors, normals, rms = [], [], []
     for pts in lines:
         mean = pts.mean(axis=0)
@@ -112,7 +118,7 @@ def _fit_lines(lines):
 
 
 def _intersect(anchors, normals):
-    """Least-squares point closest to all lines n.(x - p) = 0, with covariance from the residuals."""
+    """Find the point closest to all lines n.(x - p) = 0, with covariance from the residuals."""
     outer = normals[:, :, None] * normals[:, None, :]
     a = outer.sum(axis=0)
     b = (outer @ anchors[:, :, None]).sum(axis=0)[:, 0]
@@ -125,7 +131,7 @@ def _intersect(anchors, normals):
 
 def estimate_lens_centre(image, initial=None, iterations=4, n_radii=80, n_angles=4096,
                          radius_range=(0.3, 0.93), min_lines=4):
-    """Principal point from a cylinder image. Raises CalibrationInputError if too few lines show."""
+    """Find the principal point from a cylinder image (CalibrationInputError: too few lines)."""
     gray = to_gray(image)
     cx, cy, circle_radius = estimate_image_circle(gray)
     centre = np.array(initial if initial is not None else (cx, cy), dtype=float)

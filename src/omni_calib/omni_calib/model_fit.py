@@ -1,7 +1,9 @@
-"""Least-squares fits of parametric lens models to pixel <-> ray correspondences.
+"""
+Least-squares fits of parametric lens models to pixel <-> ray correspondences.
 
-- ``fit_fisheye_model``: our radius->incidence model (FisheyeModel: r = f * omega * (1 + k1 w^2 ...),
-  omega = atan2(rho, z)), valid over the whole 185 degrees; the model the localizer uses.
+- ``fit_fisheye_model``: our radius->incidence model (FisheyeModel:
+  r = f * omega * (1 + k1 w^2 ...), omega = atan2(rho, z)), valid over the whole 185 degrees;
+  the model the localizer uses.
 - ``fit_equidistant``: the plain r = f * omega model of the paper's §4.3 (k = 0).
 - ``fit_opencv_fisheye``: OpenCV's Kannala-Brandt ``cv2.fisheye`` model (fx, fy, cx, cy, k1..k4)
   with the target's pose fixed; OpenCV computes theta = atan(r_pinhole), so it can only take
@@ -46,7 +48,7 @@ def initial_radial_params(pixels, rays):
 
 
 def fit_radial_params(pixels, rays, n_k=4, initial=None, loss='linear'):
-    """Least-squares (f, cx, cy, k1..k_n_k) of the FisheyeModel form. Returns (params, errors px)."""
+    """Fit (f, cx, cy, k1..k_n_k) of the FisheyeModel form by least squares; (params, errors)."""
     pixels = np.asarray(pixels, dtype=float)
     rays = np.asarray(rays, dtype=float)
     if initial is None:
@@ -66,7 +68,7 @@ def fit_radial_params(pixels, rays, n_k=4, initial=None, loss='linear'):
 
 def fit_fisheye_model(pixels, rays, n_k=4, initial=None, width=800, height=800,
                       max_incidence=MAX_INCIDENCE_RAD, loss='linear'):
-    """Fit (f, cx, cy, k1..k_n_k) as a FisheyeModel. Returns (FisheyeModel, per-point errors px)."""
+    """Fit (f, cx, cy, k1..k_n_k) as a FisheyeModel; return (model, per-point errors px)."""
     params, errors = fit_radial_params(pixels, rays, n_k, initial, loss)
     model = FisheyeModel(params[0], params[1], params[2], k=params[3:], width=width, height=height,
                          max_incidence=max_incidence)
@@ -74,7 +76,7 @@ def fit_fisheye_model(pixels, rays, n_k=4, initial=None, width=800, height=800,
 
 
 def fit_equidistant(pixels, rays, **kwargs):
-    """The plain equidistant lens r = f * omega with a free centre."""
+    """Fit the plain equidistant lens r = f * omega with a free centre."""
     return fit_fisheye_model(pixels, rays, n_k=0, **kwargs)
 
 
@@ -92,7 +94,7 @@ class OpenCvFisheye:
         return pixels.reshape(-1, 2)
 
     def pixel_to_ray(self, pixels):
-        """Unit rays; only meaningful for incidence below 90 degrees (OpenCV's pinhole core)."""
+        """Return unit rays; only meaningful below 90 degrees incidence (OpenCV's pinhole core)."""
         pixels = np.asarray(pixels, dtype=float).reshape(-1, 1, 2)
         normalised = cv2.fisheye.undistortPoints(
             pixels, self.camera_matrix, self.distortion,
@@ -102,7 +104,8 @@ class OpenCvFisheye:
 
 
 def fit_opencv_fisheye(pixels, rays, initial_f, initial_centre, max_incidence_deg=89.0):
-    """Fit cv2.fisheye to the points with incidence below ``max_incidence_deg``.
+    """
+    Fit cv2.fisheye to the points with incidence below ``max_incidence_deg``.
 
     Returns (OpenCvFisheye, mask of the points it could use).
     """
@@ -127,7 +130,7 @@ def fit_opencv_fisheye(pixels, rays, initial_f, initial_centre, max_incidence_de
 
 
 def mapping_errors(model, pixels, rays, f_ideal, centre):
-    """Per-point error (px, in the undistorted equidistant image) of a model's fisheye -> ideal map."""
+    """Return the per-point error (px, undistorted equidistant image) of a fisheye -> ideal map."""
     predicted = ideal_equidistant(model.pixel_to_ray(pixels), f_ideal, centre)
     return np.linalg.norm(predicted - ideal_equidistant(rays, f_ideal, centre), axis=1)
 

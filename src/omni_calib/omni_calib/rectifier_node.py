@@ -1,5 +1,8 @@
-"""rectifier node: /omni/image_raw -> /omni/image_rect (perspective), /omni/image_panorama
-(cylindrical unwrap) and /omni/camera_info. Maps are built once at start; each frame is a remap.
+"""
+rectifier node: /omni/image_raw -> rectified images and camera info.
+
+Publishes /omni/image_rect (perspective), /omni/image_panorama (cylindrical unwrap) and
+/omni/camera_info. Maps are built once at start; each frame is a remap.
 
 Bad frames (wrong encoding, size not matching the calibration, truncated data) are reported on
 /diagnostics with a throttled log line and skipped.
@@ -25,7 +28,8 @@ PARAMS = CAMERA_PARAMETERS + [
     ParamSpec('rect_fov_deg', 120.0, 'perspective horizontal field of view, deg', 1.0, 170.0),
     ParamSpec('panorama_width', 1440, 'panorama width, px (360 deg of azimuth)', 16, 16000),
     ParamSpec('panorama_height', 360, 'panorama height, px', 8, 8000),
-    ParamSpec('panorama_min_elevation_deg', -2.5, 'panorama bottom edge, deg above the lens horizon',
+    ParamSpec('panorama_min_elevation_deg', -2.5,
+              'panorama bottom edge, deg above the lens horizon',
               -60.0, 80.0),
     ParamSpec('panorama_max_elevation_deg', 60.0, 'panorama top edge, deg above the lens horizon',
               -50.0, 85.0),
@@ -37,9 +41,11 @@ class Rectifier(Node):
         super().__init__('rectifier')
         self.p = declare_parameters(self, PARAMS)
         if self.p.panorama_max_elevation_deg <= self.p.panorama_min_elevation_deg:
-            raise ParameterError('panorama_max_elevation_deg must exceed panorama_min_elevation_deg')
+            raise ParameterError(
+                'panorama_max_elevation_deg must exceed panorama_min_elevation_deg')
         self.model, mapper = self._load_model()
-        self.rect_maps = perspective_maps(mapper, self.p.rect_width, self.p.rect_height, self.p.rect_fov_deg)
+        self.rect_maps = perspective_maps(mapper, self.p.rect_width, self.p.rect_height,
+                                          self.p.rect_fov_deg)
         self.panorama_maps = panorama_maps(mapper, self.p.panorama_width, self.p.panorama_height,
                                            self.p.panorama_min_elevation_deg,
                                            self.p.panorama_max_elevation_deg)
@@ -56,7 +62,8 @@ class Rectifier(Node):
         self.info_pub = self.create_publisher(CameraInfo, '/omni/camera_info', SENSOR_QOS)
         self.create_subscription(Image, '/omni/image_raw', self.on_image, SENSOR_QOS)
         self.get_logger().info('rectifier ready: %r, maps %dx%d and %dx%d' % (
-            self.model, self.p.rect_width, self.p.rect_height, self.p.panorama_width, self.p.panorama_height))
+            self.model, self.p.rect_width, self.p.rect_height, self.p.panorama_width,
+            self.p.panorama_height))
 
     def _load_model(self):
         if not (self.p.calibration_file and self.p.use_svr):
@@ -67,7 +74,8 @@ class Rectifier(Node):
         except CalibrationFileError as exc:
             raise ParameterError('calibration_file: %s' % exc) from None
         if calibration.svr is None:
-            raise ParameterError('use_svr is set but %s has no SVR mapping' % self.p.calibration_file)
+            raise ParameterError('use_svr is set but %s has no SVR mapping'
+                                 % self.p.calibration_file)
         return calibration.camera_model, calibration.svr.tabulated()
 
     def on_image(self, msg):
@@ -77,8 +85,10 @@ class Rectifier(Node):
             self.diagnostics.bad_input(str(exc))
             return
         header = msg.header
-        self.rect_pub.publish(bgr_to_image(remap(image, self.rect_maps), header.stamp, OPTICAL_FRAME))
-        self.panorama_pub.publish(bgr_to_image(remap(image, self.panorama_maps), header.stamp, OPTICAL_FRAME))
+        self.rect_pub.publish(bgr_to_image(remap(image, self.rect_maps),
+                                           header.stamp, OPTICAL_FRAME))
+        self.panorama_pub.publish(bgr_to_image(remap(image, self.panorama_maps),
+                                               header.stamp, OPTICAL_FRAME))
         self.camera_info.header = header
         self.info_pub.publish(self.camera_info)
         self.frames += 1

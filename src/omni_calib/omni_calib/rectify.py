@@ -1,4 +1,5 @@
-"""Rectification maps from any camera model with ``ray_to_pixel`` (FisheyeModel or SvrMapping).
+"""
+Rectification maps from any camera model with ``ray_to_pixel`` (FisheyeModel or SvrMapping).
 
 Maps are built once (vectorised over all output pixels); each frame is then one ``cv2.remap``.
 - Perspective: a virtual pinhole looking up the optical axis, image axes = optical x (right) and
@@ -43,7 +44,8 @@ def perspective_maps(model, width=640, height=640, fov_deg=120.0):
 def panorama_rays(width, height, min_elevation_deg=-2.5, max_elevation_deg=60.0):
     columns = (np.arange(width) + 0.5) / width
     azimuth = math.pi - 2.0 * math.pi * columns                  # base_link yaw, CCW, left first
-    top, bottom = math.tan(math.radians(max_elevation_deg)), math.tan(math.radians(min_elevation_deg))
+    top, bottom = math.tan(math.radians(max_elevation_deg)), math.tan(
+        math.radians(min_elevation_deg))
     rows = (np.arange(height) + 0.5) / height
     elevation = np.arctan(top + (bottom - top) * rows)
     az, el = np.meshgrid(azimuth, elevation)
@@ -61,7 +63,8 @@ def remap(image, maps):
 
 
 def camera_info_fields(model):
-    """sensor_msgs/CameraInfo fields for the raw fisheye image.
+    """
+    sensor_msgs/CameraInfo fields for the raw fisheye image.
 
     ``equidistant`` is ROS's (and OpenCV's) Kannala-Brandt model theta_d = theta (1 + k1 theta^2
     + ... + k4 theta^8), the same polynomial as ours, so D = our k1..k4 (padded with zeros). It is

@@ -1,4 +1,5 @@
-"""SVR mapping between fisheye pixels and undistorted (ideal equidistant) pixels (paper §3.2).
+"""
+SVR mapping between fisheye pixels and undistorted (ideal equidistant) pixels (paper §3.2).
 
 The paper regresses undistorted (x, y) from fisheye (u, v) with a support-vector machine. We fit
 scikit-learn's epsilon-SVR with an RBF kernel, one per output coordinate, on top of a *base* map:
@@ -36,8 +37,12 @@ RESIDUAL_EPSILON = 0.01
 
 @dataclass
 class SvrDirection:
-    """Regressor: output = base + sum_i alpha_i exp(-gamma |s(input) - sv_i|^2) + b, where base
-    is the base model's map of the input (SvrMapping supplies it) or the input itself."""
+    """
+    Regressor: output = base + sum_i alpha_i exp(-gamma |s(input) - sv_i|^2) + b.
+
+    Here base is the base model's map of the input (SvrMapping supplies it) or the input itself.
+    """
+
     support_vectors: list   # per output coordinate: (n_i, 2) scaled support vectors
     dual_coef: list         # per output coordinate: (n_i,)
     intercept: np.ndarray   # (2,)
@@ -71,8 +76,10 @@ class SvrDirection:
 
     @classmethod
     def from_arrays(cls, arrays, prefix):
-        return cls(support_vectors=[np.asarray(arrays[prefix + 'support_vectors_' + n], float) for n in 'xy'],
-                   dual_coef=[np.asarray(arrays[prefix + 'dual_coef_' + n], float).ravel() for n in 'xy'],
+        return cls(support_vectors=[np.asarray(arrays[prefix + 'support_vectors_' + n], float)
+                                    for n in 'xy'],
+                   dual_coef=[np.asarray(arrays[prefix + 'dual_coef_' + n], float).ravel()
+                              for n in 'xy'],
                    intercept=np.asarray(arrays[prefix + 'intercept'], float).ravel(),
                    gamma=np.asarray(arrays[prefix + 'gamma'], float).ravel(),
                    offset=np.asarray(arrays[prefix + 'offset'], float).ravel(),
@@ -81,8 +88,12 @@ class SvrDirection:
 
 def fit_svr_direction(inputs, outputs, offset, scale, grid=None, epsilon=None, folds=3,
                       seed=0, n_jobs=1, base=None):
-    """Fit the regressor inputs -> outputs on top of ``base`` (the base model's outputs for the
-    inputs; None = the inputs, i.e. the displacement form); hyper-parameters by k-fold CV."""
+    """
+    Fit the regressor inputs -> outputs on top of ``base``; hyper-parameters by k-fold CV.
+
+    ``base`` holds the base model's outputs for the inputs; None = the inputs, i.e. the
+    displacement form.
+    """
     from sklearn.model_selection import GridSearchCV, KFold
     from sklearn.svm import SVR
 
@@ -107,7 +118,8 @@ def fit_svr_direction(inputs, outputs, offset, scale, grid=None, epsilon=None, f
         gammas.append(float(best.gamma))
         hyper[name] = {'form': 'displacement' if base is None else 'residual of the radial model',
                        'C': float(best.C), 'gamma': float(best.gamma), 'epsilon': float(epsilon),
-                       'cv_rms_px': float(-search.best_score_), 'n_support': int(len(best.support_))}
+                       'cv_rms_px': float(-search.best_score_),
+                       'n_support': int(len(best.support_))}
     return SvrDirection(svs, duals, np.array(intercepts), np.array(gammas),
                         np.asarray(offset, float), float(scale), hyper)
 
@@ -115,11 +127,13 @@ def fit_svr_direction(inputs, outputs, offset, scale, grid=None, epsilon=None, f
 @dataclass
 class SvrMapping:
     """Fisheye px <-> undistorted equidistant px, with the reference that defines 'undistorted'."""
+
     forward: SvrDirection     # fisheye (u, v) -> ideal (x, y)
     inverse: SvrDirection     # ideal (x, y) -> fisheye (u, v)
     f_ideal: float
     centre: np.ndarray        # (2,) centre of the ideal image
-    base: object = None       # FisheyeModel whose residual the SVRs learned, or None (displacement form)
+    # FisheyeModel whose residual the SVRs learned, or None (displacement form)
+    base: object = None
 
     def base_to_ideal(self, pixels):
         from omni_calib.targets import ideal_equidistant
@@ -130,11 +144,15 @@ class SvrMapping:
         return self.base.ray_to_pixel(rays_from_ideal(ideal, self.f_ideal, self.centre))
 
     def to_ideal(self, pixels):
-        base = None if self.base is None else self.base_to_ideal(np.asarray(pixels, float).reshape(-1, 2))
+        base = None
+        if self.base is not None:
+            base = self.base_to_ideal(np.asarray(pixels, float).reshape(-1, 2))
         return self.forward.predict(pixels, base)
 
     def to_fisheye(self, ideal):
-        base = None if self.base is None else self.base_to_fisheye(np.asarray(ideal, float).reshape(-1, 2))
+        base = None
+        if self.base is not None:
+            base = self.base_to_fisheye(np.asarray(ideal, float).reshape(-1, 2))
         return self.inverse.predict(ideal, base)
 
     def pixel_to_ray(self, pixels):
@@ -146,7 +164,7 @@ class SvrMapping:
         return self.to_fisheye(ideal_equidistant(rays, self.f_ideal, self.centre))
 
     def tabulated(self, extent_px=None, step=4.0):
-        """A TabulatedInverse: the inverse SVR sampled once on a grid, for fast map building."""
+        """Return a TabulatedInverse: the inverse SVR sampled once on a grid (fast maps)."""
         return TabulatedInverse(self, extent_px, step)
 
     def to_arrays(self):
@@ -162,23 +180,28 @@ class SvrMapping:
 
     @classmethod
     def from_arrays(cls, arrays):
-        """Raises ValueError (with the reason) for a malformed base_model array."""
+        """Rebuild a mapping from its arrays; ValueError (with the reason) for a bad base_model."""
         base = None
         if 'base_model' in arrays:
             from omni_calib.fisheye_model import FisheyeModel
             params = np.asarray(arrays['base_model'], float).ravel()
             if not (4 <= params.size <= 12 and np.all(np.isfinite(params)) and params[0] > 0):
-                raise ValueError('base_model must be [f > 0, cx, cy, max_incidence, k1..kn] (n <= 8), '
-                                 'got %d numbers' % params.size)
-            base = FisheyeModel(params[0], params[1], params[2], k=params[4:], max_incidence=params[3])
-        return cls(SvrDirection.from_arrays(arrays, 'forward_'), SvrDirection.from_arrays(arrays, 'inverse_'),
+                raise ValueError('base_model must be [f > 0, cx, cy, max_incidence, k1..kn] '
+                                 '(n <= 8), got %d numbers' % params.size)
+            base = FisheyeModel(params[0], params[1], params[2], k=params[4:],
+                                max_incidence=params[3])
+        return cls(SvrDirection.from_arrays(arrays, 'forward_'),
+                   SvrDirection.from_arrays(arrays, 'inverse_'),
                    float(np.asarray(arrays['f_ideal']).ravel()[0]),
                    np.asarray(arrays['ideal_centre'], float).ravel(), base)
 
 
 def fit_svr_mapping(pixels, ideal, f_ideal, centre, scale, base=None, **kwargs):
-    """Both directions between fisheye ``pixels`` and their ``ideal`` coordinates; with a ``base``
-    FisheyeModel the SVRs learn its residual (see the module docstring)."""
+    """
+    Fit both directions between fisheye ``pixels`` and their ``ideal`` coordinates.
+
+    With a ``base`` FisheyeModel the SVRs learn its residual (see the module docstring).
+    """
     mapping = SvrMapping(None, None, float(f_ideal), np.asarray(centre, float), base)
     pixels = np.asarray(pixels, float)
     ideal = np.asarray(ideal, float)
@@ -191,8 +214,11 @@ def fit_svr_mapping(pixels, ideal, f_ideal, centre, scale, base=None, **kwargs):
 
 
 class TabulatedInverse:
-    """ray_to_pixel through the inverse SVR's displacement sampled every ``step`` px of the ideal
-    image and interpolated bicubically: the displacement is smooth, so this matches the SVR to a
+    """
+    ray_to_pixel through the inverse SVR's displacement, sampled on a grid.
+
+    Sampled every ``step`` px of the ideal image and interpolated bicubically: the displacement
+    is smooth, so this matches the SVR to a
     few thousandths of a pixel while building a full rectification map in a fraction of the time.
     """
 
@@ -201,7 +227,9 @@ class TabulatedInverse:
         self.svr = svr
         self.step = float(step)
         self.max_incidence = max_incidence if max_incidence is not None else math.radians(92.5)
-        extent = extent_px if extent_px is not None else svr.f_ideal * self.max_incidence + 4 * step
+        extent = extent_px
+        if extent is None:
+            extent = svr.f_ideal * self.max_incidence + 4 * step
         self.origin = np.asarray(svr.centre, float) - extent
         count = int(np.ceil(2 * extent / self.step)) + 1
         axis = np.arange(count) * self.step

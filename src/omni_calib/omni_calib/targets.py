@@ -1,4 +1,5 @@
-"""Geometry of the calibration targets, shared by the simulator's renderer and the detectors.
+"""
+Geometry of the calibration targets, shared by the simulator's renderer and the detectors.
 
 - Grid box (the paper's Fig. 2 strip target generalised to 185 degrees): a square box around the
   lens, a ceiling plus four walls reaching below the lens, carrying alternating strips in two
@@ -19,7 +20,7 @@ GRID_TARGET = dict(half_width=0.5, ceiling=0.5, floor=-0.2, square=0.05, wall_or
 
 
 def grid_target_points(rig=None):
-    """(N, 3) strip crossings of the grid box in the optical frame and (N,) face ids (0 = ceiling)."""
+    """Return the box's (N, 3) strip crossings (optical frame), (N,) face ids, 0 = ceiling."""
     rig = dict(GRID_TARGET, **(rig or {}))
     w, s = float(rig['half_width']), float(rig['square'])
     n = int(round(w / s))
@@ -27,7 +28,9 @@ def grid_target_points(rig=None):
     a, b = np.meshgrid(inner, inner)
     ceiling = np.stack([a.ravel(), b.ravel(), np.full(a.size, float(rig['ceiling']))], axis=-1)
     z0 = float(rig['wall_origin'])
-    heights = z0 + np.arange(math.floor((rig['floor'] - z0) / s), math.ceil((rig['ceiling'] - z0) / s) + 1) * s
+    heights = (z0
+               + np.arange(math.floor((rig['floor'] - z0) / s),
+                           math.ceil((rig['ceiling'] - z0) / s) + 1) * s)
     # Crossings half a strip clear of the wall's edges only.
     heights = heights[(heights > rig['floor'] + s / 2) & (heights < rig['ceiling'] - s / 2)]
     t, h = np.meshgrid(inner, heights)
@@ -35,7 +38,8 @@ def grid_target_points(rig=None):
     walls = [np.stack([np.full(t.size, w), t, h], -1), np.stack([np.full(t.size, -w), t, h], -1),
              np.stack([t, np.full(t.size, w), h], -1), np.stack([t, np.full(t.size, -w), h], -1)]
     points = np.concatenate([ceiling] + walls)
-    faces = np.concatenate([np.zeros(len(ceiling), int)] + [np.full(t.size, i + 1) for i in range(4)])
+    faces = np.concatenate([np.zeros(len(ceiling), int)]
+                           + [np.full(t.size, i + 1) for i in range(4)])
     return points, faces
 
 
@@ -43,7 +47,8 @@ def board_object_points(board, square):
     """(cols*rows, 3) inner-corner positions on the board plane (z = 0), row-major like OpenCV."""
     cols, rows = board
     i, j = np.meshgrid(np.arange(cols), np.arange(rows))
-    return np.stack([i.ravel() * square, j.ravel() * square, np.zeros(cols * rows)], -1).astype(float)
+    return np.stack([i.ravel() * square, j.ravel() * square, np.zeros(cols * rows)],
+                    -1).astype(float)
 
 
 def incidence(rays):
@@ -52,13 +57,14 @@ def incidence(rays):
 
 
 def ideal_equidistant(rays, f_ideal, centre):
-    """Undistorted reference coordinates of rays (any length): centre + f * omega * (cos, sin) phi."""
+    """Map rays (any length) to undistorted coordinates: centre + f * omega * (cos, sin) phi."""
     rays = np.asarray(rays, dtype=float)
     rho = np.hypot(rays[..., 0], rays[..., 1])
     omega = np.arctan2(rho, rays[..., 2])
     safe = np.where(rho > 0, rho, 1.0)
     return np.stack([centre[0] + f_ideal * omega * np.where(rho > 0, rays[..., 0] / safe, 0),
-                     centre[1] + f_ideal * omega * np.where(rho > 0, rays[..., 1] / safe, 0)], axis=-1)
+                     centre[1]
+                     + f_ideal * omega * np.where(rho > 0, rays[..., 1] / safe, 0)], axis=-1)
 
 
 def rays_from_ideal(ideal, f_ideal, centre):
@@ -69,5 +75,6 @@ def rays_from_ideal(ideal, f_ideal, centre):
     omega = radius / f_ideal
     safe = np.where(radius > 0, radius, 1.0)
     s = np.sin(omega)
-    return np.stack([s * np.where(radius > 0, du / safe, 0), s * np.where(radius > 0, dv / safe, 0),
+    return np.stack([s * np.where(radius > 0, du / safe, 0),
+                     s * np.where(radius > 0, dv / safe, 0),
                      np.cos(omega)], axis=-1)

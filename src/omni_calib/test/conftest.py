@@ -1,6 +1,9 @@
-"""Shared fixtures: calibration images and their truth from the committed calibration bag
-(bags/calibration, with its truth.yaml). These tests read only recorded data: the simulator that
-rendered it sits above this package."""
+"""
+Shared fixtures: calibration images and their truth from the committed calibration bag.
+
+The bag is bags/calibration, with its truth.yaml. These tests read only recorded data: the
+simulator that rendered it sits above this package.
+"""
 import os
 
 import pytest
@@ -62,6 +65,6 @@ def grid_image(calibration_bag):
 
 @pytest.fixture(scope='session')
 def grid_calibration(cylinder_image, grid_image):
-    """The full cylinder + grid calibration, run once for the session (~30 s on 2 cores)."""
+    """Run the full cylinder + grid calibration once for the session (~30 s on 2 cores)."""
     from omni_calib.calibration import calibrate_grid
     return calibrate_grid(grid_image[0], cylinder_image[0], seed=0, truth=grid_image[1])

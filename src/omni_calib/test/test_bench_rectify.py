@@ -1,4 +1,5 @@
-"""Benchmarks (pytest-benchmark): per-frame rectification three ways, and map build times.
+"""
+Benchmarks (pytest-benchmark): per-frame rectification three ways, and map build times.
 
 - remap: our precomputed maps, one cv2.remap per frame (what the rectifier node does);
 - cv2.fisheye.undistortImage: OpenCV rebuilds its map on every call (its model stops at 90 deg);
@@ -10,7 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from omni_calib.rectify import camera_info_fields, panorama_maps, perspective_focal, perspective_maps, perspective_rays, remap
+from omni_calib.rectify import (camera_info_fields, panorama_maps, perspective_focal,
+                                perspective_maps, perspective_rays, remap)
 
 SIZE, FOV = 320, 110.0
 
@@ -39,7 +41,8 @@ def test_bench_opencv_undistort_image_per_frame(benchmark, true_lens, frame):
     focal = perspective_focal(SIZE, FOV)
     k_new = np.array([[focal, 0, (SIZE - 1) / 2], [0, focal, (SIZE - 1) / 2], [0, 0, 1.0]])
     out = benchmark.pedantic(cv2.fisheye.undistortImage, args=(frame, k, d),
-                             kwargs={'Knew': k_new, 'new_size': (SIZE, SIZE)}, rounds=10, iterations=1)
+                             kwargs={'Knew': k_new, 'new_size': (SIZE, SIZE)},
+                             rounds=10, iterations=1)
     # Same view as ours (below 90 deg the two models coincide for these coefficients).
     ours = remap(frame, perspective_maps(true_lens, SIZE, SIZE, FOV))
     assert np.mean(np.abs(out.astype(int) - ours)) < 2.0
@@ -65,8 +68,10 @@ def test_bench_build_maps_radial_model(benchmark, true_lens):
 def test_bench_build_maps_svr_tabulated(benchmark, quick_calibration):
     """What the rectifier does with use_svr: tabulate the inverse SVR once, then build the maps."""
     svr = quick_calibration.svr
-    maps = benchmark.pedantic(lambda: perspective_maps(svr.tabulated(), 640, 640, 120.0), rounds=1, iterations=1)
+    maps = benchmark.pedantic(lambda: perspective_maps(svr.tabulated(), 640, 640, 120.0),
+                              rounds=1, iterations=1)
     direct = perspective_maps(svr, 64, 64, 120.0)
     sampled = perspective_maps(svr.tabulated(), 64, 64, 120.0)
-    assert np.max(np.abs(direct[0] - sampled[0])) < 0.02 and np.max(np.abs(direct[1] - sampled[1])) < 0.02
+    assert np.max(np.abs(direct[0] - sampled[0])) < 0.02 and np.max(
+        np.abs(direct[1] - sampled[1])) < 0.02
     assert maps[0].shape == (640, 640)

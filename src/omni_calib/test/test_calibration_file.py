@@ -1,4 +1,4 @@
-"""Calibration file: round trip, no silent overwrite, and clear refusals of malformed / hostile files."""
+"""Calibration file: round trip, no silent overwrite, clear refusal of malformed/hostile files."""
 import os
 
 import numpy as np
@@ -46,8 +46,11 @@ def test_round_trip(saved):
 
 
 def test_residual_form_round_trip(tmp_path):
-    """A mapping that learned the radial model's residual keeps its base model in the arrays;
-    files without one (the displacement form) still load as before (test_round_trip)."""
+    """
+    A mapping that learned the radial model's residual keeps its base model in the arrays.
+
+    Files without one (the displacement form) still load as before (test_round_trip).
+    """
     residual = small_svr()
     residual.base = FisheyeModel(f=236.2, cx=403.6, cy=396.3, k=[0.017, -0.002])
     path = str(tmp_path / 'lens.yaml')
@@ -101,7 +104,8 @@ def test_malformed_yaml_is_refused_with_reason(saved, mutate, message):
 def test_hostile_yaml_never_executes(tmp_path):
     marker = tmp_path / 'pwned'
     path = tmp_path / 'evil.yaml'
-    path.write_text('schema_version: 1\ncamera_model: !!python/object/apply:os.system ["touch %s"]\n' % marker)
+    path.write_text(
+        'schema_version: 1\ncamera_model: !!python/object/apply:os.system ["touch %s"]\n' % marker)
     with pytest.raises(CalibrationFileError, match='not a plain YAML'):
         load_calibration(str(path))
     assert not marker.exists()

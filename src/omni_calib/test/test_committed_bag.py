@@ -1,4 +1,5 @@
-"""The issue's targets on the committed calibration bag (bags/calibration) against its truth.yaml.
+"""
+The issue's targets on the committed calibration bag (bags/calibration) against its truth.yaml.
 
 The centre / SVR / angle targets run in test_lens_centre.py and test_grid_calibration.py on this
 bag's images (conftest fixtures); here: the bag is found, its lens is the simulator's, and the
@@ -34,4 +35,5 @@ def test_checkerboard_target_on_the_bag(bag, true_lens):
                                     truth['checkerboard'][0]['square'], names=names)
     assert result.rms_px <= 0.15
     assert len(result.used) >= max(3, len(images) - 1)
-    assert np.hypot(result.camera_model.cx - true_lens.cx, result.camera_model.cy - true_lens.cy) < 1.0
+    assert np.hypot(result.camera_model.cx - true_lens.cx,
+                    result.camera_model.cy - true_lens.cy) < 1.0

@@ -1,4 +1,4 @@
-"""SVR mapping, OpenCV / equidistant comparison and the radius->angle model, against exact truth."""
+"""SVR mapping, OpenCV / equidistant comparison and the radius->angle model against exact truth."""
 import math
 
 import numpy as np
@@ -12,7 +12,8 @@ def test_grid_crossings_found_accurately(grid_image, true_lens):
     image, truth = grid_image
     detection = detect_grid_points(image)
     assert len(detection['ids']) > 0.95 * len(truth['image_points'])
-    error = np.linalg.norm(true_lens.ray_to_pixel(detection['target_points']) - detection['image_points'], axis=1)
+    error = np.linalg.norm(true_lens.ray_to_pixel(detection['target_points'])
+                           - detection['image_points'], axis=1)
     assert np.sqrt(np.mean(error ** 2)) < 0.12 and error.max() < 0.6
 
 
@@ -38,8 +39,11 @@ def test_svr_holdout_meets_target_and_matches_opencv(grid_calibration):
 
 
 def test_holdout_against_the_exact_truth(grid_calibration):
-    """Exact projections in, the truth's exact ideal points out: the mappings' own error, which
-    the detected hold-out (0.07 px noise floor) cannot resolve."""
+    """
+    Exact projections in, the truth's exact ideal points out: the mappings' own error.
+
+    The detected hold-out (0.07 px noise floor) cannot resolve it.
+    """
     table = grid_calibration.comparison
     svr, opencv, radial = table['svr'], table['opencv_fisheye'], table['radial_polynomial']
     assert svr['exact_rms_px'] <= 0.02 and svr['exact_rms_below_89deg_px'] <= 0.02

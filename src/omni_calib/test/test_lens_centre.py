@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from omni_calib.fisheye_model import FisheyeModel
-from omni_calib.lens_centre import CalibrationInputError, estimate_image_circle, estimate_lens_centre
+from omni_calib.lens_centre import (CalibrationInputError, estimate_image_circle,
+                                    estimate_lens_centre)
 
 
 def test_centre_within_a_third_of_a_pixel(cylinder_image):

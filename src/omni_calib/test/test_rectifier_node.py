@@ -1,4 +1,4 @@
-"""The rectifier as its own process: rectified frames from live and replayed input, survives bad frames."""
+"""The rectifier as its own process: rectifies live and replayed input, survives bad frames."""
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -10,7 +10,8 @@ from omni_common.image_codec import bgr_to_image, image_to_bgr
 from omni_common.qos import SENSOR_QOS
 from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 
-RECT = dict(rect_width=320, rect_height=320, rect_fov_deg=110.0, panorama_width=720, panorama_height=180)
+RECT = dict(rect_width=320, rect_height=320, rect_fov_deg=110.0, panorama_width=720,
+            panorama_height=180)
 
 
 @pytest.fixture
@@ -29,7 +30,8 @@ class Outputs:
         node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 10)
 
     def bad_input_count(self):
-        counts = [int(v.value) for msg in self.diagnostics for s in msg.status if s.name == 'rectifier'
+        counts = [int(v.value) for msg in self.diagnostics for s in msg.status
+                  if s.name == 'rectifier'
                   for v in s.values if v.key == 'bad_input_count']
         return max(counts, default=0)
 
@@ -45,32 +47,40 @@ def frame(image, sec, encoding=None, truncate=False, frame_id='omni_camera_optic
 
 
 def start_rectifier(node_processes, ros_node, calibration_path):
-    proc = node_processes.start('omni_calib', 'rectifier', params=dict(RECT, calibration_file=calibration_path))
+    proc = node_processes.start('omni_calib', 'rectifier',
+                                params=dict(RECT, calibration_file=calibration_path))
     assert wait_for_node(ros_node, '/rectifier', timeout=30), node_processes.dump_logs()
     return proc
 
 
 def wait_matched(ros_node, topic_counts, timeout=20):
-    return spin_until(ros_node, lambda: all(ros_node.count_publishers(t) >= 1 for t in topic_counts), timeout)
+    return spin_until(ros_node,
+                      lambda: all(ros_node.count_publishers(t) >= 1 for t in topic_counts),
+                      timeout)
 
 
-def test_rectifies_live_frames_and_survives_bad_ones(node_processes, ros_node, calibration_path, grid_image, true_lens):
+def test_rectifies_live_frames_and_survives_bad_ones(node_processes, ros_node, calibration_path,
+                                                     grid_image, true_lens):
     outputs = Outputs(ros_node)
     publisher = ros_node.create_publisher(Image, '/omni/image_raw', SENSOR_QOS)
     proc = start_rectifier(node_processes, ros_node, calibration_path)
     assert spin_until(ros_node, lambda: publisher.get_subscription_count() >= 1, 20)
-    assert wait_matched(ros_node, ['/omni/image_rect', '/omni/image_panorama', '/omni/camera_info'])
+    assert wait_matched(ros_node,
+                        ['/omni/image_rect', '/omni/image_panorama', '/omni/camera_info'])
     spin_for(ros_node, 1.0)
     image = grid_image[0]
     sequence = [frame(image, 1), frame(image, 2, encoding='32FC1'), frame(image, 3, truncate=True),
-                frame(np.ascontiguousarray(image[:400, :400]), 4), frame(image, 5, encoding='rgb16'),
+                frame(np.ascontiguousarray(image[:400, :400]), 4),
+                frame(image, 5, encoding='rgb16'),
                 frame(image, 6)]
     for msg in sequence:
         publisher.publish(msg)
         spin_for(ros_node, 0.4)
-    assert spin_until(ros_node, lambda: {m.header.stamp.sec for m in outputs.rect} >= {1, 6}, 15), \
+    assert spin_until(ros_node,
+                      lambda: {m.header.stamp.sec for m in outputs.rect} >= {1, 6}, 15), \
         node_processes.dump_logs()
-    assert spin_until(ros_node, lambda: outputs.bad_input_count() >= 4, 10), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: outputs.bad_input_count() >= 4, 10), \
+        node_processes.dump_logs()
     assert proc.alive()
     # Only the good frames were rectified, and the output equals the offline remap.
     assert {m.header.stamp.sec for m in outputs.rect} == {1, 6}
@@ -89,12 +99,14 @@ def test_rectifies_live_frames_and_survives_bad_ones(node_processes, ros_node, c
     model = load_camera_model(calibration_path)
     assert info.distortion_model == 'equidistant'
     assert (info.width, info.height) == (800, 800)
-    np.testing.assert_allclose(np.array(info.k).reshape(3, 3), [[model.f, 0, model.cx], [0, model.f, model.cy], [0, 0, 1]])
+    np.testing.assert_allclose(np.array(info.k).reshape(3, 3),
+                               [[model.f, 0, model.cx], [0, model.f, model.cy], [0, 0, 1]])
     np.testing.assert_allclose(list(info.d), list(model.k) + [0.0, 0.0])
     assert info.header.stamp.sec in (1, 6) and info.header.frame_id == 'omni_camera_optical_frame'
 
 
-def test_rectifies_a_replayed_bag_with_corrupt_frames(node_processes, ros_node, calibration_path, grid_image, tmp_path):
+def test_rectifies_a_replayed_bag_with_corrupt_frames(node_processes, ros_node, calibration_path,
+                                                      grid_image, tmp_path):
     from omni_common.bag_io import BagWriter
     from omni_common.qos import SENSOR_QOS as qos
     bag = str(tmp_path / 'bag')
@@ -108,19 +120,22 @@ def test_rectifies_a_replayed_bag_with_corrupt_frames(node_processes, ros_node, 
     proc = start_rectifier(node_processes, ros_node, calibration_path)
     assert wait_matched(ros_node, ['/omni/image_rect', '/omni/camera_info'])
     spin_for(ros_node, 1.0)
-    replay = node_processes.start('omni_bringup', 'replay', args=[bag, '--wait-for-subscribers', '--quiet'])
+    replay = node_processes.start('omni_bringup', 'replay',
+                                  args=[bag, '--wait-for-subscribers', '--quiet'])
     good = {1, 2, 4, 5, 7, 8}
     assert spin_until(ros_node, lambda: {m.header.stamp.sec for m in outputs.rect} >= good, 30), \
         node_processes.dump_logs()
     assert {m.header.stamp.sec for m in outputs.rect} == good
-    assert spin_until(ros_node, lambda: outputs.bad_input_count() >= 2, 10), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: outputs.bad_input_count() >= 2, 10), \
+        node_processes.dump_logs()
     assert proc.alive()
     replay.stop()
 
 
 def test_bad_calibration_file_is_one_clear_line(node_processes, tmp_path):
     path = tmp_path / 'bad.yaml'
-    path.write_text('schema_version: 1\ncamera_model: {model: odd_polynomial_equidistant, f: -4}\n')
+    path.write_text(
+        'schema_version: 1\ncamera_model: {model: odd_polynomial_equidistant, f: -4}\n')
     proc = node_processes.start('omni_calib', 'rectifier', params={'calibration_file': str(path)})
     assert proc.popen.wait(30) == 2
     log = proc.log()

@@ -4,7 +4,8 @@ import math
 import numpy as np
 
 from omni_calib.fisheye_model import FisheyeModel, base_to_optical
-from omni_calib.rectify import (camera_info_fields, panorama_maps, panorama_rays, perspective_focal,
+from omni_calib.rectify import (camera_info_fields, panorama_maps, panorama_rays,
+                                perspective_focal,
                                 perspective_maps, perspective_rays)
 
 LENS = FisheyeModel(f=236.0, cx=403.7, cy=396.2, k=[0.018, -0.0021])
@@ -33,7 +34,8 @@ def test_panorama_layout_forward_in_the_middle_left_to_the_left():
     # Rows: top high elevation, bottom just below the horizon, spaced by tan(elevation).
     elevation = np.degrees(np.arcsin(rays[:, 0, 2]))
     assert elevation[0] > elevation[-1] and elevation[0] < 60 and elevation[-1] > -2.5
-    np.testing.assert_allclose(np.diff(np.tan(np.radians(elevation))), np.diff(np.tan(np.radians(elevation)))[0])
+    np.testing.assert_allclose(np.diff(np.tan(np.radians(elevation))),
+                               np.diff(np.tan(np.radians(elevation)))[0])
     map_x, map_y = panorama_maps(LENS, 360, 90, -10.0, 60.0)
     assert np.all(map_x[-1] == -1)              # 10 deg below the horizon is outside 185 deg
     assert np.all(map_x[0] >= 0)
