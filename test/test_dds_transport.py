@@ -19,7 +19,7 @@ def test_best_effort_800x800_stream_at_30hz_arrives(node_processes, ros_node):
     received = []
     ros_node.create_subscription(Image, '/omni/image_raw',
                                  lambda m: received.append(m.header.stamp.sec), SENSOR_QOS)
-    stream = node_processes.start('omni_testing', 'image_stream',
+    stream = node_processes.start('omni_lab', 'image_stream',
                                   ['--rate', 30, '--count', FRAMES, '--wait'])
     spin_until(ros_node, lambda: not stream.alive() and len(received) >= FRAMES, 60)
     # A default 512 KiB segment loses about a third of these; the profile must lose (almost) none.

@@ -25,6 +25,7 @@ setup(
             'evaluate_tracking = omni_lab.tracking_evaluation:main',
             'closed_loop = omni_lab.closed_loop:main',
             'parameter_docs = omni_lab.parameter_docs:main',
+            'image_stream = omni_lab.image_stream:main',
         ],
     },
 )

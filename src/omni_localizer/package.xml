@@ -19,10 +19,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>omni_testing</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>python3-pytest-benchmark</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -16,10 +16,18 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-rosbags</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>omni_common</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>omni_testing</test_depend>
+  <test_depend>python3-mcap-pip</test_depend>
+  <test_depend>python3-pytest-benchmark</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -21,9 +21,4 @@ setup(
                 'omni-vision AGV graph.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
-    entry_points={
-        'console_scripts': [
-            'image_stream = omni_testing.image_stream:main',
-        ],
-    },
 )

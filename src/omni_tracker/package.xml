@@ -19,6 +19,9 @@
   <exec_depend>python3-opencv</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>omni_testing</test_depend>
+  <test_depend>python3-pytest-benchmark</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
