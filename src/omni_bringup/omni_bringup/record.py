@@ -3,9 +3,10 @@ record: write live topics into a rosbag2 MCAP bag (this machine has no `ros2 bag
 
     ros2 run omni_bringup record OUT (--topics T ... | --all) [--duration S] [--max-messages N]
                                      [--overwrite] [--quiet]
-Stops on Ctrl-C / SIGTERM, after --duration seconds or --max-messages messages, and always
-closes the bag properly (metadata.yaml version 9). An existing OUT is never replaced unless
---overwrite is given.
+Stops on Ctrl-C / SIGTERM, after --duration seconds or --max-messages messages; on a signal it
+first writes every message already received (drained from the subscriptions' queues), and it
+always closes the bag properly (metadata.yaml version 9). An existing OUT is never replaced
+unless --overwrite is given, and then only if it is a bag: only that bag's files are removed.
 """
 import argparse
 import signal
@@ -34,6 +35,15 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
+def drain(node, recorder, idle_spins=3):
+    """Write what the subscriptions already hold: spin without waiting until nothing comes."""
+    idle = 0
+    while idle < idle_spins:
+        before = recorder.total
+        rclpy.spin_once(node, timeout_sec=0.0)
+        idle = idle + 1 if recorder.total == before else 0
+
+
 def main(argv=None):
     argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     options = parse_args(argv)
@@ -58,11 +68,13 @@ def main(argv=None):
                 break
             if options.max_messages and recorder.total >= options.max_messages:
                 break
+        if stopping:
+            drain(node, recorder)
         bar.close()
         recorder.close()
-        recorder = None
+        total, recorder = recorder.total, None
         if not options.quiet:
-            print('record: wrote %s' % options.out, file=sys.stderr)
+            print('record: wrote %d messages to %s' % (total, options.out), file=sys.stderr)
         return 0
     except BagError as exc:
         return fail(PROGRAM, str(exc))

@@ -8,9 +8,11 @@ either given raw, or serialised from rclpy message objects.
 """
 import importlib
 import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapFileWriter
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
@@ -179,15 +181,19 @@ class BagWriter:
 
     def __init__(self, path, overwrite=False):
         self.path = Path(path)
+        self._staging = None   # the new bag is written here when the old folder keeps other files
         if self.path.exists():
             if not overwrite:
                 raise BagError('%s already exists; not overwriting it (choose another path or '
                                'pass the overwrite option)' % self.path)
-            _remove_bag_dir(self.path)
+            if not _remove_bag_files(self.path):
+                self._staging = Path(tempfile.mkdtemp(prefix='.%s.' % self.path.name,
+                                                      dir=self.path.parent))
         if not self.path.parent.is_dir():
             raise BagError('cannot write %s: folder %s does not exist'
                            % (self.path, self.path.parent))
-        self._writer = _Rosbag2Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        target = self.path if self._staging is None else self._staging / self.path.name
+        self._writer = _Rosbag2Writer(target, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._connections = {}
         self._open = False
@@ -237,21 +243,53 @@ class BagWriter:
         self._writer.write(self._connections[topic], int(timestamp_ns), data)
 
     def close(self):
+        """Finish the bag (its metadata.yaml) and move it into place if it was staged."""
         if self._open:
             self._writer.close()
             self._open = False
+            if self._staging is not None:
+                _move_files(self._staging / self.path.name, self.path)
+                self._staging.rmdir()
+                self._staging = None
 
 
-def _remove_bag_dir(path):
-    """Delete a previous bag directory, but only if it really is one (never any other folder)."""
-    if not (path / 'metadata.yaml').is_file():
-        raise BagError('%s exists and is not a rosbag2 bag; refusing to delete it' % path)
-    for entry in path.iterdir():
-        if entry.is_dir():
-            raise BagError('%s contains a folder; refusing to delete it' % path)
-    for entry in path.iterdir():
-        entry.unlink()
+def _bag_files(path):
+    """List the bag's files in folder ``path``: metadata.yaml and the storage files it names."""
+    metadata = path / 'metadata.yaml'
+    if not metadata.is_file():
+        raise BagError('%s exists and is not a rosbag2 bag (no metadata.yaml); refusing to '
+                       'replace it' % path)
+    try:
+        info = yaml.safe_load(metadata.read_text())['rosbag2_bagfile_information']
+        listed = [str(name) for name in info.get('relative_file_paths') or []]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        raise BagError('%s: metadata.yaml is not a rosbag2 bag description; refusing to replace '
+                       'it' % path) from None
+    for name in listed:
+        if Path(name).name != name or name in ('.', '..'):
+            raise BagError('%s: metadata.yaml lists %r outside the bag folder; refusing to '
+                           'replace it' % (path, name))
+    return [metadata] + [path / name for name in listed]
+
+
+def _remove_bag_files(path):
+    """Delete the previous bag in ``path`` and nothing else; True when the folder went too."""
+    for entry in _bag_files(path):
+        if entry.is_file() or entry.is_symlink():
+            entry.unlink()
+    if any(path.iterdir()):
+        return False  # the user's other files stay, and so does their folder
     path.rmdir()
+    return True
+
+
+def _move_files(source, target):
+    for entry in source.iterdir():
+        destination = target / entry.name
+        if destination.exists():
+            raise BagError('cannot finish %s: %s is in the way' % (target, destination))
+        entry.rename(destination)
+    source.rmdir()
 
 
 # -- reading --------------------------------------------------------------------------------------

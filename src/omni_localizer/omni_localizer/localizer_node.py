@@ -18,6 +18,7 @@ from rclpy.node import Node
 from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
+from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, frame_status_message
 from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import ScalarLens
@@ -82,6 +83,9 @@ class LocalizerNode(Node):
         self.sync = TrackSynchronizer(self.names, self.values.sync_timeout, self.values.sync_max_pending)
         self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, '/agv/pose', RELIABLE_QOS)
         self.path_publisher = self.create_publisher(Path, '/agv/path', LATCHED_QOS)
+        # one per solved or rejected frame, with how many beacons it had (lockstep replay)
+        self.pose_status_publisher = self.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC,
+                                                           RELIABLE_QOS)
         self.path = Path()
         self.path.header.frame_id = self.values.map_frame
         self.path_poses = deque(maxlen=self.values.path_max_length)
@@ -126,11 +130,26 @@ class LocalizerNode(Node):
 
     def flush(self):
         for frame in self.sync.pop_ready(time.monotonic()):
+            outcome = 'solver_failed'
             try:
-                self.solve_frame(frame)
+                outcome = self.solve_frame(frame)
             except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
                 # never die on one frame; the solver itself should already have rejected it
                 self.diagnostics.bad_input('frame %d: solver failed: %s' % (frame.stamp_ns, exc))
+            self.publish_frame_status(frame, outcome)
+
+    def publish_frame_status(self, frame, outcome):
+        """Say what became of the frame (after its pose, if any) and update the counters."""
+        from std_msgs.msg import Header
+        header = Header(stamp=ns_to_stamp(frame.stamp_ns), frame_id=self.values.map_frame)
+        self.pose_status_publisher.publish(frame_status_message(
+            header, POSE_STATUS_NAME, OK if outcome == 'ok' else WARN, outcome,
+            result=outcome, beacons=int(frame.valid.sum())))
+        self.diagnostics.update(frames_received=self.sync.frames_seen,
+                                frames_processed=self.sync.frames_released,
+                                frames_dropped=self.sync.late_messages,
+                                frames_incomplete=self.sync.incomplete_released,
+                                sync_restarts=self.sync.restarts)
 
     def solve_frame(self, frame):
         # the scalar one-frame path: the batch path's results at a tenth of its cost
@@ -150,7 +169,7 @@ class LocalizerNode(Node):
                     int(frame.valid.sum())), throttle_duration_sec=5.0)
             self.diagnostics.set(WARN, 'last frame rejected: %s' % REASONS[result.reason],
                                  **self._rejection_values())
-            return
+            return key
         self.sync.mark_solved(frame.stamp_ns)
         pose = pose_message(result, stamp, self.values.map_frame)
         self.pose_publisher.publish(pose)
@@ -171,7 +190,7 @@ class LocalizerNode(Node):
                              chi2=result.chi2, beacons_used=int(result.used.sum()),
                              late_messages=self.sync.late_messages, reopened_frames=self.sync.reopened,
                              **self._rejection_values())
-
+        return 'ok'
 
     def _forget_rejection(self, stamp_ns):
         key = self.rejected_frames.pop(stamp_ns, None)

@@ -8,6 +8,10 @@ most the timeout. Frames come out as soon as they are ready, so they may leave o
 A tracker that was waiting or lost may still be initialised on that very frame by a detection
 and publish its track afterwards. So a released frame the caller could not solve (it did not
 call ``mark_solved``) is kept for a while: a late track re-opens it and it is released again.
+
+A beacon answering again for a frame it has already sent a track for means the stamps went
+back (a bag replayed again, ``replay --loop``): everything remembered is forgotten and the frame
+starts afresh, as ROS nodes reset on a backward clock jump (``restarts`` counts them).
 """
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
@@ -46,8 +50,13 @@ class TrackSynchronizer:
         self._released_set = set()
         self._unsolved = OrderedDict()         # released, not solved: stamp_ns -> _Pending
         self._remember = int(remember)
+        self._tracked = {}                     # stamp_ns -> bit mask of beacons that sent a track
         self.late_messages = 0
         self.reopened = 0
+        self.restarts = 0
+        self.frames_seen = 0                   # frames that got a first message
+        self.frames_released = 0
+        self.incomplete_released = 0           # released by timeout or overflow, not complete
 
     @property
     def pending_count(self):
@@ -56,10 +65,12 @@ class TrackSynchronizer:
     def add_track(self, name, stamp_ns, pixel, pixel_cov, now):
         """A beacon's (u, v) and 2x2 pixel covariance for the image with ``stamp_ns``.
         Returns False (and counts it) when that frame was already released."""
+        self._restart_on_repeat(name, stamp_ns)
         entry = self._entry(name, stamp_ns, now, reopen=True)
         if entry is None:
             return False
         i = self._index[name]
+        self._tracked[int(stamp_ns)] = self._tracked.get(int(stamp_ns), 0) | (1 << i)
         entry.pixels[i] = pixel
         entry.pixel_cov[i] = pixel_cov
         entry.answered[i] = True
@@ -67,11 +78,22 @@ class TrackSynchronizer:
 
     def add_absent(self, name, stamp_ns, now):
         """The beacon's tracker processed this frame but is not tracking (lost / waiting)."""
+        self._restart_on_repeat(name, stamp_ns)
         entry = self._entry(name, stamp_ns, now)
         if entry is None:
             return False
         entry.answered[self._index[name]] = True
         return True
+
+    def _restart_on_repeat(self, name, stamp_ns):
+        bit = 1 << self._index[name] if name in self._index else 0
+        if not self._tracked.get(int(stamp_ns), 0) & bit:
+            return
+        self.restarts += 1
+        self.incomplete_released += len(self._pending)
+        for memory in (self._pending, self._released, self._released_set, self._unsolved,
+                       self._tracked):
+            memory.clear()
 
     def mark_solved(self, stamp_ns):
         """The frame gave a pose: later messages for it are late, not a reason to re-solve."""
@@ -106,6 +128,7 @@ class TrackSynchronizer:
         entry = self._pending.get(stamp_ns)
         if entry is None:
             count = len(self.names)
+            self.frames_seen += 1
             entry = _Pending(first_seen=now, pixels=np.full((count, 2), np.nan),
                              pixel_cov=np.full((count, 2, 2), np.nan),
                              answered=np.zeros(count, dtype=bool))
@@ -114,8 +137,11 @@ class TrackSynchronizer:
 
     def _release(self, stamp, entry, complete):
         del self._pending[stamp]
+        self.frames_released += 1
+        self.incomplete_released += not complete
         if len(self._released) == self._released.maxlen:
             self._released_set.discard(self._released[0])
+            self._tracked.pop(self._released[0], None)
         self._released.append(stamp)
         self._released_set.add(stamp)
         self._unsolved[stamp] = entry

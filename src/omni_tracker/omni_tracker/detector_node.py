@@ -19,7 +19,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
+from omni_common.frame_status import (DETECTOR_STATUS_NAME, DETECTOR_STATUS_TOPIC,
+                                      frame_status_message)
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
+from omni_common.input_counts import InputCounts
 from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
@@ -109,8 +112,14 @@ class BeaconDetectorNode(Node):
         for i, n in enumerate(names):
             if len(p.initial_pixels) == 2 * len(names) and min(p.initial_pixels[2 * i:2 * i + 2]) >= 0:
                 self.last_known[n] = tuple(p.initial_pixels[2 * i:2 * i + 2])
+        self.initial_known = dict(self.last_known)
+        self.last_image_ns = None
         self.diagnostics = DiagnosticsReporter(self, 'beacon_detector')
         self.detections_published = 0
+        self.input_counts = InputCounts()
+        # one per image: which beacons were searched for and found (lockstep replay waits on it)
+        self.frame_status_pub = self.create_publisher(DiagnosticArray, DETECTOR_STATUS_TOPIC,
+                                                      RELIABLE_QOS)
         self.publishers_ = {n: self.create_publisher(PoseWithCovarianceStamped,
                                                      '/omni/beacon_%s/detection' % n, RELIABLE_QOS)
                             for n in names}
@@ -159,15 +168,36 @@ class BeaconDetectorNode(Node):
         return [n for n, s in self.last_status.items()
                 if s is None or s[0] != 'tracking' or now - s[1] > self.status_timeout]
 
-    def on_image(self, msg):
+    def on_image(self, msg, info=None):
+        self.input_counts.on_received(info)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self.last_image_ns is not None and stamp_ns < self.last_image_ns:
+            self.restart(stamp_ns)
+        self.last_image_ns = stamp_ns
         wanted = self.wanted()
-        if not wanted:
-            return
+        detected = self.detect(msg, wanted) if wanted else {}
+        if detected is not None:
+            self.input_counts.on_processed()
+        self.frame_status_pub.publish(frame_status_message(
+            msg.header, DETECTOR_STATUS_NAME, OK if detected is not None else WARN, 'frame',
+            searched=' '.join(wanted), detected=' '.join(sorted(detected or {}))))
+        self.diagnostics.update(**self.input_counts.values())
+
+    def restart(self, stamp_ns):
+        """Stamps went backwards (a bag replayed again): forget the trackers' past, like they do."""
+        self.get_logger().info('image stamps jumped back to %d.%09d: detector restarted'
+                               % divmod(stamp_ns, 10**9))
+        self.last_status = {n: None for n in self.names}
+        self.last_known = dict(self.initial_known)
+        self.last_track = {}
+
+    def detect(self, msg, wanted):
+        """Detect the ``wanted`` beacons in the image; their detections, None if undecodable."""
         try:
             bgr = image_to_bgr(msg)
         except ImageDecodeError as exc:
             self.diagnostics.bad_input(str(exc))
-            return
+            return None
         anchors = self.anchors(stamp_to_ns(msg.header.stamp), wanted)
         detections = self.detector.detect(bgr, priors=self.last_known, names=wanted, anchors=anchors)
         for name, det in detections.items():
@@ -181,6 +211,7 @@ class BeaconDetectorNode(Node):
         self.diagnostics.set(WARN if missing else OK, message,
                              detections_published=self.detections_published,
                              last_scores=' '.join('%s=%.2f' % (n, d.score) for n, d in sorted(detections.items())))
+        return detections
 
 
 def main(args=None):

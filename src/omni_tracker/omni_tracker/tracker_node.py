@@ -15,6 +15,7 @@ from sensor_msgs.msg import Image
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
+from omni_common.input_counts import InputCounts
 from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_tracker.appearance import BeaconAppearance
@@ -92,6 +93,7 @@ class BeaconTrackerNode(Node):
         self.last_processed_ns = None
         self.pending_detection = None                 # (stamp_ns, u, v, radius) for a frame not yet seen
         self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0, 'losses': 0, 'backfilled': 0}
+        self.input_counts = InputCounts()
         base = '/omni/beacon_%s' % self.name
         self.track_pub = self.create_publisher(Odometry, base + '/track', RELIABLE_QOS)
         self.status_pub = self.create_publisher(DiagnosticArray, base + '/status', RELIABLE_QOS)
@@ -102,20 +104,35 @@ class BeaconTrackerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection', self.on_detection, RELIABLE_QOS)
         self.create_subscription(Image, p.image_topic, self.on_image, SENSOR_QOS)
 
-    def on_image(self, msg):
+    def on_image(self, msg, info=None):
+        self.input_counts.on_received(info)
         try:
             bgr = image_to_bgr(msg)
         except ImageDecodeError as exc:
             self.diagnostics.bad_input(str(exc))
+            self.diagnostics.update(**self.input_counts.values())
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self.frames and stamp_ns < self.frames[-1][0]:
+            self.restart(stamp_ns)
         self.frames.append((stamp_ns, msg.header, bgr.copy()))
         pending = self.pending_detection
         if pending is not None and pending[0] == stamp_ns and self.tracker.state != TRACKING:
             self.pending_detection = None
             self.initialise_on(len(self.frames) - 1, *pending[1:])
-            return
-        self.process(stamp_ns, msg.header, bgr)
+        else:
+            self.process(stamp_ns, msg.header, bgr)
+        self.input_counts.on_processed()
+        self.diagnostics.update(**self.input_counts.values())
+
+    def restart(self, stamp_ns):
+        """Stamps went backwards (a bag replayed again): start afresh, as on a clock jump."""
+        self.get_logger().info('image stamps jumped back to %d.%09d: tracker restarted'
+                               % divmod(stamp_ns, 10**9))
+        self.tracker = self.make_tracker(self.seed)
+        self.frames.clear()
+        self.last_tracked_ns = self.last_processed_ns = self.pending_detection = None
+        self.counts['restarts'] = self.counts.get('restarts', 0) + 1
 
     def process(self, stamp_ns, header, bgr):
         was_tracking = self.tracker.state == TRACKING

@@ -1,0 +1,71 @@
+"""
+The perception graph (detector, one tracker per beacon, localizer) as separate processes.
+
+For the graph tests and the throughput benchmark: start the nodes with the whole-graph parameter
+file, and watch what comes out (/agv/pose as raw bytes, the per-frame pose status).
+"""
+import os
+
+from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, status_values
+
+BEACONS = ('a', 'b')
+
+
+def graph_params_file():
+    """Find the installed whole-graph parameter file of omni_bringup."""
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = os.path.join(prefix, 'share', 'omni_bringup', 'config', 'graph.yaml')
+        if prefix and os.path.isfile(candidate):
+            return candidate
+    raise FileNotFoundError('omni_bringup config/graph.yaml not found on AMENT_PREFIX_PATH')
+
+
+def start_perception_graph(processes, params_file=None, beacons=BEACONS):
+    """Start detector, trackers and localizer; returns {node name: NodeProcess}."""
+    params = ['--params-file', params_file or graph_params_file()]
+    started = {'beacon_detector': processes.start('omni_tracker', 'beacon_detector',
+                                                  node_name='beacon_detector', ros_args=params)}
+    for name in beacons:
+        node = 'beacon_tracker_%s' % name
+        started[node] = processes.start('omni_tracker', 'beacon_tracker', node_name=node,
+                                        ros_args=params)
+    started['localizer'] = processes.start('omni_localizer', 'localizer', node_name='localizer',
+                                           ros_args=params)
+    return started
+
+
+class PoseCollector:
+    """/agv/pose as raw CDR bytes (in arrival order) and the localizer's per-frame outcomes."""
+
+    def __init__(self, node):
+        """Subscribe on ``node`` (spun by the caller)."""
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+
+        from omni_common.qos import RELIABLE_QOS
+        self.poses = []
+        self.outcomes = []          # (stamp_ns, result, beacons)
+        self.subscriptions = [
+            node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', self.poses.append,
+                                     RELIABLE_QOS, raw=True),
+            node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC, self._on_status,
+                                     RELIABLE_QOS)]
+
+    def connected(self):
+        """Tell whether both subscriptions have matched the localizer (nothing is missed)."""
+        return all(s.get_publisher_count() >= 1 for s in self.subscriptions)
+
+    def _on_status(self, msg):
+        from omni_common.stamps import stamp_to_ns
+        values = status_values(msg, POSE_STATUS_NAME) or {}
+        self.outcomes.append((stamp_to_ns(msg.header.stamp), values.get('result'),
+                              values.get('beacons')))
+
+    @property
+    def solved(self):
+        """Count the frame outcomes that were poses (each pose is followed by its outcome)."""
+        return sum(1 for _, result, _ in self.outcomes if result == 'ok')
+
+    def complete(self):
+        """Tell whether every pose announced by an outcome has arrived."""
+        return len(self.poses) == self.solved
