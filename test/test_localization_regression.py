@@ -1,7 +1,8 @@
 """Issue 6 targets on the full experiment bags: the live graph as separate processes.
 
 bag_eval starts the detector, two trackers and the localizer as node processes, replays the bag's
-images at its recorded 10 Hz (after every image subscriber has matched) and records /agv/pose.
+images in lockstep (each once the graph has finished the previous one, so the machine's load
+cannot change the result; no frame may time out) and records /agv/pose.
 Asserted: mean position error <= 1.5 cm, max <= 4 cm, mean heading error <= 0.5 deg, max <= 1.5 deg,
 and a pose for every replayed frame. bag_eval also counts the frames each tracker processed (its
 per-frame status), so a frame lost on the way into the graph under load is reported as such
@@ -60,14 +61,15 @@ def assert_targets(summary, label):
 def test_live_graph_meets_the_targets_on_the_full_experiment(name, pinned, tmp_path):
     bag = pinned_bag(name, pinned)
     out_json, logs = tmp_path / 'summary.json', tmp_path / 'logs'
-    result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag, '--rate', '1',
+    result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag,
                              '--json', str(out_json), '--quiet', '--log-dir', str(logs)],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads(out_json.read_text())
     frames = summary['frames']
     context = '%s\n(node logs in %s)' % (result.stdout, logs)
-    assert summary['mode'] == 'live graph, rate 1' and frames > 200, context
+    assert summary['mode'] == 'live graph, lockstep' and frames > 200, context
+    assert summary['lockstep_timeouts'] == 0, context
     # every replayed frame reached both trackers (none lost on the way in) ...
     assert summary['frames_received'] == frames, context
     # ... and every one of them got its pose, matched to the ground truth by stamp

@@ -1,6 +1,6 @@
 """replay -> record round trip across separate processes, and the tools' error handling."""
+import signal
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -52,12 +52,14 @@ def test_replay_record_round_trip_is_byte_identical(source_bag, tmp_path, node_p
                                   [source_bag, '--wait-for-subscribers', '1', '--quiet'])
     # the replay process is its own node on the graph, waiting for its audience
     assert wait_for_node(ros_node, '/omni_replay', timeout=20), node_processes.dump_logs()
-    record = node_processes.start('omni_bringup', 'record',
-                                  [out, '--topics', '/omni/image_raw', '/ground_truth/pose'])
-    assert wait_until(lambda: not replay.alive(), 60), node_processes.dump_logs()
+    # record stops by itself once it has every message: the test waits on that count
+    record = node_processes.start('omni_bringup', 'record', [
+        out, '--topics', '/omni/image_raw', '/ground_truth/pose', '--max-messages', 2 * FRAMES])
+    assert wait_until(lambda: not replay.alive(), 120), node_processes.dump_logs()
     assert replay.popen.returncode == 0, replay.log()
-    time.sleep(1.0)  # let the last messages land
-    assert record.stop() == 0, record.log()
+    if not wait_until(lambda: not record.alive(), 60):
+        record.stop()   # what it has so far goes into the bag, for the message below
+    assert record.popen.returncode == 0, record.log()
 
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['version'] == 9
@@ -144,3 +146,59 @@ def test_replay_loop_clock_remap_and_rate(source_bag, node_processes, ros_node):
     # within a pass the clock never runs backwards
     backwards = sum(1 for a, b in zip(clock, clock[1:]) if b < a)
     assert backwards <= len(poses) // FRAMES + 1
+
+
+def test_record_writes_every_message_received_before_sigint(tmp_path, node_processes, ros_node):
+    """Issue 13.4: messages acknowledged to record are in the bag, however soon SIGINT comes."""
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    count = 300
+    qos = QoSProfile(depth=count, reliability=ReliabilityPolicy.RELIABLE)
+    publisher = ros_node.create_publisher(String, '/notes', qos)
+    out = tmp_path / 'notes_bag'
+    record = node_processes.start('omni_bringup', 'record', [out, '--topics', '/notes'])
+    assert wait_until(lambda: publisher.get_subscription_count() >= 1, 60), record.log()
+    for i in range(count):
+        publisher.publish(String(data='note %d' % i))
+    # acknowledged = in record's subscription queue, whether or not its callback ran yet
+    assert publisher.wait_for_all_acked(Duration(seconds=60)), record.log()
+    assert record.stop(signal.SIGINT) == 0, record.log()
+    assert 'wrote %d messages' % count in record.log(), record.log()
+    with BagReader(out) as bag:
+        assert bag.topics['/notes'].count == count
+        data = [m.data for _, _, m in bag.decoded(['/notes'])]
+    assert data == ['note %d' % i for i in range(count)]
+
+
+def test_record_overwrite_keeps_the_users_other_files(source_bag, tmp_path):
+    """Issue 14.1: --overwrite replaces the bag, never the notes beside it."""
+    import shutil
+    target = tmp_path / 'session'
+    shutil.copytree(source_bag, target)
+    (target / 'notes.txt').write_text('lens cleaned before this run')
+    result = run_tool('record', target, '--topics', '/x', '--duration', '0.1', '--overwrite',
+                      '--quiet')
+    assert result.returncode == 0, result.stderr
+    assert (target / 'notes.txt').read_text() == 'lens cleaned before this run'
+    with BagReader(target) as bag:
+        assert bag.message_count == 0
+    plain = tmp_path / 'plain'
+    plain.mkdir()
+    (plain / 'notes.txt').write_text('mine')
+    refused = run_tool('record', plain, '--all', '--duration', '0.1', '--overwrite', '--quiet')
+    assert refused.returncode != 0 and 'not a rosbag2 bag' in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1 and 'Traceback' not in refused.stderr
+    assert (plain / 'notes.txt').read_text() == 'mine'
+
+
+def test_replay_refuses_an_image_topic_of_the_wrong_type(tmp_path):
+    """Issue 14.8: one clear line instead of publishing what no node can read."""
+    path = tmp_path / 'wrong_type'
+    with BagWriter(path) as bag:
+        bag.add_topic('/omni/image_raw', PoseStamped, RELIABLE_QOS)
+        bag.write('/omni/image_raw', 1, PoseStamped())
+    result = run_tool('replay', path, '--quiet')
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode != 0 and len(lines) == 1 and 'Traceback' not in result.stderr
+    assert 'geometry_msgs/msg/PoseStamped, not sensor_msgs/msg/Image' in lines[0], lines

@@ -1,7 +1,8 @@
 """
 Per-node frame counters: received, processed and dropped, for /diagnostics (no rclpy).
 
-A subscription callback that takes the message info (``callback(msg, info)``) gets the
+A subscription callback that takes the message info (``callback(msg, info)``, both required:
+rclpy passes the info only to a callback that cannot be called with the message alone) gets the
 publisher's sequence number; a jump in it is a message that never reached the callback, lost
 in transport or pushed out of a full queue. A backward jump is a new publisher (a restarted
 replay) and starts counting afresh. Frames lost after the last one received cannot be seen here;

@@ -8,7 +8,7 @@ publishers' offered profiles are stored in the bag as rosbag2 does.
 """
 import time
 
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from omni_common.bag_io import BagError, BagWriter, message_class
 
@@ -77,7 +77,10 @@ class Recorder:
 
 def compatible_qos(offered):
     """Return a subscription QoS that matches every offered publisher profile."""
-    profile = QoSProfile(depth=max([p.depth for p in offered] + [10]) * 2)
+    # Keep all: discovery does not carry the publishers' depth, and a bounded queue would drop
+    # messages already acknowledged to the publisher while the bag writer is busy.
+    profile = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                         depth=max([p.depth for p in offered] + [10]) * 2)
     if any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in offered):
         profile.reliability = ReliabilityPolicy.BEST_EFFORT
     else:

@@ -5,6 +5,7 @@ import pytest
 import yaml
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import ReliabilityPolicy
+from std_msgs.msg import String
 from rosbags.rosbag2 import Reader
 
 from omni_common.bag_io import BagError, BagReader, BagWriter, qos_from_bag
@@ -103,3 +104,35 @@ def test_bad_bags_give_one_line_errors(tmp_path, case):
         reader = BagReader(path)
         list(reader.messages())
     assert '\n' not in str(info.value)
+
+
+def test_overwrite_removes_only_the_bag_it_replaces(tmp_path):
+    """Issue 14.1: the user's other files in the bag's folder survive --overwrite."""
+    path = write_sample_bag(tmp_path / 'sample')
+    old_files = sorted(p.name for p in path.iterdir())
+    (path / 'notes.txt').write_text('calibration done by hand on Tuesday')
+    (path / 'photos').mkdir()
+    with BagWriter(path, overwrite=True) as bag:
+        bag.add_topic('/new', 'std_msgs/msg/String')
+        bag.write('/new', 5, String(data='fresh'))
+    assert (path / 'notes.txt').read_text() == 'calibration done by hand on Tuesday'
+    assert (path / 'photos').is_dir()
+    assert sorted(p.name for p in path.iterdir()) == sorted(old_files + ['notes.txt', 'photos'])
+    with BagReader(path) as reader:
+        assert list(reader.topics) == ['/new'] and reader.message_count == 1
+    assert [p.name for p in tmp_path.iterdir()] == ['sample']   # no staging folder left
+
+
+def test_overwrite_refuses_a_metadata_file_that_lists_outside_paths(tmp_path):
+    folder = tmp_path / 'odd'
+    folder.mkdir()
+    (folder / 'metadata.yaml').write_text(
+        'rosbag2_bagfile_information:\n  relative_file_paths: [../precious.txt]\n')
+    (tmp_path / 'precious.txt').write_text('keep')
+    with pytest.raises(BagError, match='outside the bag folder'):
+        BagWriter(folder, overwrite=True)
+    assert (tmp_path / 'precious.txt').read_text() == 'keep'
+    (folder / 'metadata.yaml').write_text('just: text\n')
+    with pytest.raises(BagError, match='not a rosbag2 bag description'):
+        BagWriter(folder, overwrite=True)
+    assert (folder / 'metadata.yaml').is_file()

@@ -2,11 +2,14 @@
 
     ros2 run omni_lab bag_eval BAG [--params FILE] [--calibration FILE] [--json FILE]
                                          [--plot FILE] [--offline | --geometry-only]
-                                         [--rate R] [--paper-experiment {1,2}] [--overwrite]
+                                         [--realtime [--rate R]] [--paper-experiment {1,2}]
+                                         [--overwrite]
 
 Live (default): starts the detector, one tracker per beacon and the localizer as separate node
-processes, replays the bag's images into them at ``--rate`` x recorded speed, and records
-/agv/pose. ``--offline`` runs the same algorithm objects over the bag in this process without DDS
+processes, replays the bag's images into them in lockstep (each image once the graph has finished
+the previous one: the same result on a busy machine; frames that time out are counted) and
+records /agv/pose. ``--realtime`` replays at ``--rate`` x recorded speed instead and reports the
+frames each node received, processed and dropped, from the nodes' own diagnostics counters. ``--offline`` runs the same algorithm objects over the bag in this process without DDS
 (deterministic, fast); ``--geometry-only`` skips detection and tracking and solves the simulator's
 exact beacon pixels (isolates camera model + solver). Live, it also counts the frames every
 tracker processed (their per-frame status; JSON ``frames_received``), so frames lost on the way
@@ -199,14 +202,21 @@ def _graph_override_file(directory, graph, names, colours, calibration):
 
 
 def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibration, rate,
-             progress=True, log_dir=None):
-    """Start the graph, replay the images, record /agv/pose. Returns (estimates, latencies,
-    received): received = how many replayed frames every tracker processed (its status)."""
+             progress=True, log_dir=None, realtime=False):
+    """Start the graph, replay the images, record /agv/pose.
+
+    Lockstep (default): each image goes out once the graph has finished the previous one, so the
+    result does not depend on the machine's load; ``realtime``: at ``rate`` x recorded speed.
+    Returns (estimates, latencies, received, live): received = how many replayed frames every
+    tracker processed (its status); live = the nodes' own frame counters and the lockstep record.
+    """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseWithCovarianceStamped
+    from rclpy.executors import SingleThreadedExecutor
     from tqdm import tqdm
+
+    from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, status_values
     from omni_common.qos import RELIABLE_QOS
     from omni_common.replayer import ReplayOptions, Replayer
     from omni_common.stamps import stamp_to_ns
@@ -225,10 +235,14 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     received = []        # (stamp_ns, x, y, yaw, cov3x3, monotonic receive time)
     published_at = {}    # image stamp ns -> monotonic publish time
     processed = {name: set() for name in names}     # image stamps each tracker processed
+    solved = [0]         # frames the localizer reported solved (each after its pose)
+    counters = {}        # node name -> (monotonic arrival, its diagnostics key-values)
+    nodes = ['beacon_detector'] + ['beacon_tracker_%s' % n for n in names] + ['localizer']
     context = None
     node = None
     executor = None
     spinner = None
+    replayer = None
     stop = threading.Event()
     try:
         processes.start('omni_tracker', 'beacon_detector', node_name='beacon_detector',
@@ -247,12 +261,27 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
             received.append((stamp_to_ns(msg.header.stamp), msg.pose.pose.position.x,
                              msg.pose.pose.position.y, quaternion_to_yaw(msg.pose.pose.orientation),
                              c, time.monotonic()))
-        node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', on_pose, RELIABLE_QOS)
+
+        def on_pose_status(msg):
+            if (status_values(msg, POSE_STATUS_NAME) or {}).get('result') == 'ok':
+                solved[0] += 1
+
+        def on_diagnostics(msg):
+            for status in msg.status:
+                if status.name in nodes:
+                    counters[status.name] = (time.monotonic(),
+                                             {kv.key: kv.value for kv in status.values})
+        watched = [node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', on_pose,
+                                            RELIABLE_QOS),
+                   node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC, on_pose_status,
+                                            RELIABLE_QOS)]
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, RELIABLE_QOS)
         # each tracker publishes one status per image it processed: which frames reached the graph
         for name in names:
             node.create_subscription(
                 DiagnosticArray, '/omni/beacon_%s/status' % name,
-                lambda msg, name=name: processed[name].add(stamp_to_ns(msg.header.stamp)), RELIABLE_QOS)
+                lambda msg, name=name: processed[name].add(stamp_to_ns(msg.header.stamp)),
+                RELIABLE_QOS)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         spinner = threading.Thread(target=lambda: _spin(executor, stop), daemon=True)
@@ -260,13 +289,16 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
 
         # every image subscriber (detector + trackers) must be there before the first frame
         replayer = Replayer(node, bag_path, ReplayOptions(
-            rate=rate, topics=(IMAGE_TOPIC,), wait_for_subscribers=1 + len(names), wait_timeout=60.0))
+            rate=rate, topics=(IMAGE_TOPIC,), wait_for_subscribers=1 + len(names),
+            wait_timeout=60.0, lockstep=not realtime, lockstep_trackers=tuple(names)))
+
         def graph_ready():
             return (_subscriber_count(replayer) >= 1 + len(names)
-                    and node.count_publishers('/agv/pose') >= 1
+                    and all(s.get_publisher_count() >= 1 for s in watched)
                     and all(node.count_subscribers('/omni/beacon_%s/detection' % n) >= 1
                             and node.count_subscribers('/omni/beacon_%s/track' % n) >= 1
-                            and node.count_publishers('/omni/beacon_%s/track' % n) >= 1 for n in names))
+                            and node.count_publishers('/omni/beacon_%s/track' % n) >= 1
+                            for n in names))
         if not _wait_for(graph_ready, 60.0, processes):
             raise EvalError('the graph did not come up within 60 s (logs in %s)' % log_dir)
         # this process seeing every endpoint does not mean the nodes have matched each other yet;
@@ -274,7 +306,8 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
         time.sleep(DISCOVERY_SETTLE_S)
         replayer.wait_for_subscribers()
         frame_stamps = list(ground_truth.frame_stamps)
-        bar = tqdm(total=len(frame_stamps), desc='replay', unit='frame', disable=not progress, leave=False)
+        bar = tqdm(total=len(frame_stamps), desc='replay', unit='frame', disable=not progress,
+                   leave=False)
         counter = [0]
 
         def on_published(_):
@@ -289,14 +322,15 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
         if dead is not None:
             raise EvalError('node %s exited during the replay (rc %s); log: %s'
                             % (dead.name, dead.popen.returncode, dead.log_path))
-        # drain: until every frame has a pose, or no new pose for SETTLE_S
-        deadline = time.monotonic() + MAX_DRAIN_S
-        while time.monotonic() < deadline:
-            last = received[-1][5] if received else 0.0
-            if len({r[0] for r in received}) >= len(frame_stamps) or \
-                    time.monotonic() - max(last, published_at and max(published_at.values()) or 0) > SETTLE_S:
-                break
-            time.sleep(0.05)
+        if realtime:
+            _drain_realtime(received, published_at, len(frame_stamps))
+        else:
+            # the localizer has reported on the last frame; its poses are counted in
+            _wait_for(lambda: len(received) >= solved[0], MAX_DRAIN_S, processes)
+        # the nodes' frame counters as they stand now: their next diagnostics message
+        done = time.monotonic()
+        _wait_for(lambda: all(counters.get(n, (0.0,))[0] > done for n in nodes), MAX_DRAIN_S,
+                  processes)
     finally:
         stop.set()
         if spinner is not None:
@@ -310,14 +344,44 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
         processes.stop_all()
     replayed = {int(stamp) for stamp in list(published_at)}
     frames_received = len(set.intersection(replayed, *processed.values()))
+    live = {'nodes': {n: _frame_counters(counters.get(n, (0.0, {}))[1]) for n in nodes},
+            'frames_published': len(published_at)}
+    if replayer is not None and replayer.gate is not None:
+        live['lockstep_timeouts'] = len(replayer.gate.timeouts)
+        live['lockstep'] = replayer.gate.summary()
     if not received:
-        return (offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), {}),
-                [], frames_received)
+        return (offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)),
+                                              np.zeros((0, 3, 3)), {}),
+                [], frames_received, live)
     stamps = np.array([r[0] for r in received], dtype=np.int64)
     poses = np.array([r[1:4] for r in received])
     covariances = np.array([r[4] for r in received])
     latencies = [r[5] - published_at[r[0]] for r in received if r[0] in published_at]
-    return offline_eval.OfflineEstimates(stamps, poses, covariances, {}), latencies, frames_received
+    return (offline_eval.OfflineEstimates(stamps, poses, covariances, {}), latencies,
+            frames_received, live)
+
+
+def _drain_realtime(received, published_at, frames):
+    """Wait until every frame has a pose, or no new pose came for SETTLE_S."""
+    deadline = time.monotonic() + MAX_DRAIN_S
+    last_published = max(published_at.values()) if published_at else 0.0
+    while time.monotonic() < deadline:
+        last = received[-1][5] if received else 0.0
+        if len({r[0] for r in received}) >= frames or \
+                time.monotonic() - max(last, last_published) > SETTLE_S:
+            return
+        time.sleep(0.05)
+
+
+def _frame_counters(values):
+    """A node's frames received / processed / dropped from its diagnostics key-values."""
+    counts = {}
+    for key in ('received', 'processed', 'dropped'):
+        try:
+            counts[key] = int(values['frames_' + key])
+        except (KeyError, ValueError):
+            counts[key] = None
+    return counts
 
 
 def _spin(executor, stop):
@@ -351,9 +415,11 @@ def _wait_for(predicate, timeout, processes):
 
 # ---------------------------------------------------------------- report
 def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=None,
-           frames_received=None):
+           frames_received=None, live=None):
     summary, actual, localized = offline_eval.evaluate(ground_truth, estimates, latencies or None)
     summary.update({'bag': os.path.abspath(str(bag_path)), 'mode': mode})
+    if live:
+        summary.update(live)
     if frames_received is not None:
         # live: frames lost before the trackers (under load) are told apart from unsolved ones
         summary['frames_received'] = int(frames_received)
@@ -381,11 +447,24 @@ def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=
     text = evaluation.format_summary(summary)
     if frames_received is not None:
         text += 'frames processed by every tracker: %d of %d replayed\n' % (frames_received, summary['frames'])
+    if live:
+        text += _live_text(live)
     lines.append(text)
     if summary.get('rejected'):
         lines.append('frames without a pose by reason: %s\n' % ', '.join(
             '%s %d' % item for item in sorted(summary['rejected'].items())))
     return summary, '\n'.join(lines)
+
+
+def _live_text(live):
+    """The nodes' own frame counters (and the lockstep record) as report lines."""
+    lines = []
+    if 'lockstep' in live:
+        lines.append(live['lockstep'])
+    for name, counts in live['nodes'].items():
+        shown = ['%s %s' % (key, '?' if value is None else value) for key, value in counts.items()]
+        lines.append('%s: frames %s' % (name, ', '.join(shown)))
+    return ''.join(line + '\n' for line in lines)
 
 
 def _check_output(path, overwrite):
@@ -410,7 +489,11 @@ def parse_args(argv):
                       help='run the detector, trackers and solver objects in-process, without DDS')
     mode.add_argument('--geometry-only', action='store_true',
                       help="solve the simulator's exact beacon pixels (no detection or tracking)")
-    parser.add_argument('--rate', type=float, default=1.0, help='live replay speed factor (default 1)')
+    parser.add_argument('--realtime', action='store_true',
+                        help='live: replay on the recorded timing (x --rate) instead of lockstep, '
+                        'and report the frames each node dropped')
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='with --realtime: replay speed factor (default 1)')
     parser.add_argument('--paper-experiment', type=int, choices=(1, 2),
                         help="add the paper's published localization (Table 1 or 2) to the table")
     parser.add_argument('--seed', type=int, default=0, help='tracker seed for --offline')
@@ -437,7 +520,7 @@ def main(argv=None):
         build_solver(values)
         camera_model_from_parameters(values)          # fail early on a bad calibration file
         ground_truth = read_ground_truth(args.bag)
-        latencies = frames_received = None
+        latencies = frames_received = live = None
         if args.geometry_only:
             mode = 'geometry only'
             estimates = run_geometry_only(ground_truth, values)
@@ -446,12 +529,13 @@ def main(argv=None):
             estimates = run_offline(args.bag, values, beacon_colours(graph, names), args.seed,
                                     progress=not args.quiet)
         else:
-            mode = 'live graph, rate %g' % args.rate
-            estimates, latencies, frames_received = run_live(
+            mode = 'live graph, rate %g' % args.rate if args.realtime else 'live graph, lockstep'
+            estimates, latencies, frames_received, live = run_live(
                 args.bag, ground_truth, args.params, graph, values, beacon_colours(graph, names),
-                args.calibration, args.rate, progress=not args.quiet, log_dir=args.log_dir)
-        summary, text = report(args.bag, ground_truth, estimates, latencies, mode, args.paper_experiment,
-                               frames_received)
+                args.calibration, args.rate, progress=not args.quiet, log_dir=args.log_dir,
+                realtime=args.realtime)
+        summary, text = report(args.bag, ground_truth, estimates, latencies, mode,
+                               args.paper_experiment, frames_received, live)
         print(text, end='', flush=True)
         if args.json:
             evaluation.write_json(args.json, summary, overwrite=True)

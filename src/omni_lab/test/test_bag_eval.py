@@ -54,21 +54,42 @@ def test_offline_pipeline_on_the_occlusion_bag(capsys):
     assert summary['position_error_max_m'] < 0.03 and summary['heading_error_max_deg'] < 1.0
 
 
-def test_live_graph_on_the_occlusion_bag(tmp_path):
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_live_graph_on_the_occlusion_bag(tmp_path, mode):
     """bag_eval starts detector, trackers and localizer as separate processes and replays."""
     from omni_testing.processes import find_executable
     out_json = tmp_path / 'live.json'
+    extra = ['--realtime', '--rate', '0.5'] if mode == 'realtime' else []
     result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag('stress_occlusion_short'),
-                             '--json', str(out_json), '--quiet', '--log-dir', str(tmp_path / 'logs'),
-                             '--rate', '0.5'],
-                            capture_output=True, text=True, timeout=180)
+                             '--json', str(out_json), '--quiet', '--log-dir', str(tmp_path / 'logs')]
+                            + extra, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads(out_json.read_text())
     assert summary['mode'].startswith('live')
-    # offline gives 5 poses here (beacon A hidden for the rest); a loaded machine may cost one or two
-    assert summary['frames'] == 10 and summary['poses'] >= 3, result.stdout
     assert summary['position_error_max_m'] < 0.03 and summary['heading_error_max_deg'] < 1.0
     assert summary['latency_mean_s'] > 0
+    nodes = summary['nodes']
+    assert sorted(nodes) == ['beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b',
+                             'localizer'], nodes
+    for name, counts in nodes.items():
+        assert None not in counts.values(), (name, counts, result.stdout)
+    for name in ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b'):
+        # the nodes' own counters account for every frame sent: received or seen lost
+        assert nodes[name]['received'] + nodes[name]['dropped'] <= summary['frames_published']
+        assert nodes[name]['processed'] <= nodes[name]['received']
+    assert 'beacon_tracker_a: frames received' in result.stdout
+    if mode == 'lockstep':
+        # nothing lost, nothing timed out: every frame reached every node and got its outcome
+        assert summary['lockstep_timeouts'] == 0, result.stdout
+        assert summary['frames'] == summary['frames_received'] == 10, result.stdout
+        for name in ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b'):
+            assert nodes[name] == {'received': 10, 'processed': 10, 'dropped': 0}, nodes
+        assert nodes['localizer']['processed'] == 10 and nodes['localizer']['dropped'] == 0
+        # offline gives 5 poses here (beacon A hidden for the rest)
+        assert summary['poses'] >= 5, result.stdout
+    else:
+        # a loaded machine may cost a frame or two in real time; the counters say where
+        assert summary['frames'] == 10 and summary['poses'] >= 3, result.stdout
 
 
 def test_bad_inputs_give_one_line_and_a_non_zero_exit(tmp_path):

@@ -146,7 +146,7 @@ class LocalizerNode(Node):
             header, POSE_STATUS_NAME, OK if outcome == 'ok' else WARN, outcome,
             result=outcome, beacons=int(frame.valid.sum())))
         self.diagnostics.update(frames_received=self.sync.frames_seen,
-                                frames_processed=self.sync.frames_released,
+                                frames_processed=self.sync.frames_released - self.sync.reopened,
                                 frames_dropped=self.sync.late_messages,
                                 frames_incomplete=self.sync.incomplete_released,
                                 sync_restarts=self.sync.restarts)

@@ -133,3 +133,34 @@ def test_calibration_file_gives_the_camera_model(tmp_path):
         camera_model_from_parameters(SimpleNamespace(calibration_file=str(bare)))
     with pytest.raises(ParameterError, match='camera model'):
         camera_model_from_parameters(SimpleNamespace(calibration_file=str(tmp_path / 'missing.yaml')))
+
+
+def test_a_replayed_bag_restarts_the_synchroniser():
+    """Issue 14.3: the second pass of a looped bag repeats stamps; it must give frames again."""
+    sync = TrackSynchronizer(['a', 'b'], timeout=1.0)
+    for stamp in (10, 20, 30):
+        sync.add_track('a', stamp, [1.0, 2.0], COV, now=0.0)
+        sync.add_track('b', stamp, [3.0, 4.0], COV, now=0.0)
+        (frame,) = sync.pop_ready(now=0.0)
+        sync.mark_solved(frame.stamp_ns)
+    # pass two: the first answer for stamp 10 again (the tracker restarted: waiting)
+    assert sync.add_absent('a', 10, now=1.0)
+    assert sync.restarts == 1 and sync.late_messages == 0
+    assert sync.add_track('b', 10, [3.0, 4.0], COV, now=1.0)
+    (frame,) = sync.pop_ready(now=1.0)
+    assert frame.stamp_ns == 10 and frame.complete and frame.valid.tolist() == [False, True]
+    for stamp in (20, 30):
+        assert sync.add_track('a', stamp, [1.0, 2.0], COV, now=1.0)
+        assert sync.add_track('b', stamp, [3.0, 4.0], COV, now=1.0)
+        (frame,) = sync.pop_ready(now=1.0)
+        assert frame.stamp_ns == stamp and frame.valid.all()
+    assert sync.restarts == 1 and sync.frames_seen == 6 and sync.frames_released == 6
+
+
+def test_a_late_track_after_a_not_tracking_status_is_no_restart():
+    sync = TrackSynchronizer(['a', 'b'], timeout=1.0)
+    sync.add_absent('a', 10, now=0.0)
+    sync.add_absent('b', 10, now=0.0)
+    sync.pop_ready(now=0.0)
+    assert sync.add_track('a', 10, [1.0, 2.0], COV, now=0.1)     # initialised on that frame
+    assert sync.restarts == 0 and sync.reopened == 1

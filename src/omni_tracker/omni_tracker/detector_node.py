@@ -168,7 +168,7 @@ class BeaconDetectorNode(Node):
         return [n for n, s in self.last_status.items()
                 if s is None or s[0] != 'tracking' or now - s[1] > self.status_timeout]
 
-    def on_image(self, msg, info=None):
+    def on_image(self, msg, info):
         self.input_counts.on_received(info)
         stamp_ns = stamp_to_ns(msg.header.stamp)
         if self.last_image_ns is not None and stamp_ns < self.last_image_ns:

@@ -104,7 +104,7 @@ class BeaconTrackerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection', self.on_detection, RELIABLE_QOS)
         self.create_subscription(Image, p.image_topic, self.on_image, SENSOR_QOS)
 
-    def on_image(self, msg, info=None):
+    def on_image(self, msg, info):
         self.input_counts.on_received(info)
         try:
             bgr = image_to_bgr(msg)

@@ -1,0 +1,56 @@
+"""The lockstep rule (omni_common.lockstep.FrameGate) on hand-made report sequences."""
+import struct
+
+import pytest
+
+from omni_common.lockstep import FrameGate
+from omni_common.replayer import header_stamp_ns
+
+
+def test_a_frame_is_finished_when_every_node_has_reported():
+    gate = FrameGate(['a', 'b'])
+    gate.expect(100)
+    assert gate.missing() == ['beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b']
+    gate.on_tracker('a', 100, 'tracking')
+    gate.on_tracker('b', 100, 'tracking')
+    gate.on_detector(100, [])
+    assert gate.missing() == ['localizer']
+    gate.on_localizer(100, 1)            # solved early, before the second track: not this one
+    assert gate.missing() == ['localizer']
+    gate.on_localizer(100, 2)
+    assert gate.missing() == []
+
+
+def test_a_detection_makes_the_gate_wait_for_the_initialised_tracker():
+    gate = FrameGate(['a', 'b'])
+    gate.expect(7)
+    gate.on_tracker('a', 7, 'waiting')
+    gate.on_tracker('b', 7, 'lost')
+    gate.on_detector(7, ['a'])
+    assert gate.missing() == ['beacon_tracker_a initialisation']
+    gate.on_localizer(7, 0)
+    gate.on_tracker('a', 7, 'tracking')  # initialised on this frame by the detection
+    assert gate.missing() == ['localizer']
+    gate.on_localizer(7, 1)
+    assert gate.missing() == []
+
+
+def test_reports_for_other_frames_are_ignored_and_nodes_can_be_left_out():
+    gate = FrameGate(['a'], detector=False, localizer=False)
+    gate.expect(2)
+    gate.on_tracker('a', 1, 'tracking')
+    gate.on_tracker('z', 2, 'tracking')
+    assert gate.missing() == ['beacon_tracker_a']
+    gate.on_tracker('a', 2, 'waiting')
+    assert gate.missing() == []
+    gate.expect(2)                       # the same stamp again (a loop): starts afresh
+    assert gate.missing() == ['beacon_tracker_a']
+    with pytest.raises(ValueError):
+        FrameGate([])
+
+
+@pytest.mark.parametrize('endian', ['<', '>'])
+def test_header_stamp_is_read_from_the_cdr_bytes(endian):
+    encapsulation = b'\x00\x01\x00\x00' if endian == '<' else b'\x00\x00\x00\x00'
+    cdr = encapsulation + struct.pack(endian + 'iI', 1_700_000_003, 250_000_000) + b'rest'
+    assert header_stamp_ns(cdr) == 1_700_000_003_250_000_000
