@@ -29,7 +29,7 @@ from omni_sim.bag_library import bag_hashes, ensure_bag, read_manifest
 from omni_testing.processes import find_executable
 
 WORKSPACE = Path(__file__).resolve().parents[1]
-MANIFEST_ROOT = WORKSPACE / 'src' / 'omni_localizer' / 'test' / 'regression_bags'
+MANIFEST_ROOT = WORKSPACE / 'src' / 'omni_lab' / 'test' / 'regression_bags'
 TARGETS = {'position_error_mean_m': 0.015, 'position_error_max_m': 0.04,
            'heading_error_mean_deg': 0.5, 'heading_error_max_deg': 1.5}
 

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from omni_testing.graph_probe import spin_until
-from omni_testing.perception_graph import PoseCollector, start_perception_graph
+from omni_lab.perception_graph import PoseCollector, start_perception_graph
 
 BAGS = Path(__file__).resolve().parents[1] / 'bags'
 

@@ -26,6 +26,7 @@ setup(
             'closed_loop = omni_lab.closed_loop:main',
             'parameter_docs = omni_lab.parameter_docs:main',
             'image_stream = omni_lab.image_stream:main',
+            'throughput_bench = omni_lab.throughput:main',
         ],
     },
 )
