@@ -24,6 +24,7 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>geometry_msgs</test_depend>
   <test_depend>omni_testing</test_depend>
+  <test_depend>std_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
