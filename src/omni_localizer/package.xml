@@ -25,6 +25,8 @@
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>python3-pytest-benchmark</test_depend>
   <test_depend>python3-yaml</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -22,6 +22,8 @@
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>omni_testing</test_depend>
   <test_depend>python3-pytest-benchmark</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='Circular Hough beacon detection and colour-histogram particle-filter beacon tracking.',
+    description='Circular Hough beacon detection and colour-histogram particle-filter beacon '
+                'tracking.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

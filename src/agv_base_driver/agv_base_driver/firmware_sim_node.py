@@ -275,7 +275,8 @@ class FirmwareSimNode(Node):
 def main(args=None):
     import rclpy.utilities
     argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
-    parser = argparse.ArgumentParser(prog='firmware_sim', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='firmware_sim',
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('--link', help='symlink to create to the pty slave (overrides link_path)')
     options = parser.parse_args(argv)
     return run_node(lambda: FirmwareSimNode(link_override=options.link), args=args)

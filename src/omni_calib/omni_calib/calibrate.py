@@ -141,7 +141,8 @@ def read_grid_truth(path):
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(prog='calibrate', description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(prog='calibrate',
+                                     description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--cylinder', help='cylinder image (lens centre, paper §2)')
     parser.add_argument('--grid', help='grid-box target image (SVR mapping and angle model, §3)')
     parser.add_argument('--bag',
@@ -163,7 +164,7 @@ def build_parser():
     parser.add_argument('--seed', type=int, default=0, help='seed of the hold-out split')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
     parser.add_argument('--quick', action='store_true',
-                        help='smaller SVR cross-validation grid (smoke tests; a little less '
+                        help='smaller SVR cross-validation grid (smoke tests; slightly less '
                         'accurate)')
     return parser
 

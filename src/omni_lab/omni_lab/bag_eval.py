@@ -478,7 +478,7 @@ def _check_output(path, overwrite):
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('bag', help='bag folder (with metadata.yaml) or its .mcap file')
     parser.add_argument('--params', help='whole-graph parameter file (node name -> ros__parameters)')
     parser.add_argument('--calibration', help='camera calibration YAML for every node')

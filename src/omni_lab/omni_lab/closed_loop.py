@@ -272,7 +272,7 @@ def run(args):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='closed_loop', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='closed_loop', description=__doc__.strip().splitlines()[0])
     parser.add_argument('--output-dir', default='closed_loop_results', help='where the PNG and YAML go')
     parser.add_argument('--x0', type=float, default=-0.2, help='rectangle start x (m)')
     parser.add_argument('--y0', type=float, default=0.6, help='rectangle start y (m)')

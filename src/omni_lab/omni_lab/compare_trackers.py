@@ -156,7 +156,7 @@ def format_table(all_results):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
     parser.add_argument('--bag', action='append', default=[], help='simulator bag folder(s) to run on')
     parser.add_argument('--library', nargs='*', default=[],
                         help='simulator bag-library names (omni_sim.bag_library.ensure_bag renders '

@@ -18,7 +18,7 @@ PAPER_SUMMARY = {1: (0.127, 0.324, 3.1, 5.0), 2: (0.060, 0.110, 1.5, 3.0)}
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--out', default='demo_results', help='folder for the JSON summaries and plots')
     parser.add_argument('--rate', type=float, default=1.0, help='replay speed factor (1 = 10 Hz)')
     parser.add_argument('--offline', action='store_true', help='evaluate in-process, without DDS')

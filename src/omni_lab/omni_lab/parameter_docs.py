@@ -67,7 +67,7 @@ def render():
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='parameter_docs', description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(prog='parameter_docs', description=__doc__.strip().split('\n\n')[0])
     group = parser.add_mutually_exclusive_group()
     group.add_argument('--out', help='write the tables to this file')
     group.add_argument('--check', help='exit 1 unless this file equals the generated tables')

@@ -1,4 +1,5 @@
-"""Beacon pixels -> incidence angle and azimuth in base_link, with covariance (no rclpy).
+"""
+Beacon pixels -> incidence angle and azimuth in base_link, with covariance (no rclpy).
 
 The solver works on angles, not pixels: omega (incidence from the upward optical axis) fixes the
 horizontal range, rho = (h - v) * tan(omega), and the azimuth alpha (CCW from base_link +x) is the
@@ -26,13 +27,18 @@ def wrap_angle(angle):
 
 @dataclass
 class BeaconObservations:
-    """What P frames x N beacons show. Arrays: omega, alpha (P, N); cov (P, N, 2, 2) over
-    (omega, alpha) in rad^2; valid (P, N) False where the input was missing or malformed.
+    """
+    What P frames x N beacons show.
+
+    Arrays: omega, alpha (P, N); cov (P, N, 2, 2) over (omega, alpha) in rad^2; valid (P, N)
+    False where the input was missing or malformed.
 
     tangent (P, N, 2) = (ray_x, ray_y) / ray_z in base_link, the beacon's horizontal offset per
     metre of height above the lens, with tangent_cov (P, N, 2, 2). Unlike (omega, alpha) it is
     smooth through the zenith, so the solver uses it for beacons almost straight overhead.
-    Optional: when None the solver derives it from the angles to first order."""
+    Optional: when None the solver derives it from the angles to first order.
+    """
+
     omega: np.ndarray
     alpha: np.ndarray
     cov: np.ndarray
@@ -50,7 +56,8 @@ def rays_to_angles(rays_base):
 
 
 def observe_pixels(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor=0.0):
-    """Convert beacon pixels to angles with propagated covariance.
+    """
+    Convert beacon pixels to angles with propagated covariance.
 
     pixels (P, N, 2) or (N, 2); pixel_cov matching (..., 2, 2) in px^2; valid (P, N) optional.
     ``pixel_sigma_floor`` (px) is added in quadrature: a tracker claiming zero noise must not get
@@ -106,9 +113,14 @@ def observe_pixels(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floo
 
 @dataclass
 class FrameObservations:
-    """One frame's beacons as plain lists (length N): omega, alpha (rad); cov as (a, b, c, d) =
-    row-major 2x2 over (omega, alpha); valid bools; tangent (tx, ty) and tangent_cov 4-tuples or
-    None per beacon (None for the whole field when unknown). NaN where not valid."""
+    """
+    One frame's beacons as plain lists (length N).
+
+    omega, alpha (rad); cov as (a, b, c, d) = row-major 2x2 over (omega, alpha); valid bools;
+    tangent (tx, ty) and tangent_cov 4-tuples or None per beacon (None for the whole field when
+    unknown). NaN where not valid.
+    """
+
     omega: list
     alpha: list
     cov: list
@@ -137,10 +149,12 @@ class FrameObservations:
 
 
 class ScalarLens:
-    """FisheyeModel.pixel_to_ray for one pixel at a time (math module, warm-started Newton).
+    """
+    FisheyeModel.pixel_to_ray for one pixel at a time (math module, warm-started Newton).
 
     Only for the plain FisheyeModel: another model class may map pixels differently, and then
-    observe_frame goes through its vectorised pixel_to_ray instead."""
+    observe_frame goes through its vectorised pixel_to_ray instead.
+    """
 
     def __init__(self, model):
         self.f, self.cx, self.cy = float(model.f), float(model.cx), float(model.cy)
@@ -153,7 +167,7 @@ class ScalarLens:
         return ScalarLens(model) if type(model) is FisheyeModel else None
 
     def incidence(self, radius, start=None):
-        """Same Newton iteration as FisheyeModel.incidence_from_radius, on one float."""
+        """Invert one radius as FisheyeModel.incidence_from_radius does (same Newton)."""
         target = radius / self.f
         omega = target if start is None else start
         k, dk = self.k, self.derivative_k
@@ -171,9 +185,13 @@ class ScalarLens:
         return omega
 
     def observe(self, u, v):
-        """(omega, alpha, d(omega, alpha)/d(u, v), base-frame ray z, tangent, d tangent/d(u, v))
-        of one pixel with the analytic Jacobian (2x2 row-major 4-tuples); None within
-        ANALYTIC_MIN_RADIUS of the principal point, where observe_frame uses differences."""
+        """
+        Observe one pixel with the analytic Jacobian (2x2 row-major 4-tuples).
+
+        Returns (omega, alpha, d(omega, alpha)/d(u, v), base-frame ray z, tangent,
+        d tangent/d(u, v)); None within ANALYTIC_MIN_RADIUS of the principal point, where
+        observe_frame uses differences.
+        """
         du, dv = u - self.cx, v - self.cy
         radius = math.hypot(du, dv)
         if not radius >= ANALYTIC_MIN_RADIUS:
@@ -240,8 +258,12 @@ ANALYTIC_MIN_RADIUS = 60.0
 
 
 def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor=0.0, lens=None):
-    """observe_pixels for one frame -> FrameObservations. pixels (N, 2), pixel_cov (N, 2, 2),
-    valid (N,) optional. ``lens`` = ScalarLens.for_model(camera_model), cached by the caller."""
+    """
+    Observe one frame's pixels as observe_pixels does: a FrameObservations.
+
+    pixels (N, 2), pixel_cov (N, 2, 2), valid (N,) optional. ``lens`` =
+    ScalarLens.for_model(camera_model), cached by the caller.
+    """
     if lens is None:
         lens = ScalarLens.for_model(camera_model)
     if lens is None:
@@ -268,7 +290,8 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
             if isfinite(omega) and isfinite(alpha) and all(isfinite(c) for c in angle_cov):
                 if not all(isfinite(c) for c in tangent_cov):
                     tangent, tangent_cov = (math.nan, math.nan), _NAN4
-                omegas.append(omega), alphas.append(alpha), covs.append(angle_cov), oks.append(True)
+                omegas.append(omega), alphas.append(alpha), covs.append(
+                    angle_cov), oks.append(True)
                 tangents.append(tangent), tangent_covs.append(tangent_cov)
                 continue
             ok = False
@@ -277,7 +300,8 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
             start = centre[3]
             probes = (centre, lens.base_ray(u + _PIXEL_STEP, v, start),
                       lens.base_ray(u - _PIXEL_STEP, v, start),
-                      lens.base_ray(u, v + _PIXEL_STEP, start), lens.base_ray(u, v - _PIXEL_STEP, start))
+                      lens.base_ray(u, v + _PIXEL_STEP, start),
+                      lens.base_ray(u, v - _PIXEL_STEP, start))
             angles = [_angles(p) for p in probes]
             if all(isfinite(w) and isfinite(a) for w, a in angles):
                 result = centre, probes, angles
@@ -287,13 +311,15 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
             continue
         centre, probes, angles = result
         jac = ((angles[1][0] - angles[2][0]) / span, (angles[3][0] - angles[4][0]) / span,
-               _wrap(angles[1][1] - angles[2][1]) / span, _wrap(angles[3][1] - angles[4][1]) / span)
+               _wrap(angles[1][1] - angles[2][1]) / span,
+               _wrap(angles[3][1] - angles[4][1]) / span)
         angle_cov = _sandwich(jac, cov)
         if not all(isfinite(c) for c in angle_cov):
             omegas.append(math.nan), alphas.append(math.nan), covs.append(_NAN4), oks.append(False)
             tangents.append((math.nan, math.nan)), tangent_covs.append(_NAN4)
             continue
-        omegas.append(angles[0][0]), alphas.append(angles[0][1]), covs.append(angle_cov), oks.append(True)
+        omegas.append(angles[0][0]), alphas.append(angles[0][1]), covs.append(
+            angle_cov), oks.append(True)
         tangent, tangent_cov = (math.nan, math.nan), _NAN4
         if centre[2] > 0 and all(p[2] != 0 for p in probes):
             t = [(p[0] / p[2], p[1] / p[2]) for p in probes]

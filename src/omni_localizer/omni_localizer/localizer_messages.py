@@ -17,10 +17,12 @@ class TrackError(ValueError):
 
 
 def track_measurement(odometry, default_sigma):
-    """nav_msgs/Odometry track -> (stamp_ns, pixel (2,), pixel covariance (2, 2)).
+    """
+    nav_msgs/Odometry track -> (stamp_ns, pixel (2,), pixel covariance (2, 2)).
 
     Covariance all zero means the tracker did not fill it: ``default_sigma`` px is used.
-    Raises TrackError for NaN / infinite values or a covariance that is not positive definite."""
+    Raises TrackError for NaN / infinite values or a covariance that is not positive definite.
+    """
     position = odometry.pose.pose.position
     pixel = np.array([position.x, position.y], dtype=float)
     if not np.all(np.isfinite(pixel)):
@@ -59,7 +61,7 @@ def quaternion_to_yaw(q):
 
 
 def pose_message(result, stamp, frame_id):
-    """PoseResult (ok) -> PoseWithCovarianceStamped on the floor (z = 0)."""
+    """Convert a PoseResult (ok) to a PoseWithCovarianceStamped on the floor (z = 0)."""
     msg = PoseWithCovarianceStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id

@@ -1,4 +1,5 @@
-"""`localizer` node: beacon tracks -> /agv/pose, /agv/path and diagnostics.
+"""
+`localizer` node: beacon tracks -> /agv/pose, /agv/path and diagnostics.
 
 Subscribes /omni/beacon_<name>/track (nav_msgs/Odometry) and /omni/beacon_<name>/status for each
 configured beacon, groups them by image stamp (TrackSynchronizer), solves the pose (PoseSolver)
@@ -30,9 +31,11 @@ from omni_localizer.track_sync import TrackSynchronizer
 from omni_common.stamps import ns_to_stamp, stamp_to_ns
 
 PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
-    ParamSpec('pixel_sigma_floor', 0.1, 'pixel noise added in quadrature to every track covariance, px',
+    ParamSpec('pixel_sigma_floor', 0.1,
+              'pixel noise added in quadrature to every track covariance, px',
               0.0, 100.0),
-    ParamSpec('default_pixel_sigma', 1.0, 'pixel noise assumed when a track carries no covariance, px',
+    ParamSpec('default_pixel_sigma', 1.0,
+              'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
     ParamSpec('min_incidence_deg', 2.0,
               'beacons closer to the zenith than this are used through their tangent only, deg',
@@ -43,7 +46,8 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
               'how far two range circles may miss each other (plus 4 sigma) before rejection, m',
               0.0, 10.0),
     ParamSpec('consistency_p_value', 1e-6,
-              'chi-square false-rejection probability of the residual test; 0 disables it', 0.0, 0.5),
+              'chi-square false-rejection probability of the residual test; 0 disables it',
+              0.0, 0.5),
     ParamSpec('max_position_std', 0.25, 'poses with a larger position std are not published, m',
               0.001, 100.0),
     ParamSpec('max_yaw_std_deg', 5.0, 'poses with a larger heading std are not published, deg',
@@ -58,7 +62,7 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
 
 
 def build_solver(values):
-    """PoseSolver from the parameter namespace (shared with the offline evaluation)."""
+    """Build the PoseSolver from the parameter namespace (shared with the offline evaluation)."""
     _, positions = beacon_map_from_parameters(values)
     try:
         config = SolverConfig(min_incidence=math.radians(values.min_incidence_deg),
@@ -80,8 +84,10 @@ class LocalizerNode(Node):
         self.solver = build_solver(self.values)
         self.camera_model = camera_model_from_parameters(self.values)
         self.lens = ScalarLens.for_model(self.camera_model)
-        self.sync = TrackSynchronizer(self.names, self.values.sync_timeout, self.values.sync_max_pending)
-        self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, '/agv/pose', RELIABLE_QOS)
+        self.sync = TrackSynchronizer(self.names, self.values.sync_timeout,
+                                      self.values.sync_max_pending)
+        self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped,
+                                                    '/agv/pose', RELIABLE_QOS)
         self.path_publisher = self.create_publisher(Path, '/agv/path', LATCHED_QOS)
         # one per solved or rejected frame, with how many beacons it had (lockstep replay)
         self.pose_status_publisher = self.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC,
@@ -100,12 +106,14 @@ class LocalizerNode(Node):
             self.create_subscription(Odometry, '/omni/beacon_%s/track' % name,
                                      lambda msg, name=name: self.on_track(name, msg), RELIABLE_QOS)
             self.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % name,
-                                     lambda msg, name=name: self.on_status(name, msg), RELIABLE_QOS)
+                                     lambda msg,
+                                     name=name: self.on_status(name, msg), RELIABLE_QOS)
         # timed-out frames (a tracker that stays silent) are released from here
         self.create_timer(max(self.values.sync_timeout / 2.0, 0.02), self.flush)
         self.diagnostics.set(OK, 'waiting for beacon tracks', poses_published=0)
         self.get_logger().info('localizer: beacons %s at %s, lens height %.3f m, %s' % (
-            ', '.join(self.names), np.array2string(self.solver.positions, precision=3).replace('\n', ''),
+            ', '.join(self.names),
+            np.array2string(self.solver.positions, precision=3).replace('\n', ''),
             self.solver.lens_height, self.camera_model))
 
     def on_track(self, name, msg):
@@ -123,7 +131,8 @@ class LocalizerNode(Node):
     def on_status(self, name, msg):
         stamp_ns, state = status_state(msg, 'beacon_%s' % name)
         if state is None:
-            self.diagnostics.bad_input('beacon %s: status without a beacon_%s state' % (name, name))
+            self.diagnostics.bad_input('beacon %s: status without a beacon_%s state'
+                                       % (name, name))
             return
         if state != 'tracking' and self.sync.add_absent(name, stamp_ns, time.monotonic()):
             self.flush()
@@ -154,7 +163,8 @@ class LocalizerNode(Node):
     def solve_frame(self, frame):
         # the scalar one-frame path: the batch path's results at a tenth of its cost
         result = self.solver.solve_pixels_frame(self.camera_model, frame.pixels, frame.pixel_cov,
-                                                frame.valid, self.values.pixel_sigma_floor, self.lens)
+                                                frame.valid,
+                                                self.values.pixel_sigma_floor, self.lens)
         stamp = ns_to_stamp(frame.stamp_ns)
         self._forget_rejection(frame.stamp_ns)
         if not result.ok:
@@ -183,12 +193,14 @@ class LocalizerNode(Node):
         std = np.sqrt(np.diag(result.cov))
         message = 'localizing'
         if result.zenith.any() or result.horizon.any():
-            message = 'localizing; beacon near %s' % ('zenith' if result.zenith.any() else 'horizon')
+            message = 'localizing; beacon near %s' % ('zenith'
+                                                      if result.zenith.any() else 'horizon')
         self.diagnostics.set(OK, message, poses_published=self.poses_published,
                              x=result.x, y=result.y, yaw_deg=math.degrees(result.yaw),
                              std_x=std[0], std_y=std[1], std_yaw_deg=math.degrees(std[2]),
                              chi2=result.chi2, beacons_used=int(result.used.sum()),
-                             late_messages=self.sync.late_messages, reopened_frames=self.sync.reopened,
+                             late_messages=self.sync.late_messages,
+                             reopened_frames=self.sync.reopened,
                              **self._rejection_values())
         return 'ok'
 
@@ -201,8 +213,9 @@ class LocalizerNode(Node):
         return {'rejected_' + key: count for key, count in self.rejections.items()}
 
     def close(self):
-        """Called by run_node at shutdown: one line of what this run did."""
-        rejected = ', '.join('%s %d' % item for item in sorted(self.rejections.items()) if item[1]) or 'none'
+        """Log one line of what this run did (run_node calls it at shutdown)."""
+        rejected = ', '.join('%s %d' % item for item in sorted(self.rejections.items())
+                             if item[1]) or 'none'
         self.get_logger().info('localizer stopping: %d poses published; frames rejected: %s; '
                                'late track messages %d; bad inputs %d' % (
                                    self.poses_published, rejected, self.sync.late_messages,

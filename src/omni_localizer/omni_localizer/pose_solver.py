@@ -1,4 +1,5 @@
-"""Robot pose (x, y, yaw) in `map` from beacons' incidence angles and azimuths (no rclpy).
+"""
+Robot pose (x, y, yaw) in `map` from beacons' incidence angles and azimuths (no rclpy).
 
 Paper §4.3, corrected (../shared/paper/NOTES.md) and extended:
 
@@ -28,7 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2 as chi2_distribution
 
-from omni_localizer.beacon_observations import (BeaconObservations, FrameObservations, observe_frame,
+from omni_localizer.beacon_observations import (BeaconObservations, FrameObservations,
+                                                observe_frame,
                                                 observe_pixels, wrap_angle)
 
 OK = 0
@@ -42,14 +44,17 @@ REASONS = {
     OK: 'ok',
     TOO_FEW_BEACONS: 'fewer than two beacons with a usable range',
     RANGES_DO_NOT_INTERSECT: 'beacon ranges cannot intersect',
-    UNDERDETERMINED: 'pose not observable from these beacons (no usable bearing or singular geometry)',
+    UNDERDETERMINED: 'pose not observable from these beacons (no usable bearing or singular '
+                     'geometry)',
     INCONSISTENT: 'beacon measurements are mutually inconsistent (chi-square test failed)',
     NOT_CONVERGED: 'least squares did not converge',
     UNCERTAIN: 'pose uncertainty above the configured limit',
 }
 REASON_KEYS = {OK: 'ok', TOO_FEW_BEACONS: 'too_few_beacons',
-               RANGES_DO_NOT_INTERSECT: 'ranges_do_not_intersect', UNDERDETERMINED: 'underdetermined',
-               INCONSISTENT: 'inconsistent', NOT_CONVERGED: 'not_converged', UNCERTAIN: 'uncertain'}
+               RANGES_DO_NOT_INTERSECT: 'ranges_do_not_intersect',
+               UNDERDETERMINED: 'underdetermined',
+               INCONSISTENT: 'inconsistent', NOT_CONVERGED: 'not_converged',
+               UNCERTAIN: 'uncertain'}
 
 # Information floor that keeps the 3x3 normal equations invertible; 1e-9 /m^2 is a 30 km sigma,
 # so an unobservable direction shows up as a huge covariance and fails the uncertainty gate.
@@ -63,6 +68,7 @@ _REGULARISER3 = _REGULARISATION * np.eye(3)
 @dataclass(frozen=True)
 class SolverConfig:
     """Gates and iteration limits; angles in radians, lengths in metres."""
+
     min_incidence: float = math.radians(1.0)     # closer to the zenith the azimuth is meaningless
     max_incidence: float = math.radians(80.0)    # closer to the horizon the range is meaningless
     range_gap_tolerance: float = 0.05            # ranges may miss each other by this much ...
@@ -84,9 +90,14 @@ class SolverConfig:
 
 @dataclass
 class PoseBatch:
-    """Results for P frames: x, y, yaw (P,), cov (P, 3, 3) over (x, y, yaw), ok (P,), reason (P,)
-    codes (see REASONS), chi2 and dof (P,), used (P, N) beacons in the fit, zenith / horizon (P, N)
-    beacons that lost their bearing / range. Where ok is False the pose fields are NaN."""
+    """
+    Results for P frames.
+
+    x, y, yaw (P,), cov (P, 3, 3) over (x, y, yaw), ok (P,), reason (P,) codes (see REASONS),
+    chi2 and dof (P,), used (P, N) beacons in the fit, zenith / horizon (P, N) beacons that lost
+    their bearing / range. Where ok is False the pose fields are NaN.
+    """
+
     x: np.ndarray
     y: np.ndarray
     yaw: np.ndarray
@@ -135,8 +146,11 @@ class PoseResult:
 
 
 class PoseSolver:
-    """Solve base_link (x, y, yaw) in `map` for beacons at ``beacon_positions`` (N, 3) metres, the
-    lens ``lens_height`` above the floor at the base_link origin, pointing straight up."""
+    """
+    Solve base_link (x, y, yaw) in `map` for beacons at ``beacon_positions`` (N, 3) metres.
+
+    The lens is ``lens_height`` above the floor at the base_link origin, pointing straight up.
+    """
 
     def __init__(self, beacon_positions, lens_height, config=None):
         positions = np.asarray(beacon_positions, dtype=float)
@@ -149,8 +163,8 @@ class PoseSolver:
         self.lens_height = float(lens_height)
         self.heights = positions[:, 2] - self.lens_height       # beacon height above the lens
         if np.any(self.heights <= 0.05):
-            raise ValueError('every beacon must be more than 5 cm above the lens (heights above lens: %s)'
-                             % np.array2string(self.heights, precision=3))
+            raise ValueError('every beacon must be more than 5 cm above the lens (heights above '
+                             'lens: %s)' % np.array2string(self.heights, precision=3))
         baselines = np.hypot(*(positions[:, None, :2] - positions[None, :, :2]).transpose(2, 0, 1))
         if np.any(baselines[~np.eye(len(positions), dtype=bool)] < 1e-3):
             raise ValueError('two beacons share the same floor point; they cannot fix a position')
@@ -182,16 +196,24 @@ class PoseSolver:
         """One frame: BeaconObservations with P == 1 (or (N,) arrays) -> PoseResult."""
         return self.solve_frame(FrameObservations.from_batch(observations))
 
-    def solve_pixels_frame(self, camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor=0.0,
+    def solve_pixels_frame(self, camera_model, pixels, pixel_cov, valid=None,
+                           pixel_sigma_floor=0.0,
                            lens=None):
-        """One frame from pixels (N, 2) + covariance (N, 2, 2) -> PoseResult, the scalar path.
-        ``lens``: ScalarLens.for_model(camera_model), cached by a caller solving many frames."""
+        """
+        Solve one frame from pixels (N, 2) + covariance (N, 2, 2): a PoseResult, the scalar path.
+
+        ``lens``: ScalarLens.for_model(camera_model), cached by a caller solving many frames.
+        """
         return self.solve_frame(observe_frame(camera_model, pixels, pixel_cov, valid,
                                               pixel_sigma_floor, lens))
 
     def solve_frame(self, obs):
-        """FrameObservations -> PoseResult: the batch algorithm in plain floats (same gates,
-        same iterations, same results to rounding) at a few percent of numpy's call overhead."""
+        """
+        Solve FrameObservations to a PoseResult: the batch algorithm in plain floats.
+
+        Same gates, same iterations, same results to rounding, at a few percent of numpy's call
+        overhead.
+        """
         if len(obs.omega) != self.beacon_count:
             raise ValueError('observations have %d beacons, the map has %d'
                              % (len(obs.omega), self.beacon_count))
@@ -203,7 +225,7 @@ class PoseSolver:
             return self.solve_batch(_batch_of_one(obs)).frame(0)
 
     def solve_batch(self, obs):
-        """BeaconObservations over P frames -> PoseBatch."""
+        """Solve BeaconObservations over P frames to a PoseBatch."""
         # Extreme inputs may overflow in one frame; the finiteness gates reject that frame.
         with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
             return self._solve_batch(obs)
@@ -215,7 +237,8 @@ class PoseSolver:
         cov = np.asarray(obs.cov, dtype=float)
         frames, beacons = omega.shape
         if beacons != self.beacon_count:
-            raise ValueError('observations have %d beacons, the map has %d' % (beacons, self.beacon_count))
+            raise ValueError('observations have %d beacons, the map has %d'
+                             % (beacons, self.beacon_count))
         valid = np.asarray(obs.valid, dtype=bool) & np.isfinite(omega) & np.isfinite(alpha) \
             & np.all(np.isfinite(cov), axis=(-1, -2))
         omega = np.where(valid, omega, 0.5)
@@ -242,7 +265,8 @@ class PoseSolver:
         both = range_ok & bearing_ok
         inverse = _inverse_2x2(np.where(both[..., None, None], cov, _EYE2))
         info[..., 0, 0] = np.where(both, inverse[..., 0, 0], _reciprocal(cov[..., 0, 0], range_ok))
-        info[..., 1, 1] = np.where(both, inverse[..., 1, 1], _reciprocal(cov[..., 1, 1], bearing_ok))
+        info[..., 1, 1] = np.where(both, inverse[..., 1, 1],
+                                   _reciprocal(cov[..., 1, 1], bearing_ok))
         info[..., 0, 1] = info[..., 1, 0] = np.where(both, inverse[..., 0, 1], 0.0)
         if any_zenith:
             info = np.where(zenith[..., None, None], _inverse_2x2(tangent_cov), info)
@@ -250,7 +274,8 @@ class PoseSolver:
         # ---- closed-form start from the first two beacons with ranges
         has_range = range_ok | zenith
         reason[has_range.sum(axis=1) < 2] = TOO_FEW_BEACONS
-        reason[(reason == OK) & (bearing_ok.sum(axis=1) + zenith.sum(axis=1) == 0)] = UNDERDETERMINED
+        unobservable = bearing_ok.sum(axis=1) + zenith.sum(axis=1) == 0
+        reason[(reason == OK) & unobservable] = UNDERDETERMINED
         order = np.argsort(~has_range, axis=1, kind='stable')
         first, second = order[:, 0], order[:, 1 % beacons]
         rows = np.arange(frames)
@@ -299,7 +324,8 @@ class PoseSolver:
         reason[(reason == OK) & ~(step_norm < max(cfg.convergence_step, 1e-6))] = NOT_CONVERGED
         half_trace = 0.5 * (pose_cov[:, 0, 0] + pose_cov[:, 1, 1])
         half_difference = 0.5 * (pose_cov[:, 0, 0] - pose_cov[:, 1, 1])
-        position_std = np.sqrt(np.maximum(half_trace + np.hypot(half_difference, pose_cov[:, 0, 1]), 0.0))
+        position_std = np.sqrt(np.maximum(half_trace
+                                          + np.hypot(half_difference, pose_cov[:, 0, 1]), 0.0))
         yaw_std = np.sqrt(np.maximum(pose_cov[:, 2, 2], 0.0))
         reason[(reason == OK) & (position_std > 1e3)] = UNDERDETERMINED
         reason[(reason == OK) & ~((position_std <= cfg.max_position_std)
@@ -307,12 +333,16 @@ class PoseSolver:
         ok = reason == OK
         nan = np.where(ok, 0.0, np.nan)
         return PoseBatch(x=state[:, 0] + nan, y=state[:, 1] + nan, yaw=state[:, 2] + nan,
-                         cov=pose_cov + nan[:, None, None], ok=ok, reason=reason, chi2=chi2, dof=dof,
+                         cov=pose_cov + nan[:, None, None], ok=ok, reason=reason, chi2=chi2,
+                         dof=dof,
                          used=range_ok | bearing_ok | zenith, zenith=zenith, horizon=horizon)
 
     def _solve_frame(self, obs):
-        """solve_batch for P == 1, line by line (see the comments there); loops run over the
-        few beacons and the Gauss-Newton iterations only."""
+        """
+        Run solve_batch for P == 1, line by line (see the comments there).
+
+        Loops run over the few beacons and the Gauss-Newton iterations only.
+        """
         cfg = self.config
         beacons = self._beacon_rows
         n = len(beacons)
@@ -325,8 +355,8 @@ class PoseSolver:
         min_incidence, max_incidence = cfg.min_incidence, cfg.max_incidence
         for i in range(n):
             w, a, c = obs.omega[i], obs.alpha[i], tuple(obs.cov[i])
-            if not (obs.valid[i] and isfinite(w) and isfinite(a) and isfinite(c[0]) and isfinite(c[1])
-                    and isfinite(c[2]) and isfinite(c[3])):
+            if not (obs.valid[i] and isfinite(w) and isfinite(a) and isfinite(c[0])
+                    and isfinite(c[1]) and isfinite(c[2]) and isfinite(c[3])):
                 continue
             omega[i], alpha[i], cov[i] = w, a, c
             if w < min_incidence:
@@ -414,11 +444,13 @@ class PoseSolver:
         yaw_std = _sqrt(_nan_max0(pose_cov[2][2]))
         if reason == OK and position_std > 1e3:
             reason = UNDERDETERMINED
-        if reason == OK and not (position_std <= cfg.max_position_std and yaw_std <= cfg.max_yaw_std):
+        if reason == OK \
+                and not (position_std <= cfg.max_position_std and yaw_std <= cfg.max_yaw_std):
             reason = UNCERTAIN
         used = np.array([range_ok[i] or bearing_ok[i] or zenith[i] for i in range(n)])
         if reason != OK:
-            return PoseResult(ok=False, reason=reason, cov=np.full((3, 3), np.nan), chi2=chi2, dof=dof,
+            return PoseResult(ok=False, reason=reason, cov=np.full((3, 3), np.nan), chi2=chi2,
+                              dof=dof,
                               used=used, zenith=np.array(zenith), horizon=np.array(horizon))
         return PoseResult(ok=True, reason=OK, x=state[0], y=state[1], yaw=state[2],
                           cov=np.array(pose_cov), chi2=chi2, dof=dof, used=used,
@@ -467,7 +499,7 @@ class PoseSolver:
                  (n02, n12, n22 + _REGULARISATION)), (g0, g1, g2), rwr)
 
     def predict_angles(self, x, y, yaw):
-        """Noise-free (omega, alpha) (P, N) of every beacon seen from poses (P,) - for tests/sims."""
+        """Predict noise-free (omega, alpha) (P, N) of each beacon from poses (P,): tests, sims."""
         state = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float),
                                              np.asarray(yaw, float)), axis=-1).reshape(-1, 3)
         dx = self.positions[:, 0] - state[:, 0:1]
@@ -477,8 +509,11 @@ class PoseSolver:
 
     # ---------------------------------------------------------------- internals
     def _residuals(self, state, omega, alpha, tangent, zenith):
-        """Residuals (P, N, 2) and their Jacobians (P, N, 2, 3) w.r.t. (x, y, yaw): (omega, alpha)
-        for most beacons, the tangent for beacons overhead."""
+        """
+        Return residuals (P, N, 2) and their Jacobians (P, N, 2, 3) w.r.t. (x, y, yaw).
+
+        (omega, alpha) for most beacons, the tangent for beacons overhead.
+        """
         dx = self.positions[:, 0] - state[:, 0:1]
         dy = self.positions[:, 1] - state[:, 1:2]
         range2 = np.maximum(dx * dx + dy * dy, _TINY_RANGE2)
@@ -498,18 +533,24 @@ class PoseSolver:
             cos, sin = np.cos(state[:, 2:3]), np.sin(state[:, 2:3])
             forward = (cos * dx + sin * dy) / heights      # map offset rotated into base_link
             left = (-sin * dx + cos * dy) / heights
-            tangent_residual = np.stack([tangent[..., 0] - forward, tangent[..., 1] - left], axis=-1)
+            tangent_residual = np.stack([tangent[..., 0] - forward, tangent[..., 1] - left],
+                                        axis=-1)
             tangent_jacobian = np.stack([
                 np.stack([-cos / heights + 0 * dx, -sin / heights + 0 * dx, left], axis=-1),
-                np.stack([sin / heights + 0 * dx, -cos / heights + 0 * dx, -forward], axis=-1)], axis=-2)
+                np.stack([sin / heights + 0 * dx, -cos / heights + 0 * dx, -forward],
+                         axis=-1)], axis=-2)
             residual = np.where(zenith[..., None], tangent_residual, residual)
             jacobian = np.where(zenith[..., None, None], tangent_jacobian, jacobian)
         return residual, jacobian
 
 
 def _solve_3x3(normal, gradient):
-    """Batched solve that never raises: a numerically singular frame gets a NaN step (and is
-    then reported as underdetermined) instead of failing the whole batch."""
+    """
+    Solve batched 3x3 systems without ever raising.
+
+    A numerically singular frame gets a NaN step (and is then reported as underdetermined)
+    instead of failing the whole batch.
+    """
     with np.errstate(all='ignore'):
         try:
             return np.linalg.solve(normal, gradient[..., None])[..., 0]
@@ -524,7 +565,8 @@ def _invert_3x3(normal):
         except np.linalg.LinAlgError:
             finite = np.all(np.isfinite(normal), axis=(1, 2))
             inverse = np.full(normal.shape, np.nan)
-            good = finite & (np.abs(np.linalg.det(np.where(finite[:, None, None], normal, 0.0))) > 1e-300)
+            good = finite & (np.abs(np.linalg.det(np.where(finite[:, None, None],
+                                                           normal, 0.0))) > 1e-300)
             if np.any(good):
                 inverse[good] = np.linalg.pinv(normal[good])
             return inverse
@@ -552,7 +594,7 @@ def _inverse_2x2(matrices):
 
 
 def _tangents(obs, omega, alpha, cov):
-    """The observations' tangents, or (when absent) their first-order form from the angles."""
+    """Return the observations' tangents, or (when absent) their first-order form from angles."""
     if obs.tangent is not None and obs.tangent_cov is not None:
         return np.asarray(obs.tangent, dtype=float), np.asarray(obs.tangent_cov, dtype=float)
     tan, sec2 = np.tan(omega), 1.0 / np.cos(omega) ** 2
@@ -569,13 +611,17 @@ def _normal_equations(jacobian, info, residual):
 
 
 def _circular_mean(angles, weights):
-    return np.arctan2(np.sum(weights * np.sin(angles), axis=-1), np.sum(weights * np.cos(angles), axis=-1))
+    return np.arctan2(np.sum(weights * np.sin(angles), axis=-1),
+                      np.sum(weights * np.cos(angles), axis=-1))
 
 
 def _two_range_intersection(p_i, p_j, rho_i, rho_j, alpha_i, alpha_j, sigma_i, sigma_j):
-    """Intersect two range circles around floor points p_i, p_j (P, 2); pick the side from the
-    bearing order. Returns x, y, and how far the circles miss each other (0 when they cut) with
-    that gap's standard deviation."""
+    """
+    Intersect two range circles around floor points p_i, p_j (P, 2).
+
+    The side comes from the bearing order. Returns x, y, and how far the circles miss each
+    other (0 when they cut) with that gap's standard deviation.
+    """
     baseline = p_j - p_i
     spacing = np.hypot(baseline[:, 0], baseline[:, 1])
     along_unit = baseline / spacing[:, None]
@@ -590,13 +636,14 @@ def _two_range_intersection(p_i, p_j, rho_i, rho_j, alpha_i, alpha_j, sigma_i, s
     return point[:, 0], point[:, 1], gap, np.hypot(sigma_i, sigma_j)
 
 
-# ---------------------------------------------------------------- plain-float helpers (solve_frame)
+# ----------------------------------------------------------------
+# plain-float helpers (solve_frame)
 def _wrap(angle):
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _sqrt(value):
-    """numpy's sqrt: NaN (not an exception) below zero."""
+    """Take the square root as numpy does: NaN (not an exception) below zero."""
     return math.sqrt(value) if value >= 0.0 else math.nan
 
 
@@ -666,11 +713,12 @@ def _two_range_intersection_scalar(beacon_i, beacon_j, rho_i, rho_j, alpha_i, al
 
 
 def _batch_of_one(obs):
-    """FrameObservations -> BeaconObservations with P == 1."""
+    """Turn FrameObservations into BeaconObservations with P == 1."""
     tangent = tangent_cov = None
     if obs.tangent is not None and obs.tangent_cov is not None:
         tangent = np.array(obs.tangent, dtype=float).reshape(1, -1, 2)
         tangent_cov = np.array(obs.tangent_cov, dtype=float).reshape(1, -1, 2, 2)
-    return BeaconObservations(np.array(obs.omega, dtype=float)[None], np.array(obs.alpha, dtype=float)[None],
+    return BeaconObservations(np.array(obs.omega, dtype=float)[None],
+                              np.array(obs.alpha, dtype=float)[None],
                               np.array(obs.cov, dtype=float).reshape(1, -1, 2, 2),
                               np.array(obs.valid, dtype=bool)[None], tangent, tangent_cov)

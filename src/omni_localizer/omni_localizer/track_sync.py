@@ -1,4 +1,5 @@
-"""Group beacon tracks by image stamp (exact match) into frames for the solver (no rclpy).
+"""
+Group beacon tracks by image stamp (exact match) into frames for the solver (no rclpy).
 
 A frame is complete once every beacon has either sent its track for that stamp or said (on its
 status topic) that it is not tracking in that frame; a frame still incomplete ``timeout`` seconds
@@ -63,8 +64,11 @@ class TrackSynchronizer:
         return len(self._pending)
 
     def add_track(self, name, stamp_ns, pixel, pixel_cov, now):
-        """A beacon's (u, v) and 2x2 pixel covariance for the image with ``stamp_ns``.
-        Returns False (and counts it) when that frame was already released."""
+        """
+        Add a beacon's (u, v) and 2x2 pixel covariance for the image with ``stamp_ns``.
+
+        Returns False (and counts it) when that frame was already released.
+        """
         self._restart_on_repeat(name, stamp_ns)
         entry = self._entry(name, stamp_ns, now, reopen=True)
         if entry is None:
@@ -77,7 +81,7 @@ class TrackSynchronizer:
         return True
 
     def add_absent(self, name, stamp_ns, now):
-        """The beacon's tracker processed this frame but is not tracking (lost / waiting)."""
+        """Record that the beacon's tracker saw this frame but is not tracking (lost / waiting)."""
         self._restart_on_repeat(name, stamp_ns)
         entry = self._entry(name, stamp_ns, now)
         if entry is None:
@@ -96,7 +100,7 @@ class TrackSynchronizer:
             memory.clear()
 
     def mark_solved(self, stamp_ns):
-        """The frame gave a pose: later messages for it are late, not a reason to re-solve."""
+        """Mark the frame solved: later messages for it are late, not a reason to re-solve."""
         self._unsolved.pop(int(stamp_ns), None)
 
     def pop_ready(self, now):
@@ -148,5 +152,6 @@ class TrackSynchronizer:
         while len(self._unsolved) > self._remember:
             self._unsolved.popitem(last=False)
         valid = np.all(np.isfinite(entry.pixels), axis=1)
-        return SyncedFrame(stamp_ns=stamp, pixels=entry.pixels.copy(), pixel_cov=entry.pixel_cov.copy(),
+        return SyncedFrame(stamp_ns=stamp, pixels=entry.pixels.copy(),
+                           pixel_cov=entry.pixel_cov.copy(),
                            valid=valid, complete=complete, first_seen=entry.first_seen)

@@ -13,9 +13,10 @@ def lens_model():
 
 
 def beacon_rays_base(poses, beacons, lens_height):
-    """poses (P, 3) of (x, y, yaw) -> (P, N, 3) rays lens -> beacon in base_link."""
+    """Map poses (P, 3) of (x, y, yaw) to (P, N, 3) rays lens -> beacon in base_link."""
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
-    d = beacons[None, :, :] - np.stack([poses[:, 0], poses[:, 1], np.full(len(poses), lens_height)],
+    d = beacons[None, :, :] - np.stack([poses[:, 0], poses[:, 1],
+                                        np.full(len(poses), lens_height)],
                                        axis=-1)[:, None, :]
     c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
     # map -> base: rotate by -yaw

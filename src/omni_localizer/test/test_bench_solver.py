@@ -1,4 +1,5 @@
-"""Solver cost (target: <= 50 us per pose). Results are asserted for correctness, never for time.
+"""
+Solver cost (target: <= 50 us per pose). Results are asserted for correctness, never for time.
 
 pytest-benchmark prints the table (group pose_solver): the node's one-frame scalar path
 (observe_frame + solve_frame), the same frame through the numpy batch path, and a batch of 1000.
@@ -6,7 +7,8 @@ pytest-benchmark prints the table (group pose_solver): the node's one-frame scal
 import numpy as np
 import pytest
 
-from omni_localizer.beacon_observations import FrameObservations, ScalarLens, observe_frame, observe_pixels
+from omni_localizer.beacon_observations import (FrameObservations, ScalarLens, observe_frame,
+                                                observe_pixels)
 from omni_localizer.pose_solver import PoseSolver
 from synthetic import LENS_HEIGHT, PAPER_BEACONS, isotropic_cov, lens_model, render_pixels
 
@@ -23,7 +25,8 @@ def setup():
     poses = _poses(1000)
     poses[np.abs(poses[:, 1]) < 0.1, 1] = 0.5
     pixels = render_pixels(model, poses) + np.random.default_rng(1).normal(0, 0.3, (1000, 2, 2))
-    return model, PoseSolver(PAPER_BEACONS, LENS_HEIGHT), poses, pixels, isotropic_cov(1000, 2, 0.3)
+    return model, PoseSolver(PAPER_BEACONS, LENS_HEIGHT), poses, pixels, isotropic_cov(
+        1000, 2, 0.3)
 
 
 @pytest.mark.benchmark(group='pose_solver')
@@ -37,7 +40,7 @@ def test_bench_single_pose_from_angles(benchmark, setup):
 
 @pytest.mark.benchmark(group='pose_solver')
 def test_bench_single_frame_pixels_to_angles(benchmark, setup):
-    """One frame's pixel -> (omega, alpha) + covariance (10 warm-started scalar Newton inversions)."""
+    """Observe one frame: pixel -> (omega, alpha) + covariance (10 warm-started scalar Newtons)."""
     model, solver, poses, pixels, cov = setup
     lens = ScalarLens.for_model(model)
     obs = benchmark(observe_frame, model, pixels[0], cov[0], None, 0.1, lens)

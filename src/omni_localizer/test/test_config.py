@@ -24,7 +24,8 @@ def test_default_yaml_matches_declared_defaults():
     declared = {spec.name: spec.default for spec in PARAMETERS}
     assert set(values) == set(declared)
     for name, default in declared.items():
-        assert values[name] == pytest.approx(default) if isinstance(default, float) else values[name] == default
+        expected = pytest.approx(default) if isinstance(default, float) else default
+        assert values[name] == expected
     for spec in PARAMETERS:
         spec.check(values[spec.name])
         assert spec.description

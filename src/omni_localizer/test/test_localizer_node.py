@@ -47,16 +47,21 @@ def graph(node_processes, ros_node):
     proc = node_processes.start('omni_localizer', 'localizer', params={'sync_timeout': 0.5})
     assert wait_for_node(ros_node, '/localizer'), proc.log()
     poses, paths, diagnostics = [], [], []
-    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', poses.append, RELIABLE_QOS)
+    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
+                                 poses.append, RELIABLE_QOS)
     ros_node.create_subscription(Path, '/agv/path', paths.append, LATCHED_QOS)
     ros_node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, RELIABLE_QOS)
     publishers = {}
     for name in 'ab':
-        publishers[name] = (ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % name, RELIABLE_QOS),
-                            ros_node.create_publisher(DiagnosticArray, '/omni/beacon_%s/status' % name,
+        publishers[name] = (ros_node.create_publisher(Odometry,
+                                                      '/omni/beacon_%s/track' % name,
+                                                      RELIABLE_QOS),
+                            ros_node.create_publisher(DiagnosticArray,
+                                                      '/omni/beacon_%s/status' % name,
                                                       RELIABLE_QOS))
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() > 0
-                                            for pair in publishers.values() for p in pair), 15.0), proc.log()
+                                            for pair in publishers.values()
+                                            for p in pair), 15.0), proc.log()
     return proc, ros_node, publishers, poses, paths, diagnostics
 
 
@@ -74,7 +79,8 @@ def test_poses_from_synthetic_tracks_in_both_half_planes(graph):
     for stamp, truth in zip(stamps, POSES):
         pose = by_stamp[stamp_to_ns(stamp)]
         assert pose.header.frame_id == 'map'
-        assert math.hypot(pose.pose.pose.position.x - truth[0], pose.pose.pose.position.y - truth[1]) < 1e-6
+        assert math.hypot(pose.pose.pose.position.x - truth[0],
+                          pose.pose.pose.position.y - truth[1]) < 1e-6
         assert abs(wrap_angle(quaternion_to_yaw(pose.pose.pose.orientation) - truth[2])) < 1e-6
         cov = np.array(pose.pose.covariance).reshape(6, 6)
         assert 0 < cov[0, 0] < 1e-2 and 0 < cov[5, 5] < 1e-2 and cov[2, 2] >= 1e3
@@ -114,7 +120,8 @@ def test_bad_and_lost_input_publishes_nothing_and_the_node_goes_on(graph):
                 if status.name == 'localizer':
                     return {kv.key: kv.value for kv in status.values}
         return None
-    assert spin_until(node, lambda: (localizer_status() or {}).get('rejected_too_few_beacons') == '2',
+    assert spin_until(node,
+                      lambda: (localizer_status() or {}).get('rejected_too_few_beacons') == '2',
                       5.0), localizer_status()
     values = localizer_status()
     assert values['rejected_ranges_do_not_intersect'] == '1' and values['bad_input_count'] == '1'
@@ -136,9 +143,12 @@ def test_three_beacons_from_parameters(node_processes, ros_node):
         'sync_timeout': 2.0})
     assert wait_for_node(ros_node, '/localizer'), proc.log()
     poses = []
-    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', poses.append, RELIABLE_QOS)
-    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n, RELIABLE_QOS) for n in 'abc'}
-    statuses = {n: ros_node.create_publisher(DiagnosticArray, '/omni/beacon_%s/status' % n, RELIABLE_QOS)
+    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
+                                 poses.append, RELIABLE_QOS)
+    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n, RELIABLE_QOS)
+              for n in 'abc'}
+    statuses = {n: ros_node.create_publisher(DiagnosticArray,
+                                             '/omni/beacon_%s/status' % n, RELIABLE_QOS)
                 for n in 'abc'}
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() > 0 for p in
                                             list(tracks.values()) + list(statuses.values())), 15.0)
@@ -154,6 +164,7 @@ def test_three_beacons_from_parameters(node_processes, ros_node):
     assert spin_until(ros_node, lambda: len(poses) >= 2, 1.5), proc.log()
     for pose in poses:
         expected = truth[0] if pose.header.stamp.sec == 300 else truth[1]
-        assert math.hypot(pose.pose.pose.position.x - expected[0], pose.pose.pose.position.y - expected[1]) < 1e-6
+        assert math.hypot(pose.pose.pose.position.x - expected[0],
+                          pose.pose.pose.position.y - expected[1]) < 1e-6
         assert abs(wrap_angle(quaternion_to_yaw(pose.pose.pose.orientation) - expected[2])) < 1e-6
     assert sorted(p.header.stamp.sec for p in poses) == [300, 301]

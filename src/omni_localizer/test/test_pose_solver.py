@@ -78,7 +78,8 @@ def test_single_frame_api_matches_batch():
     obs = observe_pixels(model, pixels, isotropic_cov(1, 2, 0.5)[0])
     result = solver.solve(obs)
     assert result.ok and result.reason_key == 'ok' and result.message == 'ok'
-    assert abs(result.x - 0.8) < 1e-8 and abs(result.y + 1.2) < 1e-8 and abs(result.yaw - 2.5) < 1e-8
+    assert abs(result.x - 0.8) < 1e-8 and abs(result.y + 1.2) < 1e-8 and abs(
+        result.yaw - 2.5) < 1e-8
     assert result.cov.shape == (3, 3) and result.dof == 1
 
 
@@ -127,7 +128,8 @@ def test_covariance_scales_with_pixel_sigma_and_matches_monte_carlo():
         empirical = np.cov(errors.T)
         predicted = large.cov[index]
         # standard deviations within 10 %, correlations within 0.06
-        np.testing.assert_allclose(np.sqrt(np.diag(empirical)), np.sqrt(np.diag(predicted)), rtol=0.1)
+        np.testing.assert_allclose(np.sqrt(np.diag(empirical)),
+                                   np.sqrt(np.diag(predicted)), rtol=0.1)
         d_e, d_p = np.sqrt(np.diag(empirical)), np.sqrt(np.diag(predicted))
         np.testing.assert_allclose(empirical / np.outer(d_e, d_e), predicted / np.outer(d_p, d_p),
                                    atol=0.06)
@@ -175,8 +177,8 @@ def test_inconsistent_bearings_are_rejected():
     batch = solver.solve_pixels(model, pixels, isotropic_cov(1, 2, 0.5))
     assert batch.reason[0] == ps.INCONSISTENT
     # the same input passes when the chi-square gate is disabled
-    loose = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT, ps.SolverConfig(consistency_p_value=0.0,
-                                                                   max_iterations=50))
+    loose = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT,
+                          ps.SolverConfig(consistency_p_value=0.0, max_iterations=50))
     assert loose.solve_pixels(model, pixels, isotropic_cov(1, 2, 0.5)).ok[0]
 
 

@@ -1,5 +1,8 @@
-"""The one-frame scalar path (observe_frame + PoseSolver.solve_frame) gives the batch path's
-results: same reasons, poses and covariances to 1e-9, on valid and on degenerate inputs."""
+"""
+The one-frame scalar path (observe_frame + PoseSolver.solve_frame) gives the batch's results.
+
+Same reasons, poses and covariances to 1e-9, on valid and on degenerate inputs.
+"""
 import math
 
 import numpy as np
@@ -15,15 +18,21 @@ THREE_BEACONS = np.array([[0.0, 0.0, 2.43], [1.67, 0.0, 2.46], [0.5, 2.2, 2.9]])
 
 
 def _random_frames(beacons, count, seed):
-    """Pixels, covariances and valid flags of ``count`` frames, about a third of them broken on
-    purpose: NaN, missing, non-positive-definite covariance, beacons overhead or on the horizon,
-    shrunk or rotated pixels (ranges that miss, bearings that disagree), huge noise."""
+    """
+    Make pixels, covariances and valid flags of ``count`` frames, a third broken on purpose.
+
+    Broken as: NaN, missing, non-positive-definite covariance, beacons overhead or on the horizon,
+    shrunk or rotated pixels (ranges that miss, bearings that disagree), huge noise.
+    """
     rng = np.random.default_rng(seed)
     model = lens_model()
-    poses = np.stack([rng.uniform(-3.0, 4.5, count), rng.choice([-1.0, 1.0], count) * rng.uniform(0.0, 4.0, count),
+    poses = np.stack([rng.uniform(-3.0, 4.5, count),
+                      rng.choice([-1.0, 1.0], count) * rng.uniform(0.0, 4.0, count),
                       rng.uniform(-math.pi, math.pi, count)], axis=-1)
-    poses[:10, :2] = beacons[rng.integers(0, len(beacons), 10), :2] + rng.normal(0, 0.01, (10, 2))  # overhead
-    poses[10:14, :2] = [[-9.0, 0.5], [9.0, -3.0], [0.8, 9.0], [-7.0, -7.0]]                       # horizon
+    # overhead
+    poses[:10, :2] = beacons[rng.integers(0, len(beacons), 10), :2] + rng.normal(0, 0.01, (10, 2))
+    # horizon
+    poses[10:14, :2] = [[-9.0, 0.5], [9.0, -3.0], [0.8, 9.0], [-7.0, -7.0]]
     pixels = render_pixels(model, poses, beacons) + rng.normal(0.0, 0.3, (count, len(beacons), 2))
     sigma = rng.uniform(0.05, 1.5, (count, len(beacons)))
     cov = np.eye(2) * (sigma ** 2)[..., None, None]
@@ -44,7 +53,8 @@ def _random_frames(beacons, count, seed):
             pixels[index] = centre + 0.2 * (pixels[index] - centre)
         elif kind == 4:
             angle = math.radians(rng.uniform(5, 40))
-            rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+            rot = np.array([[math.cos(angle), -math.sin(angle)],
+                            [math.sin(angle), math.cos(angle)]])
             pixels[index, beacon] = centre + rot @ (pixels[index, beacon] - centre)
         elif kind == 5:
             cov[index] *= 1e4
@@ -70,7 +80,8 @@ def _assert_same(single, batch, index, tolerance=1e-9):
     assert abs(single.chi2 - reference.chi2) <= tolerance * max(1.0, reference.chi2)
 
 
-@pytest.mark.parametrize('beacons,seed', [(PAPER_BEACONS, 0), (PAPER_BEACONS, 1), (THREE_BEACONS, 2)])
+@pytest.mark.parametrize('beacons,seed',
+                         [(PAPER_BEACONS, 0), (PAPER_BEACONS, 1), (THREE_BEACONS, 2)])
 def test_scalar_path_matches_batch_on_random_valid_and_degenerate_frames(beacons, seed):
     model, pixels, cov, valid = _random_frames(beacons, 400, seed)
     solver = ps.PoseSolver(beacons, LENS_HEIGHT, ps.SolverConfig(min_incidence=math.radians(2.0)))
@@ -94,22 +105,29 @@ def test_scalar_path_matches_batch_on_random_valid_and_degenerate_frames(beacons
             scale = np.max(np.abs(np.array(reference.cov)[ok]))
             np.testing.assert_allclose(np.array(frame.cov)[ok], np.array(reference.cov)[ok],
                                        rtol=0, atol=1e-9 * scale)
-        single = solver.solve_pixels_frame(model, pixels[index], cov[index], valid[index], floor, lens)
+        single = solver.solve_pixels_frame(model, pixels[index], cov[index],
+                                           valid[index], floor, lens)
         _assert_same(single, batch, 0)
         reasons.add(single.reason)
     # the random set really covered the degenerate cases, not only good frames
-    assert {ps.OK, ps.TOO_FEW_BEACONS, ps.RANGES_DO_NOT_INTERSECT, ps.INCONSISTENT} <= reasons, reasons
+    assert {ps.OK, ps.TOO_FEW_BEACONS, ps.RANGES_DO_NOT_INTERSECT,
+            ps.INCONSISTENT} <= reasons, reasons
 
 
 def test_scalar_path_matches_the_whole_batch_for_good_frames():
-    """In a batch every frame iterates until the slowest converges. Those extra steps (each below
-    convergence_step) move a good frame's linearisation point a little: 1e-8 instead of 1e-9."""
+    """
+    In a batch every frame iterates until the slowest converges.
+
+    Those extra steps (each below convergence_step) move a good frame's linearisation point a
+    little: 1e-8 instead of 1e-9.
+    """
     model, pixels, cov, valid = _random_frames(PAPER_BEACONS, 200, 5)
     solver = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT)
     batch = solver.solve_pixels(model, pixels, cov, valid, 0.1)
     lens = ScalarLens.for_model(model)
     for index in np.flatnonzero(batch.ok):
-        single = solver.solve_pixels_frame(model, pixels[index], cov[index], valid[index], 0.1, lens)
+        single = solver.solve_pixels_frame(model, pixels[index], cov[index],
+                                           valid[index], 0.1, lens)
         _assert_same(single, batch, index, tolerance=1e-8)
 
 
@@ -124,16 +142,19 @@ def test_zenith_tangents_derived_from_angles_when_absent():
     assert solver.solve_batch(BeaconObservations(omega, alpha, cov, valid)).zenith.any()
     for index in range(len(poses)):
         one = slice(index, index + 1)
-        batch = solver.solve_batch(BeaconObservations(omega[one], alpha[one], cov[one], valid[one]))
+        batch = solver.solve_batch(BeaconObservations(omega[one], alpha[one],
+                                                      cov[one], valid[one]))
         obs = FrameObservations(omega[index].tolist(), alpha[index].tolist(),
-                                [tuple(c) for c in cov[index].reshape(-1, 4).tolist()], [True, True])
+                                [tuple(c) for c in cov[index].reshape(-1, 4).tolist()],
+                                [True, True])
         _assert_same(solver.solve_frame(obs), batch, 0)
 
 
 def test_pathological_numbers_fall_back_to_numpy_semantics():
     solver = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT)
     obs = FrameObservations(omega=[0.7, 0.6], alpha=[1.0, -1.0],
-                            cov=[(1e-6, 0.0, 0.0, 1e-6), (1e300, 0.0, 0.0, 1e300)], valid=[True, True])
+                            cov=[(1e-6, 0.0, 0.0, 1e-6), (1e300, 0.0, 0.0, 1e300)],
+                            valid=[True, True])
     result = solver.solve_frame(obs)
     assert not result.ok and np.isnan(result.x)
     with pytest.raises(ValueError, match='the map has 3'):
@@ -149,7 +170,8 @@ def test_other_camera_models_use_their_own_pixel_to_ray():
     assert ScalarLens.for_model(model) is None
     pixels = render_pixels(lens_model(), np.array([[1.0, 1.2, 0.4]]))[0] + [1.0, 0.0]
     frame = observe_frame(model, pixels, isotropic_cov(1, 2, 0.3)[0])
-    reference = FrameObservations.from_batch(observe_pixels(model, pixels, isotropic_cov(1, 2, 0.3)[0]))
+    reference = FrameObservations.from_batch(observe_pixels(model, pixels,
+                                                            isotropic_cov(1, 2, 0.3)[0]))
     assert frame.omega == reference.omega and frame.alpha == reference.alpha
     solver = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT)
     result = solver.solve_frame(frame)

@@ -42,7 +42,8 @@ def test_lost_status_completes_a_frame_and_timeout_releases_stragglers():
     assert sync.add_track('b', 2, [5.0, 6.0], COV, now=0.7)
     assert sync.reopened == 1
     (again,) = sync.pop_ready(now=0.7)
-    assert again.stamp_ns == 2 and again.valid.tolist() == [True, True, False] and not again.complete
+    assert again.stamp_ns == 2 and again.valid.tolist() == [True, True, False]
+    assert not again.complete
     np.testing.assert_allclose(again.pixels[:2], [[1, 1], [5, 6]])
     # a late status for a released frame changes nothing
     assert not sync.add_absent('c', 2, now=0.8) and sync.pending_count == 0
@@ -90,7 +91,8 @@ def test_track_measurement_conversion_and_validation():
 def test_status_state():
     array = DiagnosticArray()
     array.header.stamp.sec = 3
-    array.status = [DiagnosticStatus(name='beacon_a', values=[KeyValue(key='state', value='lost')])]
+    array.status = [DiagnosticStatus(name='beacon_a',
+                                     values=[KeyValue(key='state', value='lost')])]
     assert lm.status_state(array, 'beacon_a') == (3 * 10**9, 'lost')
     assert lm.status_state(array, 'beacon_b') == (3 * 10**9, None)
 
@@ -121,7 +123,8 @@ def test_calibration_file_gives_the_camera_model(tmp_path):
     model = FisheyeModel(231.5, 401.0, 398.5, [0.02, -0.002])
     path = str(tmp_path / 'calibration.yaml')
     save_calibration(path, model, figures={'rms_px': 0.05})
-    assert camera_model_from_parameters(SimpleNamespace(calibration_file=path)).to_dict() == model.to_dict()
+    loaded = camera_model_from_parameters(SimpleNamespace(calibration_file=path))
+    assert loaded.to_dict() == model.to_dict()
     # omni_calib's validation applies: a tampered file or a bare model mapping is refused clearly
     text = open(path).read().replace('odd_polynomial_equidistant', 'pinhole')
     open(path, 'w').write(text)
@@ -132,7 +135,8 @@ def test_calibration_file_gives_the_camera_model(tmp_path):
     with pytest.raises(ParameterError, match='camera model'):
         camera_model_from_parameters(SimpleNamespace(calibration_file=str(bare)))
     with pytest.raises(ParameterError, match='camera model'):
-        camera_model_from_parameters(SimpleNamespace(calibration_file=str(tmp_path / 'missing.yaml')))
+        camera_model_from_parameters(
+            SimpleNamespace(calibration_file=str(tmp_path / 'missing.yaml')))
 
 
 def test_a_replayed_bag_restarts_the_synchroniser():

@@ -1,4 +1,5 @@
-"""The bag library: named, seeded, byte-reproducible bags rendered from the paper room.
+"""
+The bag library: named, seeded, byte-reproducible bags rendered from the paper room.
 
 Each bag is a rosbag2 MCAP directory (omni_common.bag_io.BagWriter: metadata version 9, zstd
 chunks with CRCs) with a ``truth.yaml`` beside its data file holding what the bag cannot carry in
@@ -56,6 +57,7 @@ class LibraryError(Exception):
 @dataclass
 class BagPlan:
     """Everything needed to render one trajectory bag."""
+
     name: str
     purpose: str
     scene: Scene
@@ -68,8 +70,11 @@ class BagPlan:
 # ------------------------------------------------------------------------------ scene variants
 def _with_occluder(scene_dict, trajectory, beacon_index, start, end, ramp=0.3, height=1.9,
                    radius=0.15, slide=0.45):
-    """Add a dark disc that slides onto the line of sight to a beacon, hides it fully from
-    ``start`` to ``end`` (s), and slides off again: keyframes follow the moving robot."""
+    """
+    Add a dark disc that slides onto the line of sight to a beacon and off again.
+
+    It hides the beacon fully from ``start`` to ``end`` (s); keyframes follow the moving robot.
+    """
     scene = Scene(scene_dict)
     beacon = scene.beacons[beacon_index].position
     times = np.arange(start - ramp, end + ramp + 1e-9, trajectory.dt)
@@ -145,8 +150,11 @@ def _plan_dropped(name, base):
 
 
 def _seeded_scene(base, run):
-    """The base scene with a noise seed of its own per run (a full run and its committed excerpt
-    share one, so their common frames are byte-identical)."""
+    """
+    Return the base scene with a noise seed of its own per run.
+
+    A full run and its committed excerpt share one, so their common frames are byte-identical.
+    """
     data = copy.deepcopy(base)
     data['sensor']['seed'] = (int(data['sensor'].get('seed', 0)) + zlib.crc32(run.encode())) \
         % (2 ** 31 - 1)
@@ -322,7 +330,8 @@ def write_calibration_bag(path, model, n_views, progress=True, seed=0):
                          bgr_to_image(image, ns_to_stamp(ns), CAMERA_FRAME))
     truth = {
         'bag': Path(path).name,
-        'purpose': 'calibration targets through the true lens (paper sections 2-3 + checkerboards)',
+        'purpose': 'calibration targets through the true lens (paper sections 2-3 + '
+                   'checkerboards)',
         'camera': model.to_dict(),
         'topics': dict(CALIBRATION_TOPICS),
         'cylinder': dict(cylinder_truth, stamp_ns=stamps['cylinder'][0]),
@@ -393,7 +402,8 @@ def read_manifest(root):
 
 # ------------------------------------------------------------------------------ read-back
 def verify_bag(path):
-    """Read a bag back completely and check it against its truth.yaml; returns a summary dict.
+    """
+    Read a bag back completely and check it against its truth.yaml; returns a summary dict.
 
     Raises LibraryError (one line) on any mismatch: missing topics, counts, image size/encoding,
     undecodable messages, metadata version or compression.
@@ -419,7 +429,8 @@ def verify_bag(path):
                 if hasattr(msg, 'encoding'):
                     image = image_to_bgr(msg)
                     if image.shape != (camera['height'], camera['width'], 3):
-                        raise LibraryError('%s: %s image has shape %s' % (path, topic, image.shape))
+                        raise LibraryError('%s: %s image has shape %s'
+                                           % (path, topic, image.shape))
     except (BagError, ImageDecodeError) as exc:
         raise LibraryError('%s: %s' % (path, exc)) from None
     if 'frames' in truth:
@@ -440,8 +451,12 @@ def verify_bag(path):
 
 # ------------------------------------------------------------------------------ cache
 def _source_files():
-    """Everything whose change can change a bag's bytes: this package, the camera model, the
-    calibration targets the calibration scenes draw, the bag writer and the image codec."""
+    """
+    List everything whose change can change a bag's bytes.
+
+    That is this package, the camera model, the calibration targets the calibration scenes draw,
+    the bag writer and the image codec.
+    """
     import importlib
     package = Path(__file__).resolve().parent
     # Node modules (*_node.py) only wire topics; they cannot change a bag's bytes.
@@ -465,8 +480,12 @@ def generator_hash(scene_path=None):
 
 
 def bags_root():
-    """The workspace's bags/ folder (``OMNI_BAGS_DIR`` overrides): found by walking up from this
-    file to the folder holding both src/ and bags/ (works from the source tree and install/)."""
+    """
+    Return the workspace's bags/ folder (``OMNI_BAGS_DIR`` overrides).
+
+    Found by walking up from this file to the folder holding both src/ and bags/ (works from the
+    source tree and install/).
+    """
     override = os.environ.get('OMNI_BAGS_DIR')
     if override:
         return Path(override)
@@ -487,12 +506,13 @@ def _locked(lock_path):
 
 
 def is_cached(name, scene_path=None):
-    """True when ensure_bag(name) would return at once, without rendering."""
+    """Tell whether ensure_bag(name) would return at once, without rendering."""
     return (bags_root() / 'generated' / generator_hash(scene_path) / name / TRUTH_FILE).is_file()
 
 
 def ensure_bag(name, scene_path=None, progress=True):
-    """Path (str) of the named bag in the cache, rendering it once (tqdm bar) if missing.
+    """
+    Path (str) of the named bag in the cache, rendering it once (tqdm bar) if missing.
 
     Safe under concurrent callers: one renders while the others wait on a lock; the bag appears
     by an atomic rename, so a half-written bag is never returned.
@@ -517,7 +537,8 @@ def ensure_bag(name, scene_path=None, progress=True):
 
 
 def prune_cache(scene_path=None):
-    """Delete cached bag folders of other generator hashes; returns the removed paths.
+    """
+    Delete cached bag folders of other generator hashes; returns the removed paths.
 
     Only ``bags/generated/<16 hex digits>`` folders are touched, never anything else there.
     """
@@ -535,7 +556,7 @@ def prune_cache(scene_path=None):
 
 
 def load_truth(bag_path):
-    """The bag's truth.yaml as plain data (validated to be a mapping)."""
+    """Load the bag's truth.yaml as plain data (validated to be a mapping)."""
     path = Path(bag_path) / TRUTH_FILE
     try:
         with open(path, 'r', encoding='utf-8') as stream:

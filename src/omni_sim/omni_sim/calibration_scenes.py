@@ -1,4 +1,5 @@
-"""Calibration scenes rendered through the true lens: cylinder (§2), strip/grid box (§3), checkerboards.
+"""
+Calibration scenes rendered through the true lens: cylinder (§2), strip/grid box (§3), boards.
 
 Every image is ray traced: each pixel is split into ``supersample`` x ``supersample`` sub-pixels,
 each sub-pixel's ray comes from ``FisheyeModel.pixel_to_ray``, is intersected analytically with
@@ -30,7 +31,8 @@ import cv2
 import numpy as np
 
 from omni_calib.fisheye_model import NOMINAL_LENS, FisheyeModel
-from omni_calib.targets import GRID_TARGET, board_object_points, grid_target_points, ideal_equidistant
+from omni_calib.targets import (GRID_TARGET, board_object_points, grid_target_points,
+                                ideal_equidistant)
 
 # The simulator's true lens (the scene YAML renders the same one); FisheyeModel(**TRUE_LENS).
 TRUE_LENS = NOMINAL_LENS
@@ -49,7 +51,7 @@ def _model_key(model):
 
 
 def supersampled_rays(model, supersample=3):
-    """(H, W, S*S, 3) float32 unit rays of every sub-pixel and (H, W, S*S) in-field mask, cached."""
+    """Get (H, W, S*S, 3) float32 sub-pixel unit rays and the (H, W, S*S) in-field mask, cached."""
     key = _model_key(model) + (supersample,)
     if key not in _ray_cache:
         offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
@@ -65,7 +67,8 @@ def supersampled_rays(model, supersample=3):
     return _ray_cache[key]
 
 
-def _finish(intensity, inside, seed, blur_sigma=0.6, noise_sigma=2.0, jpeg_quality=None, tint=None):
+def _finish(intensity, inside, seed, blur_sigma=0.6, noise_sigma=2.0,
+            jpeg_quality=None, tint=None):
     """Average sub-pixels, blur, add seeded noise, quantise to a BGR uint8 image."""
     intensity = np.where(inside, intensity, 0.0).mean(axis=-1)
     if blur_sigma > 0:
@@ -105,10 +108,12 @@ def render_cylinder(model, seed=0, supersample=3, rig=None, jpeg_quality=None):
     half_angle = 0.5 * rig['line_width'] / rig['radius']
     # Angular distance to the nearest line: its neighbours in the sorted, wrapped azimuth list.
     ordered = np.sort(azimuths)
-    ordered = np.concatenate([ordered[-1:] - 2 * np.pi, ordered, ordered[:1] + 2 * np.pi]).astype(np.float32)
+    ordered = np.concatenate([ordered[-1:] - 2 * np.pi, ordered,
+                              ordered[:1] + 2 * np.pi]).astype(np.float32)
     phi_wrapped = phi % np.float32(2 * np.pi)
     index = np.searchsorted(ordered, phi_wrapped)
-    gap = np.minimum(phi_wrapped - ordered[index - 1], ordered[np.minimum(index, len(ordered) - 1)] - phi_wrapped)
+    gap = np.minimum(phi_wrapped - ordered[index - 1],
+                     ordered[np.minimum(index, len(ordered) - 1)] - phi_wrapped)
     on_line = gap < half_angle
     intensity = np.where(on_wall, np.where(on_line, _DARK, _LIGHT - 25.0 * np.abs(wall_z)), 240.0)
     image = _finish(intensity.astype(np.float32), inside, seed, jpeg_quality=jpeg_quality)
@@ -120,7 +125,7 @@ def render_cylinder(model, seed=0, supersample=3, rig=None, jpeg_quality=None):
 
 
 def render_grid_target(model, seed=0, supersample=3, rig=None, jpeg_quality=None):
-    """The strip/grid box around the lens (paper §3, Fig. 2). Returns (bgr image, truth)."""
+    """Render the strip/grid box around the lens (paper §3, Fig. 2); return (bgr image, truth)."""
     rig = dict(GRID_TARGET, **(rig or {}))
     rays, inside = supersampled_rays(model, supersample)
     x, y, z = rays[..., 0], rays[..., 1], rays[..., 2]
@@ -148,21 +153,27 @@ def render_grid_target(model, seed=0, supersample=3, rig=None, jpeg_quality=None
     keep = omega <= model.max_incidence - 2.0 / model.f
     truth = {'image_points': pixels[keep].tolist(),
              'target_points': points[keep].tolist(),
-             'ideal_points': ideal_equidistant(points[keep], model.f, (model.cx, model.cy)).tolist(),
+             'ideal_points': ideal_equidistant(points[keep], model.f, (model.cx, model.cy))
+             .tolist(),
              'face_ids': faces[keep].tolist(),
              'incidence_deg': np.degrees(omega[keep]).tolist(),
-             'ideal_reference': {'kind': 'equidistant', 'f': model.f, 'cx': model.cx, 'cy': model.cy},
+             'ideal_reference': {'kind': 'equidistant', 'f': model.f,
+                                 'cx': model.cx, 'cy': model.cy},
              'target': {k: float(v) for k, v in rig.items()},
              'camera_model': model.to_dict()}
     return image, truth
 
 
 def _random_board_pose(rng, board, square, model):
-    """A board pose in the optical frame: centre direction anywhere up to 88 deg incidence."""
+    """Draw a board pose in the optical frame: centre direction anywhere up to 88 deg incidence."""
     cols, rows = board
-    omega = math.radians(rng.uniform(0.0, 88.0)) if rng.random() > 0.15 else math.radians(rng.uniform(0, 25))
+    if rng.random() > 0.15:
+        omega = math.radians(rng.uniform(0.0, 88.0))
+    else:
+        omega = math.radians(rng.uniform(0, 25))
     phi = rng.uniform(-math.pi, math.pi)
-    direction = np.array([math.sin(omega) * math.cos(phi), math.sin(omega) * math.sin(phi), math.cos(omega)])
+    direction = np.array([math.sin(omega) * math.cos(phi),
+                          math.sin(omega) * math.sin(phi), math.cos(omega)])
     distance = rng.uniform(0.3, 0.55)
     centre = direction * distance
     # Board normal faces the camera, tilted randomly by up to 35 degrees.
@@ -185,7 +196,8 @@ def _random_board_pose(rng, board, square, model):
 
 def render_checkerboard_views(model, board=(9, 6), square=0.04, n_views=20, seed=0, supersample=3,
                               jpeg_quality=None):
-    """Checkerboard views at random poses all around the lens. Returns [(bgr image, truth), ...].
+    """
+    Checkerboard views at random poses all around the lens. Returns [(bgr image, truth), ...].
 
     ``board`` counts inner corners (cols, rows); the printed board has one more square each way
     plus a one-square white margin. ``corners_px`` are NaN where a corner is outside the image
@@ -205,8 +217,10 @@ def render_checkerboard_views(model, board=(9, 6), square=0.04, n_views=20, seed
         hit = (t > 0) & np.isfinite(t)
         local = (rays * t[..., None] - origin.astype(np.float32)) @ rotation.astype(np.float32)
         a, b = local[..., 0], local[..., 1]
-        on_squares = hit & (a >= -square) & (a <= cols * square) & (b >= -square) & (b <= rows * square)
-        on_board = hit & (a >= -2 * square) & (a <= (cols + 1) * square) & (b >= -2 * square) & (b <= (rows + 1) * square)
+        on_squares = (hit & (a >= -square) & (a <= cols * square)
+                      & (b >= -square) & (b <= rows * square))
+        on_board = (hit & (a >= -2 * square) & (a <= (cols + 1) * square)
+                    & (b >= -2 * square) & (b <= (rows + 1) * square))
         pattern = _checker(a, b, square)
         background = 110.0 + 30.0 * rays[..., 2]
         intensity = np.where(on_squares, np.where(pattern > 0, _DARK, _LIGHT),

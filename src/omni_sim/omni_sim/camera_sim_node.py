@@ -1,4 +1,5 @@
-"""`camera_sim` node: renders /omni/image_raw live from the simulated robot's true pose.
+"""
+`camera_sim` node: renders /omni/image_raw live from the simulated robot's true pose.
 
 The closed-loop simulator's camera: firmware_sim integrates the robot's true motion and publishes
 it on /firmware_sim/true_odom (map frame); this node renders the upward fisheye view of the
@@ -26,15 +27,19 @@ from omni_sim.scene import SceneError, load_scene
 from omni_common.stamps import stamp_to_seconds
 
 PARAMETERS = [
-    ParamSpec('scene_file', '', 'scene YAML (empty: the paper room, omni_sim/config/paper_room.yaml)'),
+    ParamSpec('scene_file', '',
+              'scene YAML (empty: the paper room, omni_sim/config/paper_room.yaml)'),
     ParamSpec('rate', 10.0, 'frame rate (Hz)', 0.1, 60.0),
-    ParamSpec('truth_topic', '/firmware_sim/true_odom', 'true robot pose in map (nav_msgs/Odometry)'),
+    ParamSpec('truth_topic', '/firmware_sim/true_odom',
+              'true robot pose in map (nav_msgs/Odometry)'),
     ParamSpec('image_topic', '/omni/image_raw', 'rendered image output (bgr8)'),
     ParamSpec('frame_id', 'omni_camera_optical_frame', 'frame_id of the images'),
-    ParamSpec('truth_timeout', 0.5, 'no frame when the newest true pose is older than this (s)', 0.01, 60.0),
+    ParamSpec('truth_timeout', 0.5,
+              'no frame when the newest true pose is older than this (s)', 0.01, 60.0),
     ParamSpec('noise', True, 'add the scene\'s sensor noise'),
     ParamSpec('publish_truth', True, 'publish /ground_truth/pose and /ground_truth/beacon_pixels'),
-    ParamSpec('blackout', False, 'publish no frames while true (simulated camera/beacon loss)', read_only=False),
+    ParamSpec('blackout', False,
+              'publish no frames while true (simulated camera/beacon loss)', read_only=False),
 ]
 
 
@@ -58,7 +63,8 @@ class CameraSimNode(Node):
         self.image_pub = self.create_publisher(Image, prm.image_topic, SENSOR_QOS)
         if prm.publish_truth:
             self.pose_pub = self.create_publisher(PoseStamped, '/ground_truth/pose', RELIABLE_QOS)
-            self.pixels_pub = self.create_publisher(PoseArray, '/ground_truth/beacon_pixels', RELIABLE_QOS)
+            self.pixels_pub = self.create_publisher(PoseArray,
+                                                    '/ground_truth/beacon_pixels', RELIABLE_QOS)
         self.create_subscription(Odometry, prm.truth_topic, self.on_truth, RELIABLE_QOS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0 / prm.rate, self.render)
@@ -75,7 +81,8 @@ class CameraSimNode(Node):
 
     def on_truth(self, msg):
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        values = (p.x, p.y, q.x, q.y, q.z, q.w, msg.twist.twist.linear.x, msg.twist.twist.angular.z)
+        values = (p.x, p.y, q.x, q.y, q.z, q.w, msg.twist.twist.linear.x,
+                  msg.twist.twist.angular.z)
         if not all(math.isfinite(v) for v in values):
             self.diagnostics.bad_input('true pose is not finite')
             return
@@ -120,7 +127,8 @@ class CameraSimNode(Node):
         pixels.header.stamp, pixels.header.frame_id = stamp, self.prm.frame_id
         for u, v, visible in self.renderer.beacon_truth(x, y, yaw, t):
             entry = Pose()
-            entry.position.x, entry.position.y, entry.position.z = float(u), float(v), float(visible)
+            entry.position.x, entry.position.y = float(u), float(v)
+            entry.position.z = float(visible)
             pixels.poses.append(entry)
         self.pixels_pub.publish(pixels)
 

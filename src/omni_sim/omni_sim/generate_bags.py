@@ -1,11 +1,12 @@
-"""generate_bags: render the bag library, seeded and byte-reproducible.
+"""
+generate_bags: render the bag library, seeded and byte-reproducible.
 
   generate_bags --set committed --out bags            # the small committed set + MANIFEST.sha256
   generate_bags --set full --out bags/generated       # the long experiment / stress bags
   generate_bags --bags stress_decoy,experiment2 --out /tmp/b
   generate_bags --check --out bags                    # re-render the committed set, compare hashes
   generate_bags --list
-  generate_bags --prune-cache                         # drop cached bags of older generator versions
+  generate_bags --prune-cache                         # drop cached bags of older generators
   generate_bags --warm-cache --jobs 2                 # render the test/demo cache, in parallel
   generate_bags --bags experiment2 --out /tmp/b --preview /tmp/previews
 
@@ -25,7 +26,8 @@ from omni_sim.bag_library import COMMITTED, FULL, LibraryError, bag_names
 
 
 def _parser():
-    parser = argparse.ArgumentParser(prog='generate_bags', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='generate_bags',
+                                     description=__doc__.strip().split('\n')[0])
     choice = parser.add_mutually_exclusive_group()
     choice.add_argument('--set', choices=['committed', 'full', 'all'],
                         help='which named set to render')
@@ -56,8 +58,8 @@ def _names(args):
         names = [n.strip() for n in args.bags.split(',') if n.strip()]
         unknown = [n for n in names if n not in bag_names()]
         if unknown:
-            raise LibraryError('unknown bag(s) %s; known: %s' % (', '.join(unknown),
-                                                                ', '.join(bag_names())))
+            raise LibraryError('unknown bag(s) %s; known: %s'
+                               % (', '.join(unknown), ', '.join(bag_names())))
         return names
     return {'committed': list(COMMITTED), 'full': list(FULL), 'all': list(COMMITTED + FULL),
             None: list(COMMITTED)}[args.set]
@@ -138,7 +140,8 @@ def main(argv=None):
     try:
         if args.warm_cache:
             rendered = warm_cache(args.jobs, not args.no_progress)
-            print('bag cache ready (%d rendered, %d already there)' % (len(rendered), len(FULL) - len(rendered)))
+            print('bag cache ready (%d rendered, %d already there)'
+                  % (len(rendered), len(FULL) - len(rendered)))
             return 0
         if args.list:
             for name in bag_names():
@@ -169,7 +172,8 @@ def main(argv=None):
             from omni_sim.preview import preview_bag
             Path(args.preview).mkdir(parents=True, exist_ok=True)
             for name in names:
-                print('preview: %s' % preview_bag(out / name, Path(args.preview) / (name + '.png')))
+                print('preview: %s'
+                      % preview_bag(out / name, Path(args.preview) / (name + '.png')))
         return 0
     except (LibraryError, bag_library.SceneError, BagError, OSError) as exc:
         print('generate_bags: %s' % exc, file=sys.stderr)

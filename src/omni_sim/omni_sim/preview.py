@@ -1,4 +1,5 @@
-"""PNG previews of library bags: the driven path in the room plus sample frames with the truth.
+"""
+PNG previews of library bags: the driven path in the room plus sample frames with the truth.
 
 ``preview_bag(bag_path, png_path)`` reads the bag and its truth.yaml; used by
 ``generate_bags --preview DIR``. Matplotlib with the Agg backend (no display needed).
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from omni_sim.bag_library import (BEACON_PIXELS_TOPIC, IMAGE_TOPIC, POSE_TOPIC, load_truth)
+from omni_sim.bag_library import BEACON_PIXELS_TOPIC, POSE_TOPIC, load_truth
 
 _SAMPLE_FRAMES = 4
 
@@ -40,7 +41,8 @@ def preview_bag(bag_path, png_path):
     truth = load_truth(bag_path)
     poses, images, pixels = _read(bag_path)
     frames = [item for topic in sorted(images) for item in images[topic]]
-    picks = np.unique(np.linspace(0, len(frames) - 1, min(_SAMPLE_FRAMES, len(frames))).astype(int))
+    picks = np.unique(np.linspace(0, len(frames) - 1,
+                                  min(_SAMPLE_FRAMES, len(frames))).astype(int))
     columns = 1 + len(picks) if len(poses) else len(picks)
     figure, axes = plt.subplots(1, columns, figsize=(4.2 * columns, 4.4), squeeze=False)
     axes = list(axes[0])

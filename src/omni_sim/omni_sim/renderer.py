@@ -1,4 +1,5 @@
-"""Vectorised fisheye renderer of a Scene: the upward lens on the robot, looking at the ceiling.
+"""
+Vectorised fisheye renderer of a Scene: the upward lens on the robot, looking at the ceiling.
 
 Per-pixel rays in base_link are computed once from the scene's true lens (omni_calib
 FisheyeModel.pixel_to_ray + optical_to_base). A horizontal plane at height h above the lens is hit
@@ -67,7 +68,8 @@ class Renderer:
         self.rays = rays                                   # (H, W, 3) float64 base_link
         omega = np.arccos(np.clip(rays[..., 2], -1.0, 1.0))
 
-        # Angular size of one pixel: radial d(omega)/dr and tangential sin(omega)/r, geometric mean.
+        # Angular size of one pixel: radial d(omega)/dr
+        # and tangential sin(omega)/r, geometric mean.
         eps = 1e-6
         dr_domega = (model.radius_from_incidence(omega + eps)
                      - model.radius_from_incidence(omega - eps)) / (2 * eps)
@@ -228,7 +230,8 @@ class Renderer:
                 np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y1)], axis=-1),
                 np.stack([np.full_like(edge, x0), y0 + (y1 - y0) * edge], axis=-1),
                 np.stack([np.full_like(edge, x1), y0 + (y1 - y0) * edge], axis=-1)])
-            window = self._window(np.column_stack([boundary, np.full(len(boundary), z)]), x, y, yaw)
+            window = self._window(np.column_stack([boundary, np.full(len(boundary), z)]),
+                                  x, y, yaw)
             if window is None:
                 continue
             mx, my = map_x[window], map_y[window]
@@ -299,8 +302,12 @@ class Renderer:
                 occluder.colour.astype(np.float32)[:, None, None] - patch)
 
     def render_radiance(self, x, y, yaw, t=0.0):
-        """Noise-free float32 (3, H, W) channel-planar B, G, R radiance (before vignetting and
-        exposure): planar because broadcasting an (H, W) map over interleaved channels is slow."""
+        """
+        Render noise-free float32 (3, H, W) channel-planar B, G, R radiance.
+
+        Before vignetting and exposure; planar because broadcasting an (H, W) map over interleaved
+        channels is slow.
+        """
         image, map_x, map_y, on_ceiling = self._background(x, y, yaw)
         self._draw_ceiling_items(image, map_x, map_y, on_ceiling, x, y, yaw)
         self._draw_spheres(image, x, y, yaw)
@@ -320,7 +327,8 @@ class Renderer:
                        scene.max_blur_subframes))
 
     def render(self, pose_x, pose_y, yaw, t=0.0, velocity=(0.0, 0.0, 0.0), noise=True):
-        """bgr8 (H, W, 3) uint8 frame of the robot at (pose_x, pose_y, yaw) at time t (s).
+        """
+        bgr8 (H, W, 3) uint8 frame of the robot at (pose_x, pose_y, yaw) at time t (s).
 
         ``velocity`` = (vx, vy, yaw_rate) in the map frame (m/s, rad/s) drives the motion blur
         over the exposure centred on t. Noise is seeded by the scene seed and t, so rendering the
@@ -345,7 +353,8 @@ class Renderer:
         radiance *= gain[None]
         if noise and scene.noise_sigma > 0:
             rng = np.random.default_rng([scene.seed, int(round(abs(t) * 1e6)), int(t < 0)])
-            draws = np.frombuffer(rng.bytes(2 * radiance.size), dtype='<u2').reshape(radiance.shape)
+            draws = np.frombuffer(rng.bytes(2 * radiance.size), dtype='<u2').reshape(
+                radiance.shape)
             radiance += self._noise_table[draws]     # the table carries the +0.5 rounding
         else:
             radiance += np.float32(0.5)
@@ -356,7 +365,8 @@ class Renderer:
 
     # ---------------------------------------------------------------- truth
     def beacon_truth(self, pose_x, pose_y, yaw, t=0.0):
-        """(n_beacons, 3) [u, v, visible_fraction] in beacon order.
+        """
+        (n_beacons, 3) [u, v, visible_fraction] in beacon order.
 
         (u, v) is the exact projection of the sphere centre (NaN when the centre lies outside
         the field); visible_fraction is the share of the sphere's solid-angle disc that lies in
@@ -367,7 +377,8 @@ class Renderer:
         lens = self._lens(pose_x, pose_y)
         rotation = _rotation(yaw)
         for i, beacon in enumerate(scene.beacons):
-            direction, alpha = self.sphere_view(beacon.position, beacon.radius, pose_x, pose_y, yaw)
+            direction, alpha = self.sphere_view(beacon.position, beacon.radius,
+                                                pose_x, pose_y, yaw)
             optical = base_to_optical(direction[None, :])
             if math.acos(max(-1.0, min(1.0, direction[2]))) <= self.model.max_incidence:
                 out[i, :2] = self.model.ray_to_pixel(optical)[0]

@@ -1,4 +1,5 @@
-"""The simulated room as data: loaded from a YAML scene file and validated with clear messages.
+"""
+The simulated room as data: loaded from a YAML scene file and validated with clear messages.
 
 A Scene holds the true lens (omni_calib FisheyeModel), the lens height, the room box, ceiling
 tiles / light panels / round fixtures, the beacons, decoys, moving occluders and the sensor
@@ -25,7 +26,7 @@ class SceneError(ValueError):
 
 
 def default_scene_path():
-    """The paper room YAML: source tree config/ or the installed share/omni_sim/config/."""
+    """Return the paper room YAML: source tree config/ or the installed share/omni_sim/config/."""
     path = os.path.abspath(DEFAULT_SCENE_PATH)
     if os.path.isfile(path):
         return path
@@ -82,7 +83,8 @@ def _vector(data, key, where, length, low=-math.inf, high=math.inf):
         raise SceneError('%s lacks required field %r' % (where, key))
     value = data[key]
     if not isinstance(value, (list, tuple)) or len(value) != length:
-        raise SceneError('%s.%s must be a list of %d numbers, got %r' % (where, key, length, value))
+        raise SceneError('%s.%s must be a list of %d numbers, got %r'
+                         % (where, key, length, value))
     out = []
     for element in value:
         if isinstance(element, bool) or not isinstance(element, (int, float)) \
@@ -258,7 +260,7 @@ class Scene:
         return [b.name for b in self.beacons]
 
     def to_dict(self):
-        """The plain mapping this scene was built from (a deep copy: edit it for variants)."""
+        """Return the mapping this scene was built from (a deep copy, to edit for variants)."""
         return copy.deepcopy(self._data)
 
     @classmethod

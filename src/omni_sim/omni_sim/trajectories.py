@@ -1,8 +1,10 @@
-"""The paper's experiment paths: Table 1 / Table 2 "actual coordinates" as waypoints, joined by a
-smooth drivable (C2) path sampled at a fixed frame rate with the waypoint frames exactly on the
-waypoints. Position and heading are interpolated by clamped cubic splines in time (the robot starts
-and stops at rest), each leg lasting long enough for the cruise speed and the yaw-rate limit, and
-rounded to whole frames. No rclpy here.
+"""
+The paper's experiment paths: Table 1 / Table 2 "actual coordinates" as waypoints.
+
+They are joined by a smooth drivable (C2) path sampled at a fixed frame rate with the waypoint
+frames exactly on the waypoints. Position and heading are interpolated by clamped cubic splines in
+time (the robot starts and stops at rest), each leg lasting long enough for the cruise speed and
+the yaw-rate limit, and rounded to whole frames. No rclpy here.
 """
 import math
 from dataclasses import dataclass
@@ -12,7 +14,8 @@ from scipy.interpolate import CubicSpline
 
 # (x m, y m, heading deg) in the map frame, from the paper's Tables 1 and 2 ("Actual Coordinates").
 EXPERIMENT_1 = ((1.31, 1.35, 45.0), (2.00, 1.88, 68.0), (2.46, 2.67, 74.0), (2.34, 2.93, 144.0),
-                (1.35, 3.45, 162.0), (0.66, 3.00, 271.0), (0.00, 1.94, 135.0), (-0.92, 1.33, 137.0))
+                (1.35, 3.45, 162.0), (0.66, 3.00, 271.0), (0.00, 1.94, 135.0),
+                (-0.92, 1.33, 137.0))
 EXPERIMENT_2 = ((2.12, 1.06, 166.0), (2.05, 1.21, 168.0), (1.53, 1.58, 173.0), (1.07, 1.75, 176.0),
                 (0.52, 1.93, 179.0), (0.06, 1.73, 188.0), (-0.32, 0.51, 211.0),
                 (-0.78, 1.22, 218.0))
@@ -20,7 +23,7 @@ EXPERIMENTS = {'experiment1': EXPERIMENT_1, 'experiment2': EXPERIMENT_2}
 
 
 def mirrored(waypoints):
-    """The same run reflected in the AB line: y -> -y, heading -> -heading."""
+    """Reflect the run in the AB line: y -> -y, heading -> -heading."""
     return tuple((x, -y, -heading) for x, y, heading in waypoints)
 
 
@@ -36,7 +39,8 @@ class TrajectorySample:
 
 
 class Trajectory:
-    """Smooth path through waypoints [(x, y, heading_deg), ...].
+    """
+    Smooth path through waypoints [(x, y, heading_deg), ...].
 
     ``speed`` (m/s) and ``max_yaw_rate`` (rad/s) set each leg's duration; the robot holds still
     for ``lead_in`` s before the first waypoint and ``lead_out`` s after the last.

@@ -7,8 +7,8 @@ import pytest
 import yaml
 
 from omni_sim import bag_library, generate_bags
-from omni_sim.bag_library import (BEACON_PIXELS_TOPIC, COMMITTED, IMAGE_TOPIC, POSE_TOPIC,
-                                  WAYPOINT_TOPIC, LibraryError)
+from omni_sim.bag_library import (BEACON_PIXELS_TOPIC, COMMITTED, IMAGE_TOPIC, WAYPOINT_TOPIC,
+                                  LibraryError)
 from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene
 from omni_sim.trajectories import EXPERIMENT_1, Trajectory

@@ -34,7 +34,8 @@ def test_cylinder_lines_are_radial_through_the_principal_point(lens):
         v = lens.cy + radius * np.sin(azimuths)
         assert np.all(gray[np.rint(v).astype(int), np.rint(u).astype(int)] < 90)
     between = np.sort(azimuths)
-    mid = (between + np.roll(between, -1) + np.where(np.arange(len(between)) == len(between) - 1, 2 * math.pi, 0)) / 2
+    mid = (between + np.roll(between, -1)
+           + np.where(np.arange(len(between)) == len(between) - 1, 2 * math.pi, 0)) / 2
     u = lens.cx + 250 * np.cos(mid)
     v = lens.cy + 250 * np.sin(mid)
     assert np.all(gray[np.rint(v).astype(int), np.rint(u).astype(int)] > 150)
@@ -50,7 +51,8 @@ def test_grid_truth_is_consistent_and_covers_the_field(lens):
     np.testing.assert_allclose(lens.ray_to_pixel(targets), pixels, atol=1e-9)
     ideal = np.array(truth['ideal_points'])
     omega = np.radians(truth['incidence_deg'])
-    np.testing.assert_allclose(np.hypot(ideal[:, 0] - lens.cx, ideal[:, 1] - lens.cy), lens.f * omega, atol=1e-9)
+    np.testing.assert_allclose(np.hypot(ideal[:, 0] - lens.cx, ideal[:, 1] - lens.cy),
+                               lens.f * omega, atol=1e-9)
     assert len(pixels) > 800
     assert max(truth['incidence_deg']) > 90.0           # crossings just past the horizon
     assert np.sum(omega > math.radians(80)) > 100
@@ -58,7 +60,8 @@ def test_grid_truth_is_consistent_and_covers_the_field(lens):
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     start = (pixels + 1.0).astype(np.float32).reshape(-1, 1, 2)
     refined = cv2.cornerSubPix(gray, start, (4, 4), (-1, -1),
-                               (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 60, 1e-4)).reshape(-1, 2)
+                               (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 60,
+                                1e-4)).reshape(-1, 2)
     error = np.linalg.norm(refined - pixels, axis=1)
     assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.3
 

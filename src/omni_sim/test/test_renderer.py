@@ -1,4 +1,4 @@
-"""The renderer against its own ground truth: beacon pixels, frames, determinism, sensor effects."""
+"""The renderer against its own ground truth: beacon pixels, frames, determinism, sensor noise."""
 import copy
 import math
 

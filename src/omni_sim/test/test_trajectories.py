@@ -30,8 +30,10 @@ def test_path_is_smooth_slow_and_inside_the_room(waypoints):
     assert np.abs(sample.yaw_rate).max() < 0.7
     assert speed[0] == 0 and speed[-1] == 0        # starts and stops at rest
     margin = 0.3
-    assert scene.x_range[0] + margin < sample.x.min() and sample.x.max() < scene.x_range[1] - margin
-    assert scene.y_range[0] + margin < sample.y.min() and sample.y.max() < scene.y_range[1] - margin
+    assert scene.x_range[0] + margin < sample.x.min()
+    assert sample.x.max() < scene.x_range[1] - margin
+    assert scene.y_range[0] + margin < sample.y.min()
+    assert sample.y.max() < scene.y_range[1] - margin
     # Velocity is the derivative of position: finite differences agree (C1, no jumps).
     dense = trajectory.sample(np.arange(0, trajectory.duration, 0.01))
     assert np.max(np.abs(np.diff(dense.x) / 0.01 - 0.5 * (dense.vx[1:] + dense.vx[:-1]))) < 1e-3

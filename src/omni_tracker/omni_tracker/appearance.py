@@ -1,4 +1,5 @@
-"""Beacon colour appearance: a soft per-pixel membership map and a sub-pixel centre measurement.
+"""
+Beacon colour appearance: a soft per-pixel membership map and a sub-pixel centre measurement.
 
 Membership is the projection of a pixel's chroma (BGR minus its grey level) onto the beacon's
 chroma direction, normalised so the pure beacon colour scores 1 and any grey scores 0. A pixel
@@ -37,10 +38,11 @@ class BeaconAppearance:
         return bgr - bgr.mean()
 
     def membership(self, bgr_image, off_hue_penalty=1.0):
-        """(H, W) float32 map: ~1 on the beacon colour, ~0 on greys and other hues.
+        """
+        (H, W) float32 map: ~1 on the beacon colour, ~0 on greys and other hues.
 
-        Brightness scales it (a shaded or under-exposed beacon scores < 1); callers gate relative to
-        the local peak, so only the shape of the map matters, not its scale.
+        Brightness scales it (a shaded or under-exposed beacon scores < 1); callers gate relative
+        to the local peak, so only the shape of the map matters, not its scale.
         """
         pixels = np.asarray(bgr_image, dtype=np.float32)
         chroma = pixels - pixels.mean(axis=-1, keepdims=True)
@@ -69,7 +71,8 @@ class CentreMeasurement:
 
 def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5, min_area=3.0,
                    min_strength=0.25, _grow=2):
-    """Soft-membership centroid of the beacon-coloured blob nearest (u, v), within a window.
+    """
+    Soft-membership centroid of the beacon-coloured blob nearest (u, v), within a window.
 
     The window is a square of half-size ``search_radius`` around (u, v). Pixels whose membership
     exceeds ``gate_fraction`` of the blob's peak form the blob core; the core's connected

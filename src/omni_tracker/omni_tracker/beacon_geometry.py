@@ -1,4 +1,5 @@
-"""Beacon-map consistency of image candidates: which (A, B) pixel pair can be the two beacons.
+"""
+Beacon-map consistency of image candidates: which (A, B) pixel pair can be the two beacons.
 
 Colour alone cannot tell a beacon from a same-hue decoy. The geometry can: a candidate pixel gives
 a ray (omni_calib.fisheye_model.FisheyeModel), the ray's incidence angle omega and the beacon's
@@ -41,7 +42,8 @@ class BeaconMap:
         for name, xyz in self.positions.items():
             xyz = np.asarray(xyz, dtype=float).ravel()
             if xyz.size != 3 or not np.all(np.isfinite(xyz)):
-                raise ValueError('beacon %r position must be three finite numbers (x, y, z) in m' % name)
+                raise ValueError('beacon %r position must be three finite numbers (x, y, z) in m'
+                                 % name)
             positions[name] = xyz
         self.positions = positions
         if not np.isfinite(self.lens_height) or self.lens_height < 0:
@@ -75,8 +77,11 @@ class PairConsistency:
         return name in self.map.positions
 
     def ranges(self, name, pixels):
-        """(N, 2) pixels of beacon ``name`` -> horizontal range rho (m), its sigma (m) and the
-        azimuth (rad) of each ray; rho is NaN where the ray cannot reach a ceiling beacon."""
+        """
+        Map (N, 2) pixels of beacon ``name`` to horizontal range rho (m), sigma (m), azimuth (rad).
+
+        rho is NaN where the ray cannot reach a ceiling beacon.
+        """
         pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
         du, dv = pixels[:, 0] - self.model.cx, pixels[:, 1] - self.model.cy
         radius = np.hypot(du, dv)
@@ -113,5 +118,6 @@ class PairConsistency:
 
 
 def paper_consistency(**kwargs):
-    """PairConsistency for the paper's setup (beacons a, b; nominal lens), e.g. for offline runs."""
-    return PairConsistency(nominal_camera_model(), BeaconMap(PAPER_BEACONS, PAPER_LENS_HEIGHT), **kwargs)
+    """Build the PairConsistency of the paper's setup (beacons a, b; nominal lens)."""
+    return PairConsistency(nominal_camera_model(),
+                           BeaconMap(PAPER_BEACONS, PAPER_LENS_HEIGHT), **kwargs)

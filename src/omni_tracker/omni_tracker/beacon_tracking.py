@@ -1,4 +1,5 @@
-"""One beacon's tracker: particle filter + sub-pixel refinement + a lost/recover state machine.
+"""
+One beacon's tracker: particle filter + sub-pixel refinement + a lost/recover state machine.
 
 The particle filter gives robustness (occlusion, same-hue decoys, fast motion); alone its mean is
 a few tenths to a few px off. Each frame the colour blob nearest the filter's mean is measured
@@ -27,9 +28,10 @@ class TrackerConfig:
     refine_window: float = 2.0       # search half-size, in beacon radii
     refine_max_offset: float = 1.0   # accept a measurement within this many radii of the PF mean
     refine_feedback: float = 0.5     # fraction of (measurement - PF mean) applied to the cloud
-    velocity_feedback: float = 0.3   # fraction of (measurement - PF mean) / dt applied to its velocities
-    reinit_max_gap: float = 0.5      # s: a re-detection this soon after the last track inherits
-                                     # the velocity implied by the two positions
+    velocity_feedback: float = 0.3   # fraction of (measurement - PF mean)/dt applied to velocities
+    # s: a re-detection this soon after the last track inherits the velocity implied by the two
+    # positions
+    reinit_max_gap: float = 0.5
     nominal_dt: float = 0.1          # s, used when stamps go backwards or jump
     max_dt: float = 1.0              # s
 
@@ -81,7 +83,8 @@ class BeaconTracker:
         self.misses = 0
 
     def initialise(self, bgr, stamp, u, v, radius):
-        """(Re)start on a detection at (u, v, radius) in the frame stamped ``stamp`` (s).
+        """
+        (Re)start on a detection at (u, v, radius) in the frame stamped ``stamp`` (s).
 
         A re-detection shortly after the track was lost starts with the velocity the jump from the
         last good estimate implies: a beacon lost because it accelerated (fast turns) would
@@ -120,11 +123,14 @@ class BeaconTracker:
         covariance = est.covariance[0:2, 0:2]
         refined = False
         if cfg.refine:
-            m = measure_centre(bgr, self.appearance, u, v, search_radius=cfg.refine_window * radius + 2)
-            if m is not None and np.hypot(m.u - u, m.v - v) <= cfg.refine_max_offset * radius + 1.0:
+            m = measure_centre(bgr, self.appearance, u, v,
+                               search_radius=cfg.refine_window * radius + 2)
+            if m is not None \
+                    and np.hypot(m.u - u, m.v - v) <= cfg.refine_max_offset * radius + 1.0:
                 refined = True
                 self.filter.shift(cfg.refine_feedback * (m.u - u), cfg.refine_feedback * (m.v - v),
-                                  cfg.velocity_feedback * (m.u - u) / dt, cfg.velocity_feedback * (m.v - v) / dt)
+                                  cfg.velocity_feedback * (m.u - u) / dt,
+                                  cfg.velocity_feedback * (m.v - v) / dt)
                 u, v, radius = m.u, m.v, m.radius
                 covariance = m.covariance
         height, width = bgr.shape[:2]
@@ -138,15 +144,20 @@ class BeaconTracker:
             self.misses = 0
         if self.misses >= cfg.lost_after_frames or not in_image:
             self.state = LOST
-            self.last_output = TrackOutput(state=LOST, u=u, v=v, radius=radius, confidence=confidence,
+            self.last_output = TrackOutput(state=LOST, u=u, v=v, radius=radius,
+                                           confidence=confidence,
                                            ess=est.ess)
             return self.last_output
         previous = self.last_output
-        dradius = (radius - previous.radius) / dt if previous is not None and np.isfinite(previous.radius) else 0.0
-        self.last_output = TrackOutput(state=TRACKING, u=float(u), v=float(v), radius=float(radius),
+        dradius = 0.0
+        if previous is not None and np.isfinite(previous.radius):
+            dradius = (radius - previous.radius) / dt
+        self.last_output = TrackOutput(state=TRACKING, u=float(u), v=float(v),
+                                       radius=float(radius),
                                        du=float(du), dv=float(dv), dradius=float(dradius),
                                        covariance=np.asarray(covariance, float),
-                                       radius_variance=float(est.covariance[4, 4] * self.filter.base_radius ** 2),
+                                       radius_variance=float(est.covariance[4, 4]
+                                                             * self.filter.base_radius ** 2),
                                        confidence=confidence, ess=est.ess, refined=refined)
         if confidence >= cfg.lost_confidence:
             self.last_good = (stamp, float(u), float(v))

@@ -1,4 +1,5 @@
-"""Beacon detection: colour mask -> Circular Hough Transform -> identity by colour -> sub-pixel centre.
+"""
+Beacon detection: colour mask -> Circular Hough Transform -> identity by colour -> sub-pixel fit.
 
 The paper binarised the image in an FPGA and ran a CHT on a DSP (§4.1); here the binarisation is
 the union of the beacons' colour-membership masks and the CHT is cv2.HoughCircles. Each circle is
@@ -61,7 +62,8 @@ class BeaconDetector:
             raise ValueError('beacon names must be unique, got %r' % names)
         self.config = config or DetectorConfig()
         self.geometry = geometry          # beacon_geometry.PairConsistency or None
-        self.geometry_rejections = []     # names whose candidates the last choose() rejected by geometry
+        # names whose candidates the last choose() rejected by geometry
+        self.geometry_rejections = []
         if not 0 < self.config.min_radius < self.config.max_radius:
             raise ValueError('need 0 < min_radius < max_radius')
 
@@ -76,7 +78,8 @@ class BeaconDetector:
         blurred = cv2.GaussianBlur(union_mask, (5, 5), 1.0)
         circles = cv2.HoughCircles(blurred, cv2.HOUGH_GRADIENT, dp=1,
                                    minDist=max(2.0 * cfg.min_radius, 4.0), param1=cfg.hough_canny,
-                                   param2=cfg.hough_accumulator, minRadius=int(np.floor(cfg.min_radius)),
+                                   param2=cfg.hough_accumulator,
+                                   minRadius=int(np.floor(cfg.min_radius)),
                                    maxRadius=int(np.ceil(cfg.max_radius)))
         return np.zeros((0, 3)) if circles is None else circles.reshape(-1, 3).astype(float)
 
@@ -110,7 +113,8 @@ class BeaconDetector:
             for label in range(1, count):
                 area = stats[label, cv2.CC_STAT_AREA]
                 cu, cv = centroids[label]
-                if not (min_area <= area <= max_area) or claimed[k][int(round(cv)), int(round(cu))]:
+                if not (min_area <= area <= max_area) \
+                        or claimed[k][int(round(cv)), int(round(cu))]:
                     continue
                 radius = np.sqrt(area / np.pi)
                 det = self._refined(bgr, k, cu, cv, radius, hough=False)
@@ -119,7 +123,8 @@ class BeaconDetector:
         return found
 
     def detect(self, bgr, priors=None, names=None, anchors=None):
-        """Best detection per beacon name -> Detection (names without one are absent).
+        """
+        Best detection per beacon name -> Detection (names without one are absent).
 
         ``priors`` maps a name to a last-known (u, v): candidates near it are preferred, which is
         how a lost tracker is re-acquired on its own beacon rather than on a same-hue decoy.
@@ -127,11 +132,12 @@ class BeaconDetector:
         map known, a wanted beacon's candidates must be consistent with them.
         """
         wanted = set(names) if names is not None else {a.name for a in self.appearances}
-        pool = [d for d in self.candidates(bgr) if d.name in wanted and d.score >= self.config.min_score]
+        pool = [d for d in self.candidates(bgr) if d.name in wanted
+                and d.score >= self.config.min_score]
         return self.choose(pool, priors, anchors)
 
     def choose(self, candidates, priors=None, anchors=None):
-        """The best candidate per name (see the module doc for the cost); -> {name: Detection}."""
+        """Choose the best candidate per name (cost: see the module doc): {name: Detection}."""
         priors = priors or {}
         geometry = self.geometry
         anchors = {n: a for n, a in (anchors or {}).items() if np.all(np.isfinite(a))}
@@ -182,7 +188,8 @@ class BeaconDetector:
                         chosen[name] = by_name[name][k]
                         chosen[name].geometry_error = float(err[i, j])
                 elif self.config.require_geometry:
-                    # Every pairing contradicts the map: at least one is a decoy, not knowable which.
+                    # Every pairing contradicts the map: at
+                    # least one is a decoy, not knowable which.
                     costs[first] = costs[second] = np.full(1, np.inf)
                     self.geometry_rejections += [first, second]
         for name in order:
@@ -198,7 +205,8 @@ class BeaconDetector:
         if m is None or not (cfg.min_radius * 0.5 <= m.radius <= cfg.max_radius * 1.5):
             return None
         fill = min(m.area / (np.pi * m.axes[0] * m.axes[1]), 1.0) if m.axes[1] > 0 else 0.0
-        score = float(np.clip(m.strength, 0.0, 1.0) * fill * (1.0 if hough else cfg.blob_only_penalty))
+        score = float(np.clip(m.strength, 0.0, 1.0) * fill
+                      * (1.0 if hough else cfg.blob_only_penalty))
         return Detection(name=appearance.name, u=m.u, v=m.v, radius=m.radius, score=score,
                          covariance=m.covariance, radius_variance=0.25, hough=hough)
 
@@ -206,7 +214,8 @@ class BeaconDetector:
 def _disk_pixels(cu, cv, radius, width, height):
     r = int(np.ceil(radius))
     ys, xs = np.mgrid[int(cv) - r:int(cv) + r + 1, int(cu) - r:int(cu) + r + 1]
-    keep = ((xs - cu) ** 2 + (ys - cv) ** 2 <= radius ** 2) & (xs >= 0) & (ys >= 0) & (xs < width) & (ys < height)
+    keep = (((xs - cu) ** 2 + (ys - cv) ** 2 <= radius ** 2) & (xs >= 0) & (ys >= 0)
+            & (xs < width) & (ys < height))
     return ys[keep], xs[keep]
 
 

@@ -1,4 +1,5 @@
-"""beacon_detector node: publishes a detection for every beacon whose tracker is not tracking.
+"""
+beacon_detector node: publishes a detection for every beacon whose tracker is not tracking.
 
 Subscribes /omni/image_raw and each tracker's status and track; on a frame, beacons whose tracker
 reported waiting/lost (or has said nothing for status_timeout seconds, e.g. it is not up yet or
@@ -42,30 +43,38 @@ PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic (bgr8 preferred)'),
     ParamSpec('min_radius', 2.0, 'smallest beacon image radius searched (px)', 1.0, 100.0),
     ParamSpec('max_radius', 30.0, 'largest beacon image radius searched (px)', 2.0, 400.0),
-    ParamSpec('mask_threshold', 0.35, 'colour membership above which a pixel is beacon-coloured', 0.05, 0.95),
-    ParamSpec('hough_accumulator', 8.0, 'cv2.HoughCircles accumulator threshold (param2)', 1.0, 200.0),
+    ParamSpec('mask_threshold', 0.35,
+              'colour membership above which a pixel is beacon-coloured', 0.05, 0.95),
+    ParamSpec('hough_accumulator', 8.0,
+              'cv2.HoughCircles accumulator threshold (param2)', 1.0, 200.0),
     ParamSpec('hough_canny', 100.0, 'cv2.HoughCircles Canny high threshold (param1)', 1.0, 500.0),
     ParamSpec('min_score', 0.3, 'lowest detection score published (0..1)', 0.0, 1.0),
-    ParamSpec('prior_sigma', 60.0, 'px scale over which a last known position is preferred', 1.0, 2000.0),
-    ParamSpec('status_timeout', 1.0, 's without a tracker status after which its beacon is detected anyway',
+    ParamSpec('prior_sigma', 60.0,
+              'px scale over which a last known position is preferred', 1.0, 2000.0),
+    ParamSpec('status_timeout', 1.0,
+              's without a tracker status after which its beacon is detected anyway',
               0.05, 60.0),
     ParamSpec('use_geometry', True, 'choose candidates consistent with the beacon map through the '
               'camera model (rejects same-hue decoys); false: colour and last position only'),
-    ParamSpec('require_geometry', True, 'when every (A, B) pairing contradicts the map, detect neither '
+    ParamSpec('require_geometry', True,
+              'when every (A, B) pairing contradicts the map, detect neither '
               '(false: each its best candidate anyway)'),
-    ParamSpec('geometry_pixel_sigma', 1.5, 'pixel error assumed along the image radius when checking '
+    ParamSpec('geometry_pixel_sigma', 1.5,
+              'pixel error assumed along the image radius when checking '
               'the beacon spacing (detection + calibration), px', 0.01, 50.0),
     ParamSpec('geometry_distance_sigma', 0.05, 'spacing error assumed besides the pixel error '
               '(beacon positions, lens height), m', 0.001, 5.0),
-    ParamSpec('geometry_gate', 3.0, 'spacing mismatch, in sigmas, beyond which a pairing is rejected',
+    ParamSpec('geometry_gate', 3.0,
+              'spacing mismatch, in sigmas, beyond which a pairing is rejected',
               0.5, 100.0),
-    ParamSpec('anchor_max_age', 0.5, 'a track older than this (s, image stamps) is not used to check '
+    ParamSpec('anchor_max_age', 0.5,
+              'a track older than this (s, image stamps) is not used to check '
               'another beacon\'s re-detection', 0.0, 60.0),
 ]
 
 
 def build_geometry(p, names):
-    """PairConsistency from the parameters, or None when use_geometry is off."""
+    """Build the PairConsistency from the parameters, or None when use_geometry is off."""
     if not p.use_geometry:
         return None
     _, positions = beacon_map_from_parameters(p)
@@ -73,7 +82,8 @@ def build_geometry(p, names):
     try:
         beacon_map = BeaconMap(dict(zip(names, positions.tolist())),
                                p.lens_height)
-        return PairConsistency(model, beacon_map, p.geometry_pixel_sigma, p.geometry_distance_sigma,
+        return PairConsistency(model, beacon_map, p.geometry_pixel_sigma,
+                               p.geometry_distance_sigma,
                                p.geometry_gate)
     except ValueError as exc:
         raise ParameterError('beacon geometry: %s' % exc) from None
@@ -85,8 +95,8 @@ class BeaconDetectorNode(Node):
         p = declare_parameters(self, PARAMS)
         names = list(p.beacon_names)
         if len(p.beacon_colours) != 3 * len(names):
-            raise ParameterError("parameter 'beacon_colours' needs 3 values per beacon (%d names, %d values)"
-                                 % (len(names), len(p.beacon_colours)))
+            raise ParameterError("parameter 'beacon_colours' needs 3 values per beacon "
+                                 '(%d names, %d values)' % (len(names), len(p.beacon_colours)))
         if len(p.initial_pixels) not in (0, 2 * len(names)):
             raise ParameterError("parameter 'initial_pixels' needs 2 values per beacon")
         if p.min_radius >= p.max_radius:
@@ -97,7 +107,8 @@ class BeaconDetectorNode(Node):
             self.detector = BeaconDetector(appearances, DetectorConfig(
                 min_radius=p.min_radius, max_radius=p.max_radius, mask_threshold=p.mask_threshold,
                 hough_accumulator=p.hough_accumulator, hough_canny=p.hough_canny,
-                min_score=p.min_score, prior_sigma=p.prior_sigma, require_geometry=p.require_geometry),
+                min_score=p.min_score, prior_sigma=p.prior_sigma,
+                require_geometry=p.require_geometry),
                 geometry=build_geometry(p, names))
         except ParameterError:
             raise
@@ -110,8 +121,9 @@ class BeaconDetectorNode(Node):
         self.last_known = {}
         self.last_track = {}                           # name -> (stamp ns, u, v, du, dv)
         for i, n in enumerate(names):
-            if len(p.initial_pixels) == 2 * len(names) and min(p.initial_pixels[2 * i:2 * i + 2]) >= 0:
-                self.last_known[n] = tuple(p.initial_pixels[2 * i:2 * i + 2])
+            initial = p.initial_pixels[2 * i:2 * i + 2]
+            if len(p.initial_pixels) == 2 * len(names) and min(initial) >= 0:
+                self.last_known[n] = tuple(initial)
         self.initial_known = dict(self.last_known)
         self.last_image_ns = None
         self.diagnostics = DiagnosticsReporter(self, 'beacon_detector')
@@ -128,7 +140,8 @@ class BeaconDetectorNode(Node):
                                      lambda msg, n=n: self.on_status(n, msg), RELIABLE_QOS)
             self.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
                                      lambda msg, n=n: self.on_track(n, msg), RELIABLE_QOS)
-        # Depth 1: when detection is slower than the camera, work on the newest frame, not a backlog
+        # Depth 1: when detection is slower than the
+        # camera, work on the newest frame, not a backlog
         # (a tracker can only initialise on a frame it still has buffered).
         newest_only = copy.copy(SENSOR_QOS)
         newest_only.depth = 1
@@ -154,7 +167,7 @@ class BeaconDetectorNode(Node):
                                      du if velocity_ok else 0.0, dv if velocity_ok else 0.0)
 
     def anchors(self, stamp_ns, wanted):
-        """Current pixel of every tracked beacon not being re-detected, moved to ``stamp_ns``."""
+        """Return the pixel of each tracked beacon not being re-detected, moved to ``stamp_ns``."""
         anchors = {}
         for name, (track_ns, u, v, du, dv) in self.last_track.items():
             dt = (stamp_ns - track_ns) * 1e-9
@@ -184,7 +197,7 @@ class BeaconDetectorNode(Node):
         self.diagnostics.update(**self.input_counts.values())
 
     def restart(self, stamp_ns):
-        """Stamps went backwards (a bag replayed again): forget the trackers' past, like they do."""
+        """Stamps went backwards (a bag replayed again): forget the trackers' past, as they do."""
         self.get_logger().info('image stamps jumped back to %d.%09d: detector restarted'
                                % divmod(stamp_ns, 10**9))
         self.last_status = {n: None for n in self.names}
@@ -199,18 +212,23 @@ class BeaconDetectorNode(Node):
             self.diagnostics.bad_input(str(exc))
             return None
         anchors = self.anchors(stamp_to_ns(msg.header.stamp), wanted)
-        detections = self.detector.detect(bgr, priors=self.last_known, names=wanted, anchors=anchors)
+        detections = self.detector.detect(bgr, priors=self.last_known,
+                                          names=wanted, anchors=anchors)
         for name, det in detections.items():
             self.publishers_[name].publish(detection_message(msg.header, det))
             self.detections_published += 1
         missing = sorted(set(wanted) - set(detections))
         rejected = sorted(set(self.detector.geometry_rejections) & set(missing))
-        message = 'not found: %s' % ', '.join(missing) if missing else 'detected %s' % ', '.join(sorted(detections))
+        if missing:
+            message = 'not found: %s' % ', '.join(missing)
+        else:
+            message = 'detected %s' % ', '.join(sorted(detections))
         if rejected:
             message += ' (candidates for %s contradict the beacon map)' % ', '.join(rejected)
         self.diagnostics.set(WARN if missing else OK, message,
                              detections_published=self.detections_published,
-                             last_scores=' '.join('%s=%.2f' % (n, d.score) for n, d in sorted(detections.items())))
+                             last_scores=' '.join('%s=%.2f' % (n, d.score)
+                                                  for n, d in sorted(detections.items())))
         return detections
 
 

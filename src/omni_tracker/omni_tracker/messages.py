@@ -1,4 +1,5 @@
-"""Message packing for the tracker topics (the workspace's standard-message contract).
+"""
+Message packing for the tracker topics (the workspace's standard-message contract).
 
 Detection: geometry_msgs/PoseWithCovarianceStamped, position = (u, v, radius) px,
 covariance[0, 1, 6, 7] = pixel covariance, [14] = radius variance.

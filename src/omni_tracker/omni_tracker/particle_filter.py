@@ -1,4 +1,5 @@
-"""Colour-histogram particle filter for one beacon (paper §4.2, Nummiaro et al. 2003).
+"""
+Colour-histogram particle filter for one beacon (paper §4.2, Nummiaro et al. 2003).
 
 State per particle: (u, v, du, dv, scale) in px, px/s and a factor on the initial radius.
 Motion: constant velocity with white acceleration noise, plus small position and log-scale
@@ -87,7 +88,8 @@ class HsvHistogram:
     """Maps BGR pixels to histogram bin indices; the last bin (index n_bins - 1) is 'outside'."""
 
     def __init__(self, config):
-        self.hue_bins, self.sat_bins, self.val_bins = config.hue_bins, config.saturation_bins, config.value_bins
+        self.hue_bins, self.sat_bins = config.hue_bins, config.saturation_bins
+        self.val_bins = config.value_bins
         self.min_saturation, self.min_value = config.min_saturation, config.min_value
         self.chromatic_bins = self.hue_bins * self.sat_bins
         self.n_bins = self.chromatic_bins + self.val_bins + 1
@@ -102,22 +104,26 @@ class HsvHistogram:
         return np.where(chromatic, h * self.sat_bins + s, self.chromatic_bins + v).astype(np.int32)
 
     def histograms(self, bins, origin, centres, radii, offsets, kernel):
-        """(P, n_bins) normalised kernel-weighted histograms of P regions at once.
+        """
+        (P, n_bins) normalised kernel-weighted histograms of P regions at once.
 
-        ``bins``: bin image of a region of interest whose top-left pixel is ``origin`` (x, y) in the
-        full image; ``centres`` (P, 2) and ``radii`` (P,) in full-image px; samples falling outside
-        the region of interest count in the 'outside' bin.
+        ``bins``: bin image of a region of interest whose top-left pixel is ``origin`` (x, y) in
+        the full image; ``centres`` (P, 2) and ``radii`` (P,) in full-image px; samples falling
+        outside the region of interest count in the 'outside' bin.
         """
         count = centres.shape[0]
-        xs = np.rint(centres[:, None, 0] + radii[:, None] * offsets[None, :, 0]).astype(np.int64) - origin[0]
-        ys = np.rint(centres[:, None, 1] + radii[:, None] * offsets[None, :, 1]).astype(np.int64) - origin[1]
+        xs = (np.rint(centres[:, None, 0] + radii[:, None] * offsets[None, :, 0]).astype(np.int64)
+              - origin[0])
+        ys = (np.rint(centres[:, None, 1] + radii[:, None] * offsets[None, :, 1]).astype(np.int64)
+              - origin[1])
         height, width = bins.shape
         inside = (xs >= 0) & (ys >= 0) & (xs < width) & (ys < height)
         sample_bins = np.where(inside, bins[np.clip(ys, 0, height - 1), np.clip(xs, 0, width - 1)],
                                self.outside_bin)
         flat = (np.arange(count)[:, None] * self.n_bins + sample_bins).ravel()
         weights = np.broadcast_to(kernel, sample_bins.shape).ravel()
-        hist = np.bincount(flat, weights=weights, minlength=count * self.n_bins).reshape(count, self.n_bins)
+        hist = np.bincount(flat, weights=weights, minlength=count * self.n_bins).reshape(
+            count, self.n_bins)
         return hist / kernel.sum()
 
 
@@ -179,7 +185,8 @@ class ColourParticleFilter:
         cfg = self.config
         p, n = self.particles, self.particles.shape[0]
         accel = cfg.sigma_acceleration * self.rng.standard_normal((n, 2))
-        p[:, 0:2] += p[:, 2:4] * dt + 0.5 * accel * dt * dt + cfg.sigma_position * self.rng.standard_normal((n, 2))
+        p[:, 0:2] += (p[:, 2:4] * dt + 0.5 * accel * dt * dt + cfg.sigma_position
+                      * self.rng.standard_normal((n, 2)))
         p[:, 2:4] = np.clip(p[:, 2:4] + accel * dt, -cfg.max_speed, cfg.max_speed)
         p[:, 4] = np.clip(p[:, 4] * np.exp(cfg.sigma_scale * self.rng.standard_normal(n)),
                           cfg.min_scale, cfg.max_scale)
@@ -197,7 +204,8 @@ class ColourParticleFilter:
         rho_disk = np.sqrt(disk) @ sqrt_q
         rho_ring = np.sqrt(ring) @ sqrt_q
         distance2 = (1.0 - rho_disk) + cfg.ring_weight * rho_ring
-        log_w = np.log(np.maximum(self.weights, 1e-300)) - distance2 / (2 * cfg.likelihood_sigma ** 2)
+        log_w = np.log(np.maximum(self.weights, 1e-300)) - distance2 / (
+            2 * cfg.likelihood_sigma ** 2)
         log_w -= log_w.max()
         w = np.exp(log_w)
         w /= w.sum()
@@ -209,7 +217,8 @@ class ColourParticleFilter:
         resampled = ess < cfg.resample_fraction * p.shape[0]
         if resampled:
             self.resample()
-        mean_disk, _ = self.region_histograms(bgr, mean[None, 0:2], np.array([mean[4] * self.base_radius]))
+        mean_disk, _ = self.region_histograms(bgr, mean[None, 0:2],
+                                              np.array([mean[4] * self.base_radius]))
         rho = float(np.sqrt(mean_disk[0]) @ sqrt_q)
         if rho > cfg.adapt_threshold and cfg.adapt_rate > 0:
             self.reference = (1 - cfg.adapt_rate) * self.reference + cfg.adapt_rate * mean_disk[0]
@@ -217,7 +226,7 @@ class ColourParticleFilter:
                               rho=rho, ess=ess, resampled=resampled)
 
     def resample(self):
-        """Systematic resampling: one uniform draw, N evenly spaced pointers into the weight CDF."""
+        """Resample systematically: one uniform draw, N evenly spaced pointers into the CDF."""
         n = self.particles.shape[0]
         positions = (self.rng.random() + np.arange(n)) / n
         cdf = np.cumsum(self.weights)
@@ -227,11 +236,16 @@ class ColourParticleFilter:
         self.weights = np.full(n, 1.0 / n)
 
     def shift(self, du, dv, dvel_u=0.0, dvel_v=0.0):
-        """Move the whole cloud (used to pull it onto a sub-pixel measurement), and optionally its
-        velocities (px/s) as well."""
+        """
+        Move the whole cloud, and optionally its velocities (px/s) as well.
+
+        Used to pull the cloud onto a sub-pixel measurement.
+        """
         self.particles[:, 0] += du
         self.particles[:, 1] += dv
         if dvel_u or dvel_v:
             cfg = self.config
-            self.particles[:, 2] = np.clip(self.particles[:, 2] + dvel_u, -cfg.max_speed, cfg.max_speed)
-            self.particles[:, 3] = np.clip(self.particles[:, 3] + dvel_v, -cfg.max_speed, cfg.max_speed)
+            self.particles[:, 2] = np.clip(self.particles[:, 2] + dvel_u,
+                                           -cfg.max_speed, cfg.max_speed)
+            self.particles[:, 3] = np.clip(self.particles[:, 3] + dvel_v,
+                                           -cfg.max_speed, cfg.max_speed)

@@ -1,4 +1,5 @@
-"""Offline detector + per-beacon trackers over a frame sequence: what the nodes do, in one loop.
+"""
+Offline detector + per-beacon trackers over a frame sequence: what the nodes do, in one loop.
 
 Trackers that are tracking are updated first; then a tracker that was not tracking is
 (re)initialised from the detector on that frame, near its last known position and, when the
@@ -12,21 +13,27 @@ from omni_tracker.detector import BeaconDetector
 
 
 def default_detector(appearances):
-    """A detector with the paper's beacon map and nominal lens when the names are the paper's
-    (a, b), else one that goes by colour and last known positions only."""
+    """
+    Build the offline detector for these beacons.
+
+    With the paper's beacon map and nominal lens when the names are the paper's (a, b), else one
+    that goes by colour and last known positions only.
+    """
     names = {a.name for a in appearances}
     geometry = paper_consistency() if names <= set(PAPER_BEACONS) and len(names) >= 2 else None
     return BeaconDetector(appearances, geometry=geometry)
 
 
 def track_frames(frames, appearances, initial_priors=None, seed=0, detector=None, trackers=None):
-    """frames: iterable of (bgr, stamp_s). Yields {name: TrackOutput} per frame.
+    """
+    frames: iterable of (bgr, stamp_s). Yields {name: TrackOutput} per frame.
 
     ``detector`` defaults to default_detector(appearances); ``trackers`` (name -> BeaconTracker)
     to one default tracker per appearance, seeded seed + index.
     """
     detector = detector or default_detector(appearances)
-    trackers = trackers or {a.name: BeaconTracker(a, seed=seed + i) for i, a in enumerate(appearances)}
+    trackers = trackers or {a.name: BeaconTracker(a, seed=seed + i)
+                            for i, a in enumerate(appearances)}
     priors = dict(initial_priors or {})
     for image, stamp in frames:
         # As in the nodes: a tracker that declares itself lost on this frame reports it here and
@@ -35,7 +42,8 @@ def track_frames(frames, appearances, initial_priors=None, seed=0, detector=None
         outputs = {n: t.update(image, stamp) for n, t in trackers.items() if n not in need}
         if need:
             anchors = {n: (o.u, o.v) for n, o in outputs.items() if o.tracking}
-            for name, det in detector.detect(image, priors=priors, names=need, anchors=anchors).items():
+            for name, det in detector.detect(image, priors=priors, names=need,
+                                             anchors=anchors).items():
                 outputs[name] = trackers[name].initialise(image, stamp, det.u, det.v, det.radius)
         for name, tracker in trackers.items():
             if name not in outputs:

@@ -1,4 +1,5 @@
-"""Synthetic beacon sequences with exact truth, for tests and the tracker comparison.
+"""
+Synthetic beacon sequences with exact truth, for tests and the tracker comparison.
 
 Anti-aliased coloured disks/ellipses (analytic edge coverage) moving over a textured, slightly
 coloured ceiling with white round fixtures, sensor noise, and optionally an occluder, a same-hue
@@ -34,7 +35,7 @@ class SyntheticFrame:
 
 
 def textured_background(size, rng, base=150.0, fixtures=6):
-    """A mottled grey ceiling (faint chroma) with bright white round light fixtures."""
+    """Draw a mottled grey ceiling (faint chroma) with bright white round light fixtures."""
     low = rng.normal(0.0, 1.0, (size // 16, size // 16, 3)).astype(np.float32)
     texture = cv2.resize(low, (size, size), interpolation=cv2.INTER_CUBIC)
     grey = cv2.resize(rng.normal(0.0, 1.0, (size // 8, size // 8)).astype(np.float32),
@@ -48,7 +49,7 @@ def textured_background(size, rng, base=150.0, fixtures=6):
 
 
 def coverage(shape_hw, blob, x0, y0):
-    """Analytic per-pixel coverage (0..1) of an ellipse over a window starting at (x0, y0)."""
+    """Compute how much of each pixel (0..1) an ellipse covers, over a window at (x0, y0)."""
     h, w = shape_hw
     ys, xs = np.mgrid[y0:y0 + h, x0:x0 + w].astype(np.float32)
     c, s = np.cos(blob.angle), np.sin(blob.angle)
@@ -57,7 +58,9 @@ def coverage(shape_hw, blob, x0, y0):
     q = (-s * dx + c * dy) / blob.b
     rho = np.sqrt(p * p + q * q)
     # Signed distance to the rim in px, along the local radius: unit-width linear ramp.
-    scale = np.where(rho > 1e-6, np.sqrt((p * blob.a) ** 2 + (q * blob.b) ** 2) / np.maximum(rho, 1e-6), blob.a)
+    scale = np.where(rho > 1e-6,
+                     np.sqrt((p * blob.a) ** 2 + (q * blob.b) ** 2) / np.maximum(rho, 1e-6),
+                     blob.a)
     return np.clip((1.0 - rho) * scale + 0.5, 0.0, 1.0)
 
 
@@ -130,7 +133,8 @@ def make_sequence(spec_or_name, seed=None):
         else:
             orbit, ang_speed = 0.18 * size, spec.speed_px / (0.18 * size)
         theta = phase + ang_speed * k
-        for name, bgr, offset, radius in (('a', BEACON_A_BGR, 0.0, 8.0), ('b', BEACON_B_BGR, np.pi * 0.8, 6.5)):
+        for name, bgr, offset, radius in (('a', BEACON_A_BGR, 0.0, 8.0),
+                                          ('b', BEACON_B_BGR, np.pi * 0.8, 6.5)):
             t = theta + offset
             r_orbit = orbit + (0.0 if spec.rim else 10.0 * np.sin(0.13 * k + offset))
             if spec.leave_image and name == 'b':
@@ -150,7 +154,8 @@ def make_sequence(spec_or_name, seed=None):
             draw_blob(image, decoy)
         for name, blob in blobs.items():
             occluder = None
-            if spec.occlusion and spec.occlusion[0] == name and spec.occlusion[1] <= k <= spec.occlusion[2]:
+            if spec.occlusion and spec.occlusion[0] == name \
+                    and spec.occlusion[1] <= k <= spec.occlusion[2]:
                 occluder = (blob.u - 30, blob.v - 30, blob.u + 30, blob.v + 30)
             drawn, full = draw_blob(image, blob, occluder)
             inside = 0 <= blob.u < size and 0 <= blob.v < size

@@ -1,4 +1,5 @@
-"""beacon_tracker node: one beacon's particle-filter tracker (run one process per beacon).
+"""
+beacon_tracker node: one beacon's particle-filter tracker (run one process per beacon).
 
 Keeps the last few frames; a detection for one of them (re)initialises the tracker there and the
 later buffered frames are tracked at once, so no frame after a detection goes without a track.
@@ -30,30 +31,40 @@ PARAMS = [
     ParamSpec('beacon_colour', [40.0, 40.0, 220.0], 'beacon colour, BGR 0..255', 0.0, 255.0),
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic'),
     ParamSpec('publish_particles', False, 'publish the particle cloud as geometry_msgs/PoseArray'),
-    ParamSpec('backfill_frames', 3, 'at start-up, frames before the first detection that are tracked '
+    ParamSpec('backfill_frames', 3,
+              'at start-up, frames before the first detection that are tracked '
               'backwards so they get tracks too (0: off)', 0, 20),
-    ParamSpec('buffer_frames', 20, 'frames kept to initialise on a late-arriving detection', 1, 100),
+    ParamSpec('buffer_frames', 20,
+              'frames kept to initialise on a late-arriving detection', 1, 100),
     ParamSpec('seed', 0, 'random seed of the particle filter', 0, 2 ** 31 - 1),
     ParamSpec('n_particles', 500, 'number of particles', 10, 100000),
     ParamSpec('sigma_position', 1.0, 'position diffusion per frame (px)', 0.0, 100.0),
-    ParamSpec('sigma_acceleration', 500.0, 'white acceleration of the constant-velocity model (px/s^2)',
+    ParamSpec('sigma_acceleration', 500.0,
+              'white acceleration of the constant-velocity model (px/s^2)',
               0.0, 1.0e5),
     ParamSpec('sigma_scale', 0.03, 'log-scale diffusion per frame', 0.0, 1.0),
     ParamSpec('max_speed', 600.0, 'largest beacon image speed (px/s)', 1.0, 1.0e5),
-    ParamSpec('likelihood_sigma', 0.12, 'likelihood width on the Bhattacharyya distance', 0.01, 2.0),
-    ParamSpec('ring_weight', 0.5, 'weight of the surrounding-ring term in the likelihood', 0.0, 5.0),
+    ParamSpec('likelihood_sigma', 0.12,
+              'likelihood width on the Bhattacharyya distance', 0.01, 2.0),
+    ParamSpec('ring_weight', 0.5,
+              'weight of the surrounding-ring term in the likelihood', 0.0, 5.0),
     ParamSpec('adapt_rate', 0.1, 'reference histogram update rate alpha (Nummiaro)', 0.0, 1.0),
-    ParamSpec('adapt_threshold', 0.8, 'update the reference only above this Bhattacharyya coefficient',
+    ParamSpec('adapt_threshold', 0.8,
+              'update the reference only above this Bhattacharyya coefficient',
               0.0, 1.0),
     ParamSpec('lost_confidence', 0.5, 'confidence below which a frame counts as a miss', 0.0, 1.0),
-    ParamSpec('lost_after_frames', 2, 'consecutive misses before the tracker declares itself lost', 1, 100),
+    ParamSpec('lost_after_frames', 2,
+              'consecutive misses before the tracker declares itself lost', 1, 100),
     ParamSpec('refine', True, 'refine each estimate with a sub-pixel colour-blob centroid'),
-    ParamSpec('refine_feedback', 0.5, 'fraction of the refinement offset applied to the particles', 0.0, 1.0),
-    ParamSpec('velocity_feedback', 0.3, "fraction of the refinement offset / dt applied to the particles' "
+    ParamSpec('refine_feedback', 0.5,
+              'fraction of the refinement offset applied to the particles', 0.0, 1.0),
+    ParamSpec('velocity_feedback', 0.3,
+              "fraction of the refinement offset / dt applied to the particles' "
               'velocities (follows accelerating beacons in fast turns)', 0.0, 1.0),
     ParamSpec('reinit_max_gap', 0.5, 'a re-detection within this many s of the last good estimate '
               'starts with the velocity the two positions imply', 0.0, 60.0),
-    ParamSpec('nominal_dt', 0.1, 'frame interval assumed when stamps go backwards or jump (s)', 0.001, 10.0),
+    ParamSpec('nominal_dt', 0.1,
+              'frame interval assumed when stamps go backwards or jump (s)', 0.001, 10.0),
     ParamSpec('max_dt', 1.0, 'largest frame interval taken from stamps (s)', 0.001, 60.0),
 ]
 
@@ -72,13 +83,16 @@ class BeaconTrackerNode(Node):
             self.make_tracker = lambda seed: BeaconTracker(
                 appearance,
                 ParticleFilterConfig(n_particles=p.n_particles, sigma_position=p.sigma_position,
-                                     sigma_acceleration=p.sigma_acceleration, sigma_scale=p.sigma_scale,
+                                     sigma_acceleration=p.sigma_acceleration,
+                                     sigma_scale=p.sigma_scale,
                                      max_speed=p.max_speed, likelihood_sigma=p.likelihood_sigma,
                                      ring_weight=p.ring_weight, adapt_rate=p.adapt_rate,
                                      adapt_threshold=p.adapt_threshold),
-                TrackerConfig(lost_confidence=p.lost_confidence, lost_after_frames=p.lost_after_frames,
+                TrackerConfig(lost_confidence=p.lost_confidence,
+                              lost_after_frames=p.lost_after_frames,
                               refine=p.refine, refine_feedback=p.refine_feedback,
-                              velocity_feedback=p.velocity_feedback, reinit_max_gap=p.reinit_max_gap,
+                              velocity_feedback=p.velocity_feedback,
+                              reinit_max_gap=p.reinit_max_gap,
                               nominal_dt=p.nominal_dt, max_dt=p.max_dt),
                 seed=seed)
             self.tracker = self.make_tracker(p.seed)
@@ -87,12 +101,15 @@ class BeaconTrackerNode(Node):
         self.name = p.beacon_name
         self.seed = p.seed
         self.backfill_frames = p.backfill_frames
-        self.last_tracked_ns = None                   # newest frame this tracker published a track for
+        # newest frame this tracker published a track for
+        self.last_tracked_ns = None
         self.publish_particles = p.publish_particles
         self.frames = deque(maxlen=p.buffer_frames)   # (stamp_ns, header, bgr)
         self.last_processed_ns = None
-        self.pending_detection = None                 # (stamp_ns, u, v, radius) for a frame not yet seen
-        self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0, 'losses': 0, 'backfilled': 0}
+        # (stamp_ns, u, v, radius) for a frame not yet seen
+        self.pending_detection = None
+        self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0,
+                       'losses': 0, 'backfilled': 0}
         self.input_counts = InputCounts()
         base = '/omni/beacon_%s' % self.name
         self.track_pub = self.create_publisher(Odometry, base + '/track', RELIABLE_QOS)
@@ -101,7 +118,8 @@ class BeaconTrackerNode(Node):
             if self.publish_particles else None
         self.diagnostics = DiagnosticsReporter(self, 'beacon_tracker_%s' % self.name)
         self.diagnostics.set(WARN, 'waiting for a detection')
-        self.create_subscription(PoseWithCovarianceStamped, base + '/detection', self.on_detection, RELIABLE_QOS)
+        self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
+                                 self.on_detection, RELIABLE_QOS)
         self.create_subscription(Image, p.image_topic, self.on_image, SENSOR_QOS)
 
     def on_image(self, msg, info):
@@ -142,7 +160,8 @@ class BeaconTrackerNode(Node):
         self.publish(header, out)
         if was_tracking and not out.tracking:
             self.counts['losses'] += 1
-            self.get_logger().warning('beacon %s lost (confidence %.2f)' % (self.name, out.confidence))
+            self.get_logger().warning('beacon %s lost (confidence %.2f)'
+                                      % (self.name, out.confidence))
 
     def publish(self, header, out):
         if out.tracking:
@@ -172,8 +191,8 @@ class BeaconTrackerNode(Node):
                 # The detector was quicker than our copy of its frame: use it when that arrives.
                 self.pending_detection = (stamp_ns, u, v, radius)
             else:
-                self.get_logger().info('detection for a frame no longer buffered; waiting for the next',
-                                       throttle_duration_sec=5.0)
+                self.get_logger().info('detection for a frame no longer buffered; waiting for '
+                                       'the next', throttle_duration_sec=5.0)
             return
         self.initialise_on(index, u, v, radius)
 
@@ -185,7 +204,8 @@ class BeaconTrackerNode(Node):
             self.diagnostics.bad_input('cannot initialise: %s' % exc)
             return
         self.counts['initialisations'] += 1
-        self.get_logger().info('beacon %s initialised at (%.2f, %.2f) r=%.2f' % (self.name, u, v, radius))
+        self.get_logger().info('beacon %s initialised at (%.2f, %.2f) r=%.2f'
+                               % (self.name, u, v, radius))
         previously_tracked_ns = self.last_tracked_ns
         self.publish(header, out)
         self.backfill(index, u, v, radius, previously_tracked_ns)
@@ -194,7 +214,8 @@ class BeaconTrackerNode(Node):
             self.process(later_ns, later_header, later_bgr)
 
     def backfill(self, index, u, v, radius, previously_tracked_ns):
-        """At start-up, track backwards from the first detection over the older buffered frames.
+        """
+        At start-up, track backwards from the first detection over the older buffered frames.
 
         The first detection can come from a later frame than the first one the beacon was
         visible in (the detector was busy, or its first best-effort frame was lost): a second

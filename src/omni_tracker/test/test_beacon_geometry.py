@@ -6,7 +6,8 @@ from omni_calib.fisheye_model import base_to_optical
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_geometry import BeaconMap, PairConsistency, nominal_camera_model
 from omni_tracker.detector import BeaconDetector
-from omni_tracker.synthetic_scene import BEACON_A_BGR, BEACON_B_BGR, Blob, draw_blob, textured_background
+from omni_tracker.synthetic_scene import (BEACON_A_BGR, BEACON_B_BGR, Blob, draw_blob,
+                                          textured_background)
 
 BEACONS = {'a': (0.0, 0.0, 2.43), 'b': (1.67, 0.0, 2.46)}
 DECOY = (0.55, 0.80, 2.40)          # the simulator's stress_decoy: A's colour, 1 m from A
@@ -25,7 +26,8 @@ def project(model, pose, point):
 
 def poses(n, seed=0):
     rng = np.random.default_rng(seed)
-    return np.column_stack([rng.uniform(-1.2, 2.8, n), rng.uniform(-3.0, 3.0, n), rng.uniform(-np.pi, np.pi, n)])
+    return np.column_stack([rng.uniform(-1.2, 2.8, n), rng.uniform(-3.0, 3.0, n),
+                            rng.uniform(-np.pi, np.pi, n)])
 
 
 @pytest.fixture(scope='module')
@@ -70,8 +72,11 @@ def test_rays_at_or_beyond_the_horizon_are_never_consistent(consistency):
 
 
 def scene_image(model, pose, seed):
-    """Beacons and a same-hue decoy drawn at their exact projections; A a little dimmer than the
-    decoy so colour alone would pick the decoy."""
+    """
+    Draw the beacons and a same-hue decoy at their exact projections.
+
+    A is a little dimmer than the decoy, so colour alone would pick the decoy.
+    """
     rng = np.random.default_rng(seed)
     image = textured_background(800, rng, fixtures=0)
     pixels = {}
@@ -96,7 +101,8 @@ def test_first_frame_detection_picks_the_beacon_not_the_decoy(consistency):
             continue
         if np.hypot(*(np.subtract(truth['a'], truth['decoy']))) < 25:
             continue   # blobs merge: nothing to choose between
-        if consistency.consistent(consistency.normalised_errors('a', [truth['decoy']], 'b', [truth['b']]))[0, 0]:
+        errors = consistency.normalised_errors('a', [truth['decoy']], 'b', [truth['b']])
+        if consistency.consistent(errors)[0, 0]:
             continue   # geometrically ambiguous pose (see above)
         checked += 1
         det = geometric.detect(image)
@@ -104,7 +110,8 @@ def test_first_frame_detection_picks_the_beacon_not_the_decoy(consistency):
         assert np.hypot(det['a'].u - truth['a'][0], det['a'].v - truth['a'][1]) < 0.5, k
         assert np.isfinite(det['a'].geometry_error)
         naive = plain.detect(image)
-        plain_swaps += np.hypot(naive['a'].u - truth['decoy'][0], naive['a'].v - truth['decoy'][1]) < 1.0
+        plain_swaps += np.hypot(naive['a'].u - truth['decoy'][0],
+                                naive['a'].v - truth['decoy'][1]) < 1.0
     assert checked >= 15
     assert plain_swaps >= checked // 2     # the test is meaningful: colour alone picks the decoy
 
@@ -115,7 +122,8 @@ def test_single_redetection_uses_the_other_beacons_track(consistency):
     pose = (0.9, 1.2, 0.4)
     image, truth = scene_image(model, pose, 0)
     # A re-detected with B tracked: the decoy is rejected even with a prior sitting on it.
-    det = geometric.detect(image, priors={'a': truth['decoy']}, names=['a'], anchors={'b': truth['b']})
+    det = geometric.detect(image, priors={'a': truth['decoy']}, names=['a'],
+                           anchors={'b': truth['b']})
     assert np.hypot(det['a'].u - truth['a'][0], det['a'].v - truth['a'][1]) < 0.5
     # True A hidden (only the decoy left): nothing rather than the decoy.
     hidden = image.copy()

@@ -1,8 +1,11 @@
-"""Speed benchmarks (pytest-benchmark; no timed asserts): one 500-particle update per beacon on an
-800x800 frame, the OpenCV CSRT update for comparison, and the detector."""
+"""
+Speed benchmarks (pytest-benchmark; no timed asserts).
+
+One 500-particle update per beacon on an 800x800 frame, the OpenCV CSRT update for comparison,
+and the detector.
+"""
 import cv2
 import numpy as np
-import pytest
 
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_tracking import BeaconTracker
@@ -25,7 +28,8 @@ def test_bench_tracker_update_with_refinement(benchmark):
     tracker = BeaconTracker(APPEARANCE, seed=0)
     tracker.initialise(FRAMES[0].image, 0.0, TRUTH[0], TRUTH[1], 8.0)
     stamps = iter(np.arange(1, 1000) * 0.1)
-    benchmark.pedantic(lambda: tracker.update(FRAMES[1].image, next(stamps)), rounds=50, iterations=1)
+    benchmark.pedantic(lambda: tracker.update(FRAMES[1].image, next(stamps)),
+                       rounds=50, iterations=1)
 
 
 def test_bench_csrt_update(benchmark):
@@ -45,5 +49,6 @@ def test_bench_beacon_map_check_20x20_pairs(benchmark):
     consistency = paper_consistency()
     rng = np.random.default_rng(0)
     a, b = rng.uniform(100, 700, (20, 2)), rng.uniform(100, 700, (20, 2))
-    errors = benchmark.pedantic(consistency.normalised_errors, args=('a', a, 'b', b), rounds=50, iterations=1)
+    errors = benchmark.pedantic(consistency.normalised_errors, args=('a', a, 'b', b),
+                                rounds=50, iterations=1)
     assert errors.shape == (20, 20)

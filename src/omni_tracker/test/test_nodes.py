@@ -1,4 +1,5 @@
-"""Detector + two trackers as separate processes, frames published from the test process.
+"""
+Detector + two trackers as separate processes, frames published from the test process.
 
 Covers: frames before initialisation (status 'waiting', no track), a track for every frame once
 detected, sub-pixel accuracy against the synthetic truth, bad input (wrong encoding, truncated
@@ -42,10 +43,13 @@ class Graph:
         self.status = {n: {} for n in 'ab'}
         for n in 'ab':
             node.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
-                                     lambda m, n=n: self.tracks[n].__setitem__(key(m.header), m), RELIABLE_QOS)
+                                     lambda m,
+                                     n=n: self.tracks[n].__setitem__(key(m.header), m),
+                                     RELIABLE_QOS)
             node.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % n,
                                      lambda m, n=n: self.status[n].__setitem__(
-                                         key(m.header), {kv.key: kv.value for kv in m.status[0].values}),
+                                         key(m.header),
+                                         {kv.key: kv.value for kv in m.status[0].values}),
                                      RELIABLE_QOS)
 
     def send(self, frame, names, expect_track=()):
@@ -65,7 +69,8 @@ def error(track, truth):
 
 @pytest.mark.timeout(180) if hasattr(pytest.mark, 'timeout') else (lambda f: f)
 def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
-    frames = list(make_sequence(SequenceSpec(n_frames=56, leave_image=True, leave_from=30, seed=4)))
+    frames = list(make_sequence(SequenceSpec(n_frames=56, leave_image=True,
+                                             leave_from=30, seed=4)))
     procs = {n: node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS[n],
                                      node_name='beacon_tracker_%s' % n) for n in 'ab'}
     graph = Graph(ros_node)
@@ -89,7 +94,8 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
         assert not graph.tracks['a'] and not graph.tracks['b']
 
     # The synthetic frames do not follow the beacon map: colour and last positions only.
-    detector = node_processes.start('omni_tracker', 'beacon_detector', params={'use_geometry': False})
+    detector = node_processes.start('omni_tracker', 'beacon_detector',
+                                    params={'use_geometry': False})
     assert wait_for_node(ros_node, '/beacon_detector', 20.0), node_processes.dump_logs()
     assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 3, 10.0)
 
@@ -148,7 +154,8 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
     # where it is outside.
     outside = [BASE_NS + f.stamp_ns for f in frames if np.isnan(f.truth['b'][0])]
     assert outside, 'the sequence must take beacon b out of the image'
-    assert all(graph.status['b'][ns]['state'] != 'tracking' for ns in outside if ns in graph.status['b'])
+    assert all(graph.status['b'][ns]['state'] != 'tracking' for ns in outside
+               if ns in graph.status['b'])
     assert any(ns in graph.status['b'] for ns in outside)
     assert not any(ns in graph.tracks['b'] for ns in outside)
 
@@ -169,9 +176,12 @@ def bag_path(name):
 
 @pytest.mark.timeout(180) if hasattr(pytest.mark, 'timeout') else (lambda f: f)
 def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_node):
-    """Detector (beacon map on, the default) + two trackers on the committed occlusion bag: B is
-    tracked on every frame, A is declared lost behind the occluder and re-detected (checked
-    against B's live track) when it comes back; no track is ever off its beacon."""
+    """
+    Detector (beacon map on, the default) + two trackers on the committed occlusion bag.
+
+    B is tracked on every frame, A is declared lost behind the occluder and re-detected (checked
+    against B's live track) when it comes back; no track is ever off its beacon.
+    """
     from omni_common.ground_truth import bag_frames
     frames = list(bag_frames(bag_path('stress_occlusion_short')))
     for n in 'ab':
@@ -210,14 +220,19 @@ def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_
 
 
 def test_a_late_detection_backfills_the_frames_before_it(node_processes, ros_node):
-    """The detector may skip the first frames (busy, or a best-effort frame lost at start-up):
-    the tracker then tracks backwards from the detected frame so those frames get tracks too."""
+    """
+    A late first detection: the tracker tracks backwards so the frames before it get tracks.
+
+    The detector may skip the first frames (busy, or a best-effort frame lost at start-up).
+    """
     from geometry_msgs.msg import PoseWithCovarianceStamped
     frames = list(make_sequence(SequenceSpec(n_frames=8, seed=5)))
-    node_processes.start('omni_tracker', 'beacon_tracker', params=dict(TRACKER_PARAMS['a'], backfill_frames=5),
+    node_processes.start('omni_tracker', 'beacon_tracker',
+                         params=dict(TRACKER_PARAMS['a'], backfill_frames=5),
                          node_name='beacon_tracker_a')
     graph = Graph(ros_node)
-    detection_pub = ros_node.create_publisher(PoseWithCovarianceStamped, '/omni/beacon_a/detection',
+    detection_pub = ros_node.create_publisher(PoseWithCovarianceStamped,
+                                              '/omni/beacon_a/detection',
                                               RELIABLE_QOS)
     assert wait_for_node(ros_node, '/beacon_tracker_a', 20.0), node_processes.dump_logs()
     assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 1

@@ -12,7 +12,7 @@ APPEARANCES = [BeaconAppearance('a', BEACON_A_BGR), BeaconAppearance('b', BEACON
 
 
 def run_sequence(kind, refine=True, initial_priors=False):
-    """Detector + one tracker per beacon over a synthetic run; per-frame (state, err_u, err_v, vis)."""
+    """Run detector + a tracker per beacon on a synthetic run; per frame (state, err u/v, vis)."""
     detector = BeaconDetector(APPEARANCES)
     trackers = {a.name: BeaconTracker(a, config=TrackerConfig(refine=refine), seed=i)
                 for i, a in enumerate(APPEARANCES)}
@@ -28,7 +28,8 @@ def run_sequence(kind, refine=True, initial_priors=False):
                 # The paper sets the landmarks' original image positions at initialisation.
                 priors = {n: frame.truth[n][:2] for n in need}
             for name, det in detector.detect(frame.image, priors=priors, names=need).items():
-                fresh[name] = trackers[name].initialise(frame.image, stamp, det.u, det.v, det.radius)
+                fresh[name] = trackers[name].initialise(frame.image, stamp, det.u,
+                                                        det.v, det.radius)
         for name, tracker in trackers.items():
             out = fresh.get(name) or tracker.update(frame.image, stamp)
             u, v, vis = frame.truth[name]
