@@ -1,4 +1,5 @@
-"""Closed loop as separate processes: simulator -> tracker -> localizer -> fusion -> navigator.
+"""
+Closed loop as separate processes: simulator -> tracker -> localizer -> fusion -> navigator.
 
 One lap of a shortened rectangle (1.4 m x 1.0 m at 0.3 m/s, camera at 10 Hz). On the way an
 obstacle is placed on side 2 in firmware_sim, so the base's own ultrasonic sees it and base_driver
@@ -13,7 +14,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
 from omni_lab.closed_loop import (Monitor, call_trigger, clear_obstacles, graph_specs,
-                                         set_obstacles, start_graph, wait_for_localization)
+                                  set_obstacles, start_graph, wait_for_localization)
 from omni_lab.path_tracking_eval import interpolate_truth, position_errors, rectangle
 from omni_testing.graph_probe import spin_for, spin_until
 
@@ -27,12 +28,14 @@ def set_blackout(node, value):
     client = node.create_client(SetParameters, '/camera_sim/set_parameters')
     assert spin_until(node, client.service_is_ready, 10.0)
     request = SetParameters.Request(parameters=[Parameter(
-        name='blackout', value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))])
+        name='blackout',
+        value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))])
     future = client.call_async(request)
     assert spin_until(node, future.done, 10.0) and future.result().results[0].successful
 
 
-def test_closed_loop_rectangle_obstacle_stop_and_camera_blackout(node_processes, ros_node, tmp_path):
+def test_closed_loop_rectangle_obstacle_stop_and_camera_blackout(
+        node_processes, ros_node, tmp_path):
     waypoints = rectangle(X0, Y0, WIDTH, HEIGHT)
     monitor = Monitor(ros_node)
     start_graph(node_processes, graph_specs(str(tmp_path), waypoints, SPEED, 10.0))
@@ -79,7 +82,8 @@ def test_closed_loop_rectangle_obstacle_stop_and_camera_blackout(node_processes,
     assert summary['final_error'] <= 0.08, summary
 
     # Obstacle: stopped before contact, stood still, resumed once cleared.
-    front = truth[:, 1:3] + SENSOR_AHEAD * np.stack([np.cos(truth[:, 3]), np.sin(truth[:, 3])], axis=1)
+    front = truth[:, 1:3] + SENSOR_AHEAD * np.stack([np.cos(truth[:, 3]), np.sin(truth[:, 3])],
+                                                    axis=1)
     present = (truth[:, 0] >= events['placed']) & (truth[:, 0] <= events['cleared'])
     clearance = np.hypot(*(front[present] - np.array(OBSTACLE[:2])).T) - OBSTACLE[2]
     assert clearance.min() > 0.15, clearance.min()
@@ -97,10 +101,12 @@ def test_closed_loop_rectangle_obstacle_stop_and_camera_blackout(node_processes,
 
     # Camera blackout: the localizer is silent, odometry carries the fused pose.
     during = fused[(fused[:, 0] >= events['blackout']) & (fused[:, 0] <= events['restored'])]
-    silent = camera[(camera[:, 0] > events['blackout'] + 0.3) & (camera[:, 0] < events['restored'])]
+    dark = (camera[:, 0] > events['blackout'] + 0.3) & (camera[:, 0] < events['restored'])
+    silent = camera[dark]
     assert len(silent) == 0
     assert len(during) > 50
-    drift = position_errors(during[:, 1:3], interpolate_truth(truth[:, 0], truth[:, 1:3], during[:, 0]))
+    drift = position_errors(during[:, 1:3],
+                            interpolate_truth(truth[:, 0], truth[:, 1:3], during[:, 0]))
     print('obstacle clearance %.3f m (range/front %.3f m at the stop), blackout drift max %.4f m'
           % (clearance.min(), np.median(seen), drift.max()))
     assert drift.max() <= 0.05, drift.max()

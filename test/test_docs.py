@@ -16,6 +16,7 @@ def test_parameter_tables_match_the_declarations():
 
 def test_readme_names_every_executable():
     readme = (ROOT / 'README.md').read_text()
-    missing = ['%s %s' % (package, script) for package in PACKAGES for script in console_scripts(package)
+    missing = ['%s %s' % (package, script) for package in PACKAGES
+               for script in console_scripts(package)
                if '`%s`' % script not in readme and ' %s ' % script not in readme]
     assert not missing, 'README does not mention: %s' % ', '.join(missing)

@@ -1,4 +1,5 @@
-"""The house: product packages stand without the simulator, the lab or the test harness.
+"""
+The house: product packages stand without the simulator, the lab or the test harness.
 
 `colcon build --packages-up-to omni_localizer` (or any product package) must build and run
 without omni_sim, omni_lab or omni_testing: their run-time dependency closure (package.xml) and
@@ -88,8 +89,12 @@ def test_product_package_imports_only_what_it_builds_on(package):
 
 
 def test_colcon_builds_up_to_the_localizer_and_it_runs_without_the_simulator(tmp_path):
-    """A real `colcon build --packages-up-to omni_localizer`: the localizer node imports and its
-    core solves a pose from that install alone, where omni_sim and omni_lab do not exist."""
+    """
+    A real `colcon build --packages-up-to omni_localizer`, and the localizer runs from it.
+
+    The localizer node imports and its core solves a pose from that install alone, where
+    omni_sim and omni_lab do not exist.
+    """
     import subprocess
     import sys
     build = subprocess.run(

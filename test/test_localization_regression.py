@@ -1,15 +1,17 @@
-"""Issue 6 targets on the full experiment bags: the live graph as separate processes.
+"""
+Issue 6 targets on the full experiment bags: the live graph as separate processes.
 
 bag_eval starts the detector, two trackers and the localizer as node processes, replays the bag's
 images in lockstep (each once the graph has finished the previous one, so the machine's load
 cannot change the result; no frame may time out) and records /agv/pose.
-Asserted: mean position error <= 1.5 cm, max <= 4 cm, mean heading error <= 0.5 deg, max <= 1.5 deg,
-and a pose for every replayed frame. bag_eval also counts the frames each tracker processed (its
-per-frame status), so a frame lost on the way into the graph under load is reported as such
+Asserted: mean position error <= 1.5 cm, max <= 4 cm, mean heading error <= 0.5 deg, max <= 1.5
+deg, and a pose for every replayed frame. bag_eval also counts the frames each tracker processed
+(its per-frame status), so a frame lost on the way into the graph under load is reported as such
 instead of being blamed on - or hidden by - the localizer.
 
 The bags come from omni_sim's cache (rendered once per generator version). The generator is
-deterministic, so their bytes are pinned in src/omni_localizer/test/regression_bags/MANIFEST.sha256:
+deterministic, so their bytes are pinned in
+src/omni_localizer/test/regression_bags/MANIFEST.sha256:
 a changed renderer or scene shows up here as "bag differs from the pinned manifest" first, not as
 a mysterious accuracy change. Re-pin deliberately (see that folder's README) after checking why.
 
@@ -40,12 +42,13 @@ def pinned():
 
 
 def pinned_bag(name, pinned):
-    """The cached bag (rendered if missing), checked byte for byte against the manifest."""
+    """Return the cached bag (rendered if missing), checked byte for byte against the manifest."""
     path = Path(ensure_bag(name, progress=False))
     expected = {rel: digest for rel, digest in pinned.items() if rel.split('/')[0] == name}
     assert expected, 'no pinned hashes for %s in %s' % (name, MANIFEST_ROOT)
     actual = bag_hashes(path.parent, [name])
-    changed = sorted(rel for rel in set(expected) | set(actual) if expected.get(rel) != actual.get(rel))
+    changed = sorted(rel for rel in set(expected) | set(actual)
+                     if expected.get(rel) != actual.get(rel))
     assert not changed, ('bag %s differs from the pinned manifest %s/MANIFEST.sha256 in %s: the '
                          'generator output changed' % (path, MANIFEST_ROOT, ', '.join(changed)))
     return str(path)
@@ -54,7 +57,8 @@ def pinned_bag(name, pinned):
 def assert_targets(summary, label):
     for key, limit in TARGETS.items():
         value = summary[key]
-        assert value is not None and value <= limit, '%s: %s = %.4g > %.4g' % (label, key, value, limit)
+        assert value is not None and value <= limit, '%s: %s = %.4g > %.4g' % (
+            label, key, value, limit)
 
 
 @pytest.mark.parametrize('name', ['experiment1', 'experiment2'])

@@ -1,4 +1,5 @@
-"""Lockstep replay (issue 13.1, 14.3): the same bag gives the same poses on a busy machine.
+"""
+Lockstep replay (issue 13.1, 14.3): the same bag gives the same poses on a busy machine.
 
 The detector, both trackers and the localizer run as separate processes; ``replay --lockstep``
 (another process) sends each image only when all of them have reported on the previous one. The

@@ -85,8 +85,8 @@ def python_files(folder):
                 yield os.path.join(directory, name)
 
 
-def test_helper_modules():
-    """Helper modules in a package's test folder (imported by bare name) -> that package."""
+def helper_modules():
+    """Map the helper modules of each test folder (imported by bare name) to their package."""
     helpers = {}
     for package in workspace_packages():
         folder = os.path.join(SRC, package, 'test')
@@ -97,12 +97,12 @@ def test_helper_modules():
 
 
 def module_key(module, package):
-    """The dependency key an import of ``module`` needs, or None when it needs none."""
+    """Return the dependency key an import of ``module`` needs, or None when it needs none."""
     ros_packages, _ = known_keys()
     if module == package or module in sys.stdlib_module_names or module == '__future__':
         return None
-    if module in test_helper_modules():
-        owner = test_helper_modules()[module]
+    if module in helper_modules():
+        owner = helper_modules()[module]
         return None if owner == package else owner
     if module in workspace_packages() or module in ros_packages:
         return module

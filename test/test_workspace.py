@@ -40,7 +40,8 @@ def test_every_package_is_a_valid_ament_python_package():
         setup_cfg.read(ROOT / 'src' / package / 'setup.cfg')
         assert setup_cfg['install']['install_scripts'] == '$base/lib/%s' % package
         assert (ROOT / 'src' / package / 'resource' / package).is_file()
-        assert "extras_require={'test': ['pytest'" in (ROOT / 'src' / package / 'setup.py').read_text()
+        assert "extras_require={'test': ['pytest'" in (ROOT / 'src' / package
+                                                       / 'setup.py').read_text()
 
 
 @pytest.mark.parametrize('package', PACKAGES)

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='Omni-vision AGV team',
     maintainer_email='robotics@example.com',
-    description='The lab above the product: bag evaluation, demo, tracker comparison, closed loop.',
+    description='The lab above the product: bag evaluation, demo, tracker comparison, closed '
+                'loop.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={

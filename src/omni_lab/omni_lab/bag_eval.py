@@ -1,4 +1,5 @@
-"""bag_eval: localize a recorded bag and compare with its ground truth (paper §6, Tables 1-2).
+"""
+bag_eval: localize a recorded bag and compare with its ground truth (paper §6, Tables 1-2).
 
     ros2 run omni_lab bag_eval BAG [--params FILE] [--calibration FILE] [--json FILE]
                                          [--plot FILE] [--offline | --geometry-only]
@@ -9,12 +10,14 @@ Live (default): starts the detector, one tracker per beacon and the localizer as
 processes, replays the bag's images into them in lockstep (each image once the graph has finished
 the previous one: the same result on a busy machine; frames that time out are counted) and
 records /agv/pose. ``--realtime`` replays at ``--rate`` x recorded speed instead and reports the
-frames each node received, processed and dropped, from the nodes' own diagnostics counters. ``--offline`` runs the same algorithm objects over the bag in this process without DDS
+frames each node received, processed and dropped, from the nodes' own diagnostics counters.
+``--offline`` runs the same algorithm objects over the bag in this process without DDS
 (deterministic, fast); ``--geometry-only`` skips detection and tracking and solves the simulator's
-exact beacon pixels (isolates camera model + solver). Live, it also counts the frames every
-tracker processed (their per-frame status; JSON ``frames_received``), so frames lost on the way
-into the graph are told apart from frames the localizer did not solve. Prints the paper's table layout at the
-waypoints (or notes their absence), the error summary, and writes the JSON summary and the plot.
+exact beacon pixels (isolates camera model + solver). Live, it also counts the frames every tracker
+processed (their per-frame status; JSON ``frames_received``), so frames lost on the way into the
+graph are told apart from frames the localizer did not solve. Prints the paper's table layout at
+the waypoints (or notes their absence), the error summary, and writes the JSON summary and the
+plot.
 """
 import argparse
 import os
@@ -51,13 +54,16 @@ def load_graph_params(path):
     except OSError as exc:
         raise EvalError('cannot read parameter file %s: %s' % (path, exc.strerror)) from None
     except yaml.YAMLError as exc:
-        raise EvalError('parameter file %s is not valid YAML: %s' % (path, ' '.join(str(exc).split()))) from None
+        raise EvalError('parameter file %s is not valid YAML: %s'
+                        % (path, ' '.join(str(exc).split()))) from None
     if not isinstance(data, dict):
         raise EvalError('parameter file %s must map node names to ros__parameters' % path)
     nodes = {}
     for node, section in data.items():
-        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters', {}), dict):
-            raise EvalError("parameter file %s: entry '%s' needs a ros__parameters mapping" % (path, node))
+        if not isinstance(section, dict) \
+                or not isinstance(section.get('ros__parameters', {}), dict):
+            raise EvalError("parameter file %s: entry '%s' needs a ros__parameters mapping"
+                            % (path, node))
         nodes[str(node).lstrip('/')] = dict(section.get('ros__parameters') or {})
     return nodes
 
@@ -70,14 +76,15 @@ def node_params(graph, node):
 
 
 def localizer_values(graph, calibration=None):
-    """The localizer's parameter namespace: declared defaults, overridden by the file."""
+    """Return the localizer's parameter namespace: declared defaults, overridden by the file."""
     from omni_common.params import ParameterError
     from omni_localizer.localizer_node import PARAMETERS
     given = node_params(graph, 'localizer')
     values = {}
     for spec in PARAMETERS:
         value = given.get(spec.name, spec.default)
-        if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+        if isinstance(spec.default, float) and isinstance(value, int) \
+                and not isinstance(value, bool):
             value = float(value)
         if isinstance(spec.default, list) and isinstance(value, list) and spec.default \
                 and isinstance(spec.default[0], float):
@@ -106,20 +113,22 @@ def beacon_colours(graph, names):
     table = {n: tuple(colours[3 * i:3 * i + 3]) for i, n in enumerate(detector_names)}
     missing = [n for n in names if n not in table]
     if missing:
-        raise EvalError('no colour for beacon(s) %s in the detector parameters' % ', '.join(missing))
+        raise EvalError('no colour for beacon(s) %s in the detector parameters'
+                        % ', '.join(missing))
     return [table[n] for n in names]
 
 
 # ---------------------------------------------------------------- offline modes
 def image_frames(bag_path, progress=True):
-    """(bgr, stamp_s, stamp_ns) of every decodable image; undecodable ones are skipped (counted)."""
+    """Yield (bgr, stamp_s, stamp_ns) of every decodable image; others are skipped (counted)."""
     from tqdm import tqdm
     from omni_common.bag_io import BagReader
     from omni_common.image_codec import ImageDecodeError, image_to_bgr
     from omni_common.stamps import stamp_to_ns
     with BagReader(bag_path) as reader:
         total = reader.topics[IMAGE_TOPIC].count if IMAGE_TOPIC in reader.topics else None
-        for _, _, msg in tqdm(reader.decoded([IMAGE_TOPIC]), total=total, desc='frames', unit='frame',
+        for _, _, msg in tqdm(reader.decoded([IMAGE_TOPIC]), total=total, desc='frames',
+                              unit='frame',
                               disable=not progress, leave=False):
             try:
                 bgr = image_to_bgr(msg)
@@ -140,7 +149,8 @@ def run_offline(bag_path, values, colours, seed=0, progress=True):
     solver, model = build_solver(values), camera_model_from_parameters(values)
     appearances = [BeaconAppearance(n, c) for n, c in zip(names, colours)]
     stamps = []
-    frames = ((bgr, stamp_s) for bgr, stamp_s, stamp_ns in _recording(image_frames(bag_path, progress), stamps))
+    frames = ((bgr, stamp_s)
+              for bgr, stamp_s, stamp_ns in _recording(image_frames(bag_path, progress), stamps))
     rows, covs, valid = [], [], []
     for outputs in track_frames(frames, appearances, seed=seed):
         pixel = np.full((len(names), 2), np.nan)
@@ -155,7 +165,8 @@ def run_offline(bag_path, values, colours, seed=0, progress=True):
         covs.append(cov)
         valid.append(np.all(np.isfinite(pixel), axis=1))
     if not rows:
-        return offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), {})
+        return offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)),
+                                             np.zeros((0, 3, 3)), {})
     batch = solver.solve_pixels(model, np.array(rows), np.array(covs), np.array(valid),
                                 values.pixel_sigma_floor)
     stamps = np.asarray(stamps, dtype=np.int64)
@@ -180,8 +191,11 @@ def run_geometry_only(ground_truth, values):
 
 # ---------------------------------------------------------------- live graph
 def _graph_override_file(directory, graph, names, colours, calibration):
-    """Per-node parameters the graph needs that the user's file does not give (tracker names and
-    colours), plus the calibration file for every node when given."""
+    """
+    Write the per-node parameters the graph needs that the user's file does not give.
+
+    Those are the tracker names and colours, plus the calibration file for every node when given.
+    """
     overrides = {}
     for name, colour in zip(names, colours):
         node = 'beacon_tracker_%s' % name
@@ -203,7 +217,8 @@ def _graph_override_file(directory, graph, names, colours, calibration):
 
 def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibration, rate,
              progress=True, log_dir=None, realtime=False):
-    """Start the graph, replay the images, record /agv/pose.
+    """
+    Start the graph, replay the images, record /agv/pose.
 
     Lockstep (default): each image goes out once the graph has finished the previous one, so the
     result does not depend on the machine's load; ``realtime``: at ``rate`` x recorded speed.
@@ -230,7 +245,8 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
         log_dir = tempfile.mkdtemp(prefix='bag_eval-')
     print('node logs: %s' % log_dir, flush=True)
     override = _graph_override_file(log_dir, graph, names, colours, calibration)
-    params_args = (['--params-file', graph_file] if graph_file else []) + ['--params-file', override]
+    params_args = ['--params-file', graph_file] if graph_file else []
+    params_args += ['--params-file', override]
     processes = NodeProcesses(log_dir)
     received = []        # (stamp_ns, x, y, yaw, cov3x3, monotonic receive time)
     published_at = {}    # image stamp ns -> monotonic publish time
@@ -259,7 +275,8 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
         def on_pose(msg):
             c = np.array(msg.pose.covariance).reshape(6, 6)[np.ix_((0, 1, 5), (0, 1, 5))]
             received.append((stamp_to_ns(msg.header.stamp), msg.pose.pose.position.x,
-                             msg.pose.pose.position.y, quaternion_to_yaw(msg.pose.pose.orientation),
+                             msg.pose.pose.position.y,
+                             quaternion_to_yaw(msg.pose.pose.orientation),
                              c, time.monotonic()))
 
         def on_pose_status(msg):
@@ -374,7 +391,7 @@ def _drain_realtime(received, published_at, frames):
 
 
 def _frame_counters(values):
-    """A node's frames received / processed / dropped from its diagnostics key-values."""
+    """Read a node's frames received / processed / dropped from its diagnostics key-values."""
     counts = {}
     for key in ('received', 'processed', 'dropped'):
         try:
@@ -408,7 +425,8 @@ def _wait_for(predicate, timeout, processes):
         dead = _dead(processes)
         if dead is not None:
             tail = dead.log().strip().splitlines()[-1:] or ['(no output)']
-            raise EvalError('node %s exited at start (rc %s): %s' % (dead.name, dead.popen.returncode, tail[0]))
+            raise EvalError('node %s exited at start (rc %s): %s'
+                            % (dead.name, dead.popen.returncode, tail[0]))
         time.sleep(0.1)
     return False
 
@@ -430,11 +448,12 @@ def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=
             paper = evaluation.PAPER_TABLES[paper_experiment]['localized']
             if len(paper) == len(actual):
                 extra = [('Paper localization', paper)]
-        lines.append(evaluation.format_paper_table(actual, localized, 'Localization at the waypoints of %s (%s)'
-                                                   % (os.path.basename(str(bag_path).rstrip('/')), mode),
-                                                   extra_rows=extra))
+        title = 'Localization at the waypoints of %s (%s)' % (
+            os.path.basename(str(bag_path).rstrip('/')), mode)
+        lines.append(evaluation.format_paper_table(actual, localized, title, extra_rows=extra))
         waypoint_error, waypoint_heading = evaluation.pose_errors(
-            np.c_[localized[:, :2], np.radians(localized[:, 2])], np.c_[actual[:, :2], np.radians(actual[:, 2])])
+            np.c_[localized[:, :2], np.radians(localized[:, 2])],
+            np.c_[actual[:, :2], np.radians(actual[:, 2])])
         finite = np.isfinite(waypoint_error)
         if finite.any():
             summary['waypoint_position_error_mean_m'] = float(np.mean(waypoint_error[finite]))
@@ -446,7 +465,8 @@ def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=
                      % len(ground_truth.frame_stamps))
     text = evaluation.format_summary(summary)
     if frames_received is not None:
-        text += 'frames processed by every tracker: %d of %d replayed\n' % (frames_received, summary['frames'])
+        text += 'frames processed by every tracker: %d of %d replayed\n' % (
+            frames_received, summary['frames'])
     if live:
         text += _live_text(live)
     lines.append(text)
@@ -457,7 +477,7 @@ def report(bag_path, ground_truth, estimates, latencies, mode, paper_experiment=
 
 
 def _live_text(live):
-    """The nodes' own frame counters (and the lockstep record) as report lines."""
+    """Format the nodes' own frame counters (and the lockstep record) as report lines."""
     lines = []
     if 'lockstep' in live:
         lines.append(live['lockstep'])
@@ -480,7 +500,8 @@ def _check_output(path, overwrite):
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('bag', help='bag folder (with metadata.yaml) or its .mcap file')
-    parser.add_argument('--params', help='whole-graph parameter file (node name -> ros__parameters)')
+    parser.add_argument('--params',
+                        help='whole-graph parameter file (node name -> ros__parameters)')
     parser.add_argument('--calibration', help='camera calibration YAML for every node')
     parser.add_argument('--json', help='write the summary here (JSON)')
     parser.add_argument('--plot', help='write the trajectory plot here (PNG)')
@@ -497,8 +518,10 @@ def parse_args(argv):
     parser.add_argument('--paper-experiment', type=int, choices=(1, 2),
                         help="add the paper's published localization (Table 1 or 2) to the table")
     parser.add_argument('--seed', type=int, default=0, help='tracker seed for --offline')
-    parser.add_argument('--overwrite', action='store_true', help='replace existing --json / --plot files')
-    parser.add_argument('--log-dir', help='live mode: keep the node logs here (default: a new temp folder)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace existing --json / --plot files')
+    parser.add_argument('--log-dir',
+                        help='live mode: keep the node logs here (default: a new temp folder)')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     args = parser.parse_args(argv)
     if not args.rate > 0:

@@ -1,4 +1,5 @@
-"""Ground truth and frame stamps of a recorded bag, as arrays for the evaluation (no rclpy node).
+"""
+Ground truth and frame stamps of a recorded bag, as arrays for the evaluation (no rclpy node).
 
 Everything is keyed by header stamp (the image's stamp), never by the bag's receive time, since
 that is what /agv/pose carries. Image stamps are read straight from the CDR bytes (the header is
@@ -51,8 +52,8 @@ def read_ground_truth(path, image_topic=IMAGE_TOPIC):
     """Read frame stamps, ground-truth poses, waypoints and beacon pixels; BagError if unusable."""
     with BagReader(path) as reader:
         if image_topic not in reader.topics:
-            raise BagError('%s has no %s topic (topics: %s)' % (path, image_topic,
-                                                               ', '.join(sorted(reader.topics)) or 'none'))
+            raise BagError('%s has no %s topic (topics: %s)'
+                           % (path, image_topic, ', '.join(sorted(reader.topics)) or 'none'))
         if TRUTH_TOPIC not in reader.topics:
             raise BagError('%s has no %s topic: nothing to evaluate against' % (path, TRUTH_TOPIC))
         frames = []
@@ -61,7 +62,8 @@ def read_ground_truth(path, image_topic=IMAGE_TOPIC):
                 frames.append(cdr_header_stamp_ns(data))
             except ValueError as exc:
                 raise BagError('%s: corrupt image message: %s' % (path, exc)) from None
-        wanted = [t for t in (TRUTH_TOPIC, WAYPOINT_TOPIC, BEACON_PIXELS_TOPIC) if t in reader.topics]
+        wanted = [t for t in (TRUTH_TOPIC, WAYPOINT_TOPIC, BEACON_PIXELS_TOPIC)
+                  if t in reader.topics]
         rows = {TRUTH_TOPIC: ([], []), WAYPOINT_TOPIC: ([], []), BEACON_PIXELS_TOPIC: ([], [])}
         for topic, _, msg in reader.decoded(wanted):
             stamps, values = rows[topic]
@@ -81,7 +83,8 @@ def read_ground_truth(path, image_topic=IMAGE_TOPIC):
     pixel_rows = rows[BEACON_PIXELS_TOPIC][1]
     beacons = len(pixel_rows[0]) if pixel_rows else 0
     if any(len(row) != beacons for row in pixel_rows):
-        raise BagError('%s: %s messages disagree on the number of beacons' % (path, BEACON_PIXELS_TOPIC))
+        raise BagError('%s: %s messages disagree on the number of beacons'
+                       % (path, BEACON_PIXELS_TOPIC))
     pixel_stamps, beacon_pixels = arrays(BEACON_PIXELS_TOPIC, (beacons, 3))
     return BagGroundTruth(np.asarray(frames, dtype=np.int64), truth_stamps, truth, waypoint_stamps,
                           waypoints, pixel_stamps, beacon_pixels)

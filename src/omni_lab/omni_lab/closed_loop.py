@@ -1,4 +1,5 @@
-"""`closed_loop`: drive a rectangle through the paper's room with the whole graph in the loop.
+"""
+`closed_loop`: drive a rectangle through the paper's room with the whole graph in the loop.
 
 firmware_sim (true motion) <-pty-> base_driver (/odom, /cmd_vel) ; camera_sim renders
 /omni/image_raw from the true pose -> beacon_detector + beacon_tracker a/b -> localizer
@@ -22,15 +23,18 @@ import yaml
 
 from omni_navigation.path_files import save_path
 from omni_lab.path_tracking_eval import (format_summary, interpolate_truth, plot_tracking,
-                                           position_errors, rectangle, tracking_summary)
+                                         position_errors, rectangle, tracking_summary)
 from omni_common.stamps import stamp_to_seconds
 
 SCENE_ROOM = [-1.5, 3.0, -3.9, 3.9]  # omni_sim paper_room walls: what the ultrasonics see
 
 
 def graph_specs(workdir, waypoints, speed=0.3, camera_rate=10.0, seed=0):
-    """(package, executable, kwargs) for every process of the closed loop, in start order.
-    Obstacles are placed later, live, with ``set_obstacles``."""
+    """
+    List (package, executable, kwargs) for every process of the closed loop, in start order.
+
+    Obstacles are placed later, live, with ``set_obstacles``.
+    """
     link = os.path.join(workdir, 'ttyAGV')
     path_file = save_path(os.path.join(workdir, 'loop_path.yaml'), waypoints, overwrite=True)
     x0, y0 = waypoints[0][:2]
@@ -39,8 +43,8 @@ def graph_specs(workdir, waypoints, speed=0.3, camera_rate=10.0, seed=0):
     return [
         ('agv_base_driver', 'firmware_sim', dict(
             args=['--link', link],
-            params={'seed': seed, 'room': SCENE_ROOM, 'initial_pose': [float(x0), float(y0), heading],
-                    'truth_rate': 50.0})),
+            params={'seed': seed, 'room': SCENE_ROOM,
+                    'initial_pose': [float(x0), float(y0), heading], 'truth_rate': 50.0})),
         ('agv_base_driver', 'base_driver', dict(params={'port': link})),
         ('omni_sim', 'camera_sim', dict(params={'rate': float(camera_rate)})),
         ('omni_tracker', 'beacon_detector', dict(params={})),
@@ -49,12 +53,14 @@ def graph_specs(workdir, waypoints, speed=0.3, camera_rate=10.0, seed=0):
             params=dict(tracker, beacon_name='a', beacon_colour=[40.0, 40.0, 220.0], seed=seed))),
         ('omni_tracker', 'beacon_tracker', dict(
             node_name='beacon_tracker_b',
-            params=dict(tracker, beacon_name='b', beacon_colour=[220.0, 90.0, 30.0], seed=seed + 1))),
+            params=dict(tracker, beacon_name='b', beacon_colour=[220.0, 90.0, 30.0],
+                        seed=seed + 1))),
         ('omni_localizer', 'localizer', dict(params={})),
         ('omni_navigation', 'pose_fusion', dict(params={})),
         ('omni_navigation', 'navigator', dict(params={
             'path_file': path_file, 'max_linear_speed': float(speed),
-            'taught_path_file': os.path.join(workdir, 'taught_path.yaml')})),  # ranges: base_driver's
+            # ranges: base_driver's
+            'taught_path_file': os.path.join(workdir, 'taught_path.yaml')})),
     ]
 
 
@@ -75,21 +81,26 @@ class Monitor:
         self.navigator = {}
         node.create_subscription(Odometry, '/firmware_sim/true_odom', self._on_truth, RELIABLE_QOS)
         node.create_subscription(PoseWithCovarianceStamped, '/agv/pose_fused',
-                                 lambda m: self.fused.append(self._pose_row(m.header, m.pose.pose)),
+                                 lambda m: self.fused.append(
+                                     self._pose_row(m.header, m.pose.pose)),
                                  RELIABLE_QOS)
         node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
-                                 lambda m: self.camera.append(self._pose_row(m.header, m.pose.pose)),
+                                 lambda m: self.camera.append(
+                                     self._pose_row(m.header, m.pose.pose)),
                                  RELIABLE_QOS)
         node.create_subscription(Twist, '/cmd_vel', lambda m: self.commands.append(
             (time.time(), m.linear.x, m.angular.z)), RELIABLE_QOS)
-        node.create_subscription(String, '/navigator/mode', lambda m: setattr(self, 'mode', m.data),
+        node.create_subscription(String, '/navigator/mode',
+                                 lambda m: setattr(self, 'mode', m.data),
                                  LATCHED_QOS)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics',
+                                 self._on_diagnostics, RELIABLE_QOS)
         node.create_subscription(Range, '/range/front', lambda m: self.front_ranges.append(
             (time.time(), m.range)), SENSOR_QOS)
         for side in ('front', 'rear'):
             node.create_subscription(Range, '/bumper/%s' % side, lambda m, side=side: (
-                self.bumper_contacts.append((time.time(), side)) if m.range == -math.inf else None),
+                self.bumper_contacts.append((time.time(), side))
+                if m.range == -math.inf else None),
                 SENSOR_QOS)
 
     @staticmethod
@@ -126,7 +137,8 @@ class Monitor:
         for key, estimate in (('fused_rms', fused), ('camera_rms', camera)):
             if len(estimate) and len(truth) > 1:
                 errors = position_errors(estimate[:, 1:3],
-                                         interpolate_truth(truth[:, 0], truth[:, 1:3], estimate[:, 0]))
+                                         interpolate_truth(truth[:, 0],
+                                                           truth[:, 1:3], estimate[:, 0]))
                 summary[key] = float(np.sqrt(np.mean(errors ** 2)))
         summary['duration'] = float(truth[-1, 0] - truth[0, 0]) if len(truth) else 0.0
         return summary
@@ -145,8 +157,11 @@ def call_trigger(node, service, timeout=10.0):
 
 
 def set_obstacles(node, discs, timeout=10.0):
-    """Place obstacle discs (x, y, radius rows, map) in firmware_sim through its live `obstacles`
-    parameter; returns the SetParametersResult or None when the service is not there."""
+    """
+    Place obstacle discs (x, y, radius rows, map) in firmware_sim via its live `obstacles`.
+
+    Returns the SetParametersResult, or None when the service is not there.
+    """
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from omni_testing.graph_probe import spin_until
@@ -219,8 +234,8 @@ def run(args):
             while time.monotonic() < deadline and not monitor.goal_reached:
                 spin_until(node, lambda: False, 0.25)
                 segment = int(monitor.navigator.get('segment', 0) or 0)
-                progress = min(100, int(100 * np.hypot(*np.diff(waypoints[:segment + 1], axis=0).T).sum()
-                                        / length)) if segment else 0
+                driven = np.hypot(*np.diff(waypoints[:segment + 1], axis=0).T).sum()
+                progress = min(100, int(100 * driven / length)) if segment else 0
                 if progress > bar.n:
                     bar.update(progress - bar.n)
                 if obstacle is not None and not placed and segment == 1:
@@ -242,10 +257,13 @@ def run(args):
         if placed:
             present = (truth[:, 0] >= obstacle_span[0]) & (truth[:, 0] <= obstacle_span[1])
             ahead = truth[present]
-            front = ahead[:, 1:3] + 0.25 * np.stack([np.cos(ahead[:, 3]), np.sin(ahead[:, 3])], axis=1)
-            summary['obstacle_clearance'] = float((np.hypot(*(front - obstacle[:2]).T) - obstacle[2]).min())
+            front = ahead[:, 1:3] + 0.25 * np.stack([np.cos(ahead[:, 3]), np.sin(ahead[:, 3])],
+                                                    axis=1)
+            summary['obstacle_clearance'] = float((np.hypot(*(front - obstacle[:2]).T)
+                                                   - obstacle[2]).min())
             ranges = np.array(monitor.front_ranges).reshape(-1, 2)
-            seen = ranges[(ranges[:, 0] >= obstacle_span[0]) & (ranges[:, 0] <= obstacle_span[1]), 1]
+            during = (ranges[:, 0] >= obstacle_span[0]) & (ranges[:, 0] <= obstacle_span[1])
+            seen = ranges[during, 1]
             summary['obstacle_min_range'] = float(seen.min()) if len(seen) else None
             summary['bumper_contacts'] = len(monitor.bumper_contacts)
         print(format_summary(summary))
@@ -272,20 +290,25 @@ def run(args):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='closed_loop', description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--output-dir', default='closed_loop_results', help='where the PNG and YAML go')
+    parser = argparse.ArgumentParser(prog='closed_loop',
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--output-dir', default='closed_loop_results',
+                        help='where the PNG and YAML go')
     parser.add_argument('--x0', type=float, default=-0.2, help='rectangle start x (m)')
     parser.add_argument('--y0', type=float, default=0.6, help='rectangle start y (m)')
     parser.add_argument('--width', type=float, default=2.0, help='rectangle side along X (m)')
     parser.add_argument('--height', type=float, default=1.5, help='rectangle side along Y (m)')
     parser.add_argument('--speed', type=float, default=0.3, help='cruise speed (m/s)')
     parser.add_argument('--camera-rate', type=float, default=10.0, help='camera frame rate (Hz)')
-    parser.add_argument('--obstacle', action='store_true', help='place an obstacle on side 2, then clear it')
-    parser.add_argument('--obstacle-hold', type=float, default=8.0, help='seconds the obstacle stays')
+    parser.add_argument('--obstacle', action='store_true',
+                        help='place an obstacle on side 2, then clear it')
+    parser.add_argument('--obstacle-hold', type=float, default=8.0,
+                        help='seconds the obstacle stays')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--timeout', type=float, default=120.0, help='give up after this long (s)')
     parser.add_argument('--startup-timeout', type=float, default=60.0)
-    parser.add_argument('--target-rms', type=float, default=0.05, help='cross-track RMS target (m)')
+    parser.add_argument('--target-rms', type=float, default=0.05,
+                        help='cross-track RMS target (m)')
     import rclpy.utilities
     argv = rclpy.utilities.remove_ros_args(sys.argv if argv is None else argv)[1:]
     args = parser.parse_args(argv)

@@ -1,4 +1,5 @@
-"""compare_trackers: our particle-filter tracker against OpenCV's MIL, KCF and CSRT on the same runs.
+"""
+compare_trackers: our particle-filter tracker against OpenCV's MIL, KCF and CSRT on the same runs.
 
 Every tracker starts from the same first detection (the detector on the first frame, with the
 true first positions as the prior, as the paper sets the landmarks' original positions) and is
@@ -23,7 +24,6 @@ import cv2
 import numpy as np
 
 import omni_common.ground_truth
-import omni_lab.tracking_evaluation
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker
 from omni_tracker.detector import BeaconDetector
@@ -93,7 +93,8 @@ def bag_frames(path):
 
 
 def evaluate(frames, tracker_names, seed=0, progress=None, detector=None):
-    """Run every tracker on one sequence; -> {tracker: {beacon: metrics dict}}.
+    """
+    Run every tracker on one sequence; -> {tracker: {beacon: metrics dict}}.
 
     ``detector`` makes the shared first detection (default: colour only, for the synthetic runs,
     whose beacons do not follow the beacon map).
@@ -123,7 +124,9 @@ def evaluate(frames, tracker_names, seed=0, progress=None, detector=None):
                 if not (math.isfinite(u) and visible >= 0.5):
                     continue
                 tolerance = det.radius + 3.0
-                error = math.hypot(estimate[0] - u, estimate[1] - v) if estimate is not None else math.inf
+                error = math.inf
+                if estimate is not None:
+                    error = math.hypot(estimate[0] - u, estimate[1] - v)
                 if estimate is not None:
                     last = estimate
                 if error <= tolerance:
@@ -136,7 +139,8 @@ def evaluate(frames, tracker_names, seed=0, progress=None, detector=None):
                     on_target = estimate is None and on_target
             results[tracker_name][appearance.name] = {
                 'rms': float(np.sqrt(np.mean(np.square(errors)))) if errors else math.nan,
-                'lost': lost, 'swaps': swaps, 'ms': 1000.0 * float(np.mean(times)) if times else math.nan,
+                'lost': lost, 'swaps': swaps,
+                'ms': 1000.0 * float(np.mean(times)) if times else math.nan,
                 'frames': len(frames) - 1}
             if progress is not None:
                 progress.update(1)
@@ -144,7 +148,8 @@ def evaluate(frames, tracker_names, seed=0, progress=None, detector=None):
 
 
 def format_table(all_results):
-    lines = ['| run | beacon | tracker | centre RMS (px) | frames lost | identity swaps | ms/frame |',
+    lines = ['| run | beacon | tracker | centre RMS (px) | frames lost | identity swaps '
+             '| ms/frame |',
              '|---|---|---|---|---|---|---|']
     for run, results in all_results.items():
         for tracker, per_beacon in results.items():
@@ -157,12 +162,14 @@ def format_table(all_results):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
-    parser.add_argument('--bag', action='append', default=[], help='simulator bag folder(s) to run on')
+    parser.add_argument('--bag', action='append', default=[],
+                        help='simulator bag folder(s) to run on')
     parser.add_argument('--library', nargs='*', default=[],
-                        help='simulator bag-library names (omni_sim.bag_library.ensure_bag renders '
-                             'them once if missing), e.g. experiment1 stress_decoy')
+                        help='simulator bag-library names (omni_sim.bag_library.ensure_bag '
+                             'renders them once if missing), e.g. experiment1 stress_decoy')
     parser.add_argument('--sequences', nargs='*', default=None,
-                        help='synthetic sequences (default: all when no --bag): %s' % ', '.join(NAMED_SEQUENCES))
+                        help='synthetic sequences (default: all when no --bag): %s'
+                        % ', '.join(NAMED_SEQUENCES))
     parser.add_argument('--trackers', nargs='*', default=['PF', 'MIL', 'KCF', 'CSRT'])
     args = parser.parse_args(argv)
     unknown = [t for t in args.trackers if t != 'PF' and t not in OPENCV_TRACKERS]
@@ -195,10 +202,12 @@ def main(argv=None):
     runs = [(s, lambda s=s: synthetic_frames(s), None) for s in sequences] + \
            [(n, lambda p=p: bag_frames(p), default_detector(APPEARANCES)) for n, p in bags]
     all_results = {}
-    with tqdm(total=len(runs) * len(args.trackers) * len(APPEARANCES), desc='trackers', file=sys.stderr) as bar:
+    with tqdm(total=len(runs) * len(args.trackers) * len(APPEARANCES), desc='trackers',
+              file=sys.stderr) as bar:
         for name, frames, detector in runs:
             try:
-                all_results[name] = evaluate(frames(), args.trackers, progress=bar, detector=detector)
+                all_results[name] = evaluate(frames(), args.trackers, progress=bar,
+                                             detector=detector)
             except Exception as exc:  # a bad bag must end in one line, not a traceback
                 if isinstance(exc, (BagError, OSError, ValueError, IndexError)):
                     bar.close()

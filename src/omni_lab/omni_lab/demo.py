@@ -1,4 +1,5 @@
-"""demo: the paper's experiments 1 and 2 end to end, next to the paper's published results.
+"""
+demo: the paper's experiments 1 and 2 end to end, next to the paper's published results.
 
     ros2 run omni_lab demo [--out DIR] [--rate R] [--offline] [--params FILE]
 
@@ -19,7 +20,8 @@ PAPER_SUMMARY = {1: (0.127, 0.324, 3.1, 5.0), 2: (0.060, 0.110, 1.5, 3.0)}
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.strip().split('\n\n')[0])
-    parser.add_argument('--out', default='demo_results', help='folder for the JSON summaries and plots')
+    parser.add_argument('--out', default='demo_results',
+                        help='folder for the JSON summaries and plots')
     parser.add_argument('--rate', type=float, default=1.0, help='replay speed factor (1 = 10 Hz)')
     parser.add_argument('--offline', action='store_true', help='evaluate in-process, without DDS')
     parser.add_argument('--params', help='whole-graph parameter file passed to bag_eval')
@@ -53,8 +55,8 @@ def comparison_table(results):
             summary['poses'], summary['frames']))
     for experiment, summary in results:
         if summary.get('waypoint_position_error_mean_m') is not None:
-            lines.append('experiment %d at its 8 waypoints only (as the paper): position mean %.2f cm, '
-                         'max %.2f cm; heading mean %.2f°, max %.2f°' % (
+            lines.append('experiment %d at its 8 waypoints only (as the paper): position mean '
+                         '%.2f cm, max %.2f cm; heading mean %.2f°, max %.2f°' % (
                              experiment, 100 * summary['waypoint_position_error_mean_m'],
                              100 * summary['waypoint_position_error_max_m'],
                              summary['waypoint_heading_error_mean_deg'],
@@ -76,7 +78,8 @@ def main(argv=None):
     try:
         os.makedirs(args.out, exist_ok=True)
     except OSError as exc:
-        print('%s: error: cannot create %s: %s' % (PROGRAM, args.out, exc.strerror), file=sys.stderr)
+        print('%s: error: cannot create %s: %s' % (PROGRAM, args.out, exc.strerror),
+              file=sys.stderr)
         return 1
     results, plots = [], []
     for experiment in (1, 2):
@@ -92,13 +95,15 @@ def main(argv=None):
         for previous in (out_json, out_png):
             if os.path.exists(previous):
                 print('(replacing the previous demo result %s)' % previous)
-        command = [path, '--paper-experiment', str(experiment), '--json', out_json, '--plot', out_png,
+        command = [path, '--paper-experiment', str(experiment), '--json', out_json, '--plot',
+                   out_png,
                    '--overwrite', '--rate', str(args.rate)]
         command += ['--offline'] if args.offline else []
         command += ['--params', args.params] if args.params else []
         command += ['--calibration', args.calibration] if args.calibration else []
         command += ['--quiet'] if args.quiet else []
-        print('== %s: evaluation (%s)' % (name, 'offline' if args.offline else 'live graph'), flush=True)
+        print('== %s: evaluation (%s)' % (name, 'offline' if args.offline else 'live graph'),
+              flush=True)
         code = bag_eval.main(command)
         if code != 0:
             return code

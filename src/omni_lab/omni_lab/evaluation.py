@@ -1,7 +1,10 @@
-"""Localization results against ground truth: stamp matching, error statistics, the paper's table
-layout, JSON summary and a Fig. 12-style plot (no rclpy; used by bag_eval and `make demo`)."""
+"""
+Localization results against ground truth (no rclpy; used by bag_eval and `make demo`).
+
+Stamp matching, error statistics, the paper's table layout, JSON summary and a Fig. 12-style
+plot.
+"""
 import json
-import math
 import os
 import tempfile
 
@@ -12,11 +15,13 @@ PAPER_TABLES = {
     1: {'actual': [(1.31, 1.35, 45), (2.00, 1.88, 68), (2.46, 2.67, 74), (2.34, 2.93, 144),
                    (1.35, 3.45, 162), (0.66, 3.00, 271), (0.00, 1.94, 135), (-0.92, 1.33, 137)],
         'localized': [(1.47, 1.33, 43), (2.32, 1.93, 66), (2.33, 2.69, 79), (2.38, 2.96, 148),
-                      (1.38, 3.47, 160), (0.68, 3.06, 276), (-0.18, 2.00, 132), (-0.88, 1.29, 135)]},
+                      (1.38, 3.47, 160), (0.68, 3.06, 276), (-0.18, 2.00, 132),
+                      (-0.88, 1.29, 135)]},
     2: {'actual': [(2.12, 1.06, 166), (2.05, 1.21, 168), (1.53, 1.58, 173), (1.07, 1.75, 176),
                    (0.52, 1.93, 179), (0.06, 1.73, 188), (-0.32, 0.51, 211), (-0.78, 1.22, 218)],
         'localized': [(2.23, 1.07, 165), (2.00, 1.18, 168), (1.55, 1.52, 171), (1.00, 1.78, 178),
-                      (0.50, 1.90, 180), (0.00, 1.70, 191), (-0.35, 0.50, 210), (-0.75, 1.20, 220)]},
+                      (0.50, 1.90, 180), (0.00, 1.70, 191), (-0.35, 0.50, 210),
+                      (-0.75, 1.20, 220)]},
 }
 
 
@@ -25,10 +30,12 @@ def wrap_degrees(angle):
 
 
 def match_by_stamp(estimate_stamps, truth_stamps, tolerance_ns=0):
-    """Pair every estimate with the ground-truth sample of the same stamp.
+    """
+    Pair every estimate with the ground-truth sample of the same stamp.
 
-    Returns (estimate_index, truth_index) arrays of the matched pairs; with ``tolerance_ns`` > 0 the
-    nearest truth stamp within that distance counts. Duplicate estimate stamps all match."""
+    Returns (estimate_index, truth_index) arrays of the matched pairs; with ``tolerance_ns`` > 0
+    the nearest truth stamp within that distance counts. Duplicate estimate stamps all match.
+    """
     estimate_stamps = np.asarray(estimate_stamps, dtype=np.int64)
     truth_stamps = np.asarray(truth_stamps, dtype=np.int64)
     if len(truth_stamps) == 0 or len(estimate_stamps) == 0:
@@ -44,7 +51,7 @@ def match_by_stamp(estimate_stamps, truth_stamps, tolerance_ns=0):
 
 
 def pose_errors(estimate, truth):
-    """(M, 3) estimates and truths of (x m, y m, yaw rad) -> position error m, |heading error| deg."""
+    """Compare (M, 3) estimates with truths (x m, y m, yaw rad): position error m, |yaw| deg."""
     estimate = np.asarray(estimate, dtype=float).reshape(-1, 3)
     truth = np.asarray(truth, dtype=float).reshape(-1, 3)
     position = np.hypot(estimate[:, 0] - truth[:, 0], estimate[:, 1] - truth[:, 1])
@@ -64,10 +71,12 @@ def _stats(values, prefix, unit):
 
 def summarize(estimate_stamps, estimates, truth_stamps, truths, frames, latencies_s=None,
               tolerance_ns=0):
-    """Error summary over all frames with both an estimate and ground truth.
+    """
+    Error summary over all frames with both an estimate and ground truth.
 
     estimates / truths: (M, 3) / (K, 3) of (x, y, yaw rad); ``frames`` = images replayed;
-    ``latencies_s``: image stamp -> pose publication per estimate, optional."""
+    ``latencies_s``: image stamp -> pose publication per estimate, optional.
+    """
     est_index, truth_index = match_by_stamp(estimate_stamps, truth_stamps, tolerance_ns)
     position, heading = pose_errors(np.asarray(estimates).reshape(-1, 3)[est_index],
                                     np.asarray(truths).reshape(-1, 3)[truth_index])
@@ -85,7 +94,7 @@ def summarize(estimate_stamps, estimates, truth_stamps, truths, frames, latencie
 
 
 def waypoint_rows(waypoint_stamps, waypoint_truths, estimate_stamps, estimates, tolerance_ns=0):
-    """Actual and localized (x, y, heading deg) at each waypoint; NaN where no pose was published."""
+    """Return actual and localized (x, y, heading deg) per waypoint; NaN where no pose came."""
     truths = np.asarray(waypoint_truths, dtype=float).reshape(-1, 3)
     localized = np.full_like(truths, np.nan)
     truth_index, est_index = match_by_stamp(waypoint_stamps, estimate_stamps, tolerance_ns)
@@ -105,8 +114,12 @@ def _cell(pose, decimals):
 
 
 def format_paper_table(actual, localized, title, extra_rows=(), columns=4, decimals=2):
-    """The paper's Table 1/2 layout: header row of pose numbers, then 'Actual Coordinates' and
-    'Localization Coordinates' rows, ``columns`` poses per block. ``extra_rows``: (label, (K, 3))."""
+    """
+    Format poses in the paper's Table 1/2 layout.
+
+    A header row of pose numbers, then 'Actual Coordinates' and 'Localization Coordinates' rows,
+    ``columns`` poses per block. ``extra_rows``: (label, (K, 3)).
+    """
     rows = [('Actual Coordinates', np.asarray(actual, float)),
             ('Localization Coordinates', np.asarray(localized, float))]
     rows += [(label, np.asarray(values, float)) for label, values in extra_rows]
@@ -117,11 +130,13 @@ def format_paper_table(actual, localized, title, extra_rows=(), columns=4, decim
         indices = range(start, min(start + columns, count))
         cells = [[_cell(values[i], decimals) for i in indices] for _, values in rows]
         width = max([len(c) for row in cells for c in row] + [6])
-        header = '%-*s | ' % (label_width, '(x, y, φ)') + ' | '.join('%-*d' % (width, i + 1) for i in indices)
+        header = '%-*s | ' % (label_width, '(x, y, φ)') \
+            + ' | '.join('%-*d' % (width, i + 1) for i in indices)
         lines.append(header)
         lines.append('-' * len(header))
         for (label, _), row in zip(rows, cells):
-            lines.append('%-*s | ' % (label_width, label) + ' | '.join('%-*s' % (width, c) for c in row))
+            lines.append('%-*s | ' % (label_width, label)
+                         + ' | '.join('%-*s' % (width, c) for c in row))
         lines.append('')
     return '\n'.join(lines).rstrip() + '\n'
 
@@ -138,7 +153,8 @@ def format_summary(summary):
             value('position_error_mean_m', 100), value('position_error_max_m', 100),
             value('position_error_rms_m', 100)),
         'heading error:  mean %s°, max %s°, RMS %s°' % (
-            value('heading_error_mean_deg'), value('heading_error_max_deg'), value('heading_error_rms_deg')),
+            value('heading_error_mean_deg'), value('heading_error_max_deg'),
+            value('heading_error_rms_deg')),
     ]
     if 'latency_mean_s' in summary:
         lines.append('latency image stamp -> pose: mean %s ms, p95 %s ms, max %s ms' % (
@@ -166,9 +182,12 @@ def write_json(path, summary, overwrite=True):
 
 def plot_trajectory(path, truth, estimates, beacons, waypoints=None, title='', truth_stamps=None,
                     estimate_stamps=None):
-    """PNG like the paper's Fig. 12: the path (ground truth line, localized points, beacons,
-    waypoints), the heading over time and, with stamps, the errors over time.
-    truth / estimates (K, 3) / (M, 3) of (x, y, yaw rad)."""
+    """
+    Plot a PNG like the paper's Fig. 12.
+
+    The path (ground truth line, localized points, beacons, waypoints), the heading over time
+    and, with stamps, the errors over time. truth / estimates (K, 3) / (M, 3) of (x, y, yaw rad).
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -177,14 +196,16 @@ def plot_trajectory(path, truth, estimates, beacons, waypoints=None, title='', t
     estimates = np.asarray(estimates, dtype=float).reshape(-1, 3)
     beacons = np.asarray(beacons, dtype=float).reshape(-1, 3)
     with_errors = truth_stamps is not None and estimate_stamps is not None and len(estimates) > 0
-    figure, axes = plt.subplots(1, 3 if with_errors else 2, figsize=(18 if with_errors else 12, 5.2))
+    figure, axes = plt.subplots(1, 3 if with_errors else 2,
+                                figsize=(18 if with_errors else 12, 5.2))
     path_axes, heading_axes = axes[0], axes[1]
     path_axes.plot(truth[:, 0], truth[:, 1], '-', color='0.4', lw=1.5, label='ground truth')
     path_axes.plot(estimates[:, 0], estimates[:, 1], '.', color='tab:red', ms=3, label='localized')
     path_axes.plot(beacons[:, 0], beacons[:, 1], '*', color='tab:blue', ms=14, label='beacons')
     if waypoints is not None and len(waypoints):
         waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 3)
-        path_axes.plot(waypoints[:, 0], waypoints[:, 1], 'o', mfc='none', mec='k', ms=9, label='waypoints')
+        path_axes.plot(waypoints[:, 0], waypoints[:, 1], 'o', mfc='none', mec='k', ms=9,
+                       label='waypoints')
         for i, (x, y, _) in enumerate(waypoints):
             path_axes.annotate(str(i + 1), (x, y), textcoords='offset points', xytext=(6, 6))
     path_axes.set_xlabel('x (m)')
@@ -201,7 +222,8 @@ def plot_trajectory(path, truth, estimates, beacons, waypoints=None, title='', t
     heading_axes.plot(t_truth, np.degrees(np.unwrap(truth[:, 2])) if len(truth) else [], '-',
                       color='0.4', label='ground truth')
     heading_axes.plot(t_est, _unwrap_near(np.degrees(estimates[:, 2]), t_est, t_truth,
-                                          np.degrees(np.unwrap(truth[:, 2])) if len(truth) else None),
+                                          np.degrees(np.unwrap(truth[:, 2]))
+                                          if len(truth) else None),
                       '.', color='tab:red', ms=3, label='localized')
     heading_axes.set_xlabel('time (s)' if truth_stamps is not None else 'frame')
     heading_axes.set_ylabel('heading (deg)')

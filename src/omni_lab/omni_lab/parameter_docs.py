@@ -1,4 +1,5 @@
-"""parameter_docs: the parameter tables of every node, generated from the declarations.
+"""
+parameter_docs: the parameter tables of every node, generated from the declarations.
 
     ros2 run omni_lab parameter_docs [--out docs/PARAMETERS.md] [--check docs/PARAMETERS.md]
 
@@ -58,7 +59,8 @@ def node_table(package, executable, module, attribute):
     for spec in specs:
         description = spec.description.replace('|', '\\|')
         lines.append('| `%s` | `%s` | %s | %s | %s |' % (
-            spec.name, _value(spec.default), _range(spec), '' if spec.read_only else 'yes', description))
+            spec.name, _value(spec.default), _range(spec),
+            '' if spec.read_only else 'yes', description))
     return '\n'.join(lines)
 
 
@@ -67,7 +69,8 @@ def render():
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='parameter_docs', description=__doc__.strip().split('\n\n')[0])
+    parser = argparse.ArgumentParser(prog='parameter_docs',
+                                     description=__doc__.strip().split('\n\n')[0])
     group = parser.add_mutually_exclusive_group()
     group.add_argument('--out', help='write the tables to this file')
     group.add_argument('--check', help='exit 1 unless this file equals the generated tables')
@@ -78,10 +81,12 @@ def main(argv=None):
             with open(options.check) as f:
                 current = f.read()
         except OSError as exc:
-            print('parameter_docs: error: cannot read %s: %s' % (options.check, exc.strerror), file=sys.stderr)
+            print('parameter_docs: error: cannot read %s: %s' % (options.check, exc.strerror),
+                  file=sys.stderr)
             return 1
         if current != text:
-            print('parameter_docs: error: %s is out of date; regenerate it with --out' % options.check,
+            print('parameter_docs: error: %s is out of date; regenerate it with --out'
+                  % options.check,
                   file=sys.stderr)
             return 1
         return 0

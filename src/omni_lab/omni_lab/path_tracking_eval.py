@@ -1,4 +1,4 @@
-"""Closed-loop tracking figures against the simulator's truth, and the path-vs-truth plot (no ROS)."""
+"""Closed-loop tracking figures against the simulator's truth; the path-vs-truth plot (no ROS)."""
 import math
 
 import numpy as np
@@ -7,7 +7,7 @@ from omni_navigation.path_following import distance_to_polyline
 
 
 def rectangle(x0, y0, width, height):
-    """Closed counter-clockwise rectangle from (x0, y0) heading +X: (5, 2) points."""
+    """Return the closed counter-clockwise rectangle from (x0, y0) heading +X: (5, 2) points."""
     return np.array([[x0, y0], [x0 + width, y0], [x0 + width, y0 + height], [x0, y0 + height],
                      [x0, y0]], dtype=float)
 
@@ -17,7 +17,9 @@ def corners_visited(truth_xy, waypoints, tolerance):
     truth_xy = np.asarray(truth_xy, dtype=float)[:, :2]
     visited, start = [], 0
     for point in np.asarray(waypoints, dtype=float)[:, :2]:
-        distance = np.hypot(*(truth_xy[start:] - point).T) if start < len(truth_xy) else np.array([])
+        distance = np.array([])
+        if start < len(truth_xy):
+            distance = np.hypot(*(truth_xy[start:] - point).T)
         hit = np.flatnonzero(distance <= tolerance)
         visited.append(bool(hit.size))
         if hit.size:
@@ -62,7 +64,8 @@ def format_summary(summary):
             ('corners visited', '%d / %d' % (summary['corners_visited'], summary['corners'])),
             ('loop completed', 'yes' if summary['loop_completed'] else 'NO'),
             ('final position error', '%.1f cm' % (100 * summary['final_error']))]
-    for key, label in (('fused_rms', 'fused pose error RMS'), ('camera_rms', 'localizer pose error RMS'),
+    for key, label in (('fused_rms', 'fused pose error RMS'),
+                       ('camera_rms', 'localizer pose error RMS'),
                        ('obstacle_clearance', 'closest approach to obstacle'),
                        ('duration', 'duration')):
         if key in summary and summary[key] is not None:

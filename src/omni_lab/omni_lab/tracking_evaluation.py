@@ -1,7 +1,9 @@
-"""Score the detector + trackers pipeline on a simulator bag against /ground_truth/beacon_pixels.
+"""
+Score the detector + trackers pipeline on a simulator bag against /ground_truth/beacon_pixels.
 
 Per beacon, over the frames that carry an image:
-  centre RMS / max (px)  frames where the beacon is >= ``visible_min`` visible and tracked on target,
+  centre RMS / max (px)  frames where the beacon is >= ``visible_min`` visible and tracked on
+                         target,
   frames lost            visible frames without a track (occluded frames are not counted),
   identity swaps         times a track went from on target to confidently elsewhere (more than
                          radius + ``swap_margin`` px off: a decoy, the occluder, the other beacon),
@@ -18,6 +20,7 @@ import numpy as np
 from omni_common.ground_truth import bag_frames
 from omni_tracker.pipeline import track_frames
 
+
 @dataclass
 class BeaconScore:
     name: str
@@ -27,13 +30,15 @@ class BeaconScore:
     max_error: float
     lost: int
     swaps: int
-    states: str                                    # one letter per frame: t(racking) l(ost) w(aiting)
+    # one letter per frame: t(racking) l(ost) w(aiting)
+    states: str
     occlusions: list = field(default_factory=list)  # (frames to 'lost', frames to re-acquire)
 
     def row(self, bag):
         occl = ' '.join('%s/%s' % (_fmt(a), _fmt(b)) for a, b in self.occlusions) or '-'
         return '| %s | %s | %d | %.3f | %.3f | %d | %d | %s |' % (
-            bag, self.name, self.visible_frames, self.rms, self.max_error, self.lost, self.swaps, occl)
+            bag, self.name, self.visible_frames, self.rms, self.max_error, self.lost,
+            self.swaps, occl)
 
 
 def _fmt(value):
@@ -41,7 +46,7 @@ def _fmt(value):
 
 
 def score(outputs, truths, visible_min=0.5, hidden_below=0.05, swap_margin=3.0):
-    """outputs: per-frame {name: TrackOutput}; truths: per-frame {name: (u, v, visible)}."""
+    """Score outputs, per frame {name: TrackOutput}, against truths, {name: (u, v, visible)}."""
     scores = {}
     for name in truths[0]:
         errors, lost, swaps, on_target, states = [], 0, 0, True, []
@@ -75,7 +80,8 @@ def score(outputs, truths, visible_min=0.5, hidden_below=0.05, swap_margin=3.0):
             back = k
             declared = next((j - start for j in range(start, back) if states[j] != 't'), None)
             if back < len(hidden):
-                reacquired = next((j - back for j in range(back, len(states)) if states[j] == 't'), None)
+                reacquired = next((j - back for j in range(back, len(states)) if states[j] == 't'),
+                                  None)
             else:
                 reacquired = None
             occlusions.append((declared, reacquired))
@@ -88,7 +94,8 @@ def score(outputs, truths, visible_min=0.5, hidden_below=0.05, swap_margin=3.0):
 
 
 def evaluate_bag(path, appearances, seed=0, detector=None, progress=False, **score_options):
-    """Run omni_tracker.pipeline.track_frames over a bag and score it -> {name: BeaconScore}.
+    """
+    Run omni_tracker.pipeline.track_frames over a bag and score it -> {name: BeaconScore}.
 
     Frames are streamed (a full run decoded at once would take over half a GB).
     """
@@ -96,7 +103,8 @@ def evaluate_bag(path, appearances, seed=0, detector=None, progress=False, **sco
     truths = []
 
     def images():
-        for image, stamp, truth in tqdm(bag_frames(path, [a.name for a in appearances]), desc='frames',
+        for image, stamp, truth in tqdm(bag_frames(path, [a.name for a in appearances]),
+                                        desc='frames',
                                         unit='frame', disable=not progress, leave=False):
             truths.append(truth)
             yield image, stamp
@@ -107,8 +115,9 @@ def evaluate_bag(path, appearances, seed=0, detector=None, progress=False, **sco
     return score(outputs, truths, **score_options)
 
 
-TABLE_HEADER = ('| bag | beacon | visible frames | centre RMS (px) | max (px) | frames lost | identity swaps '
-                '| occlusions: frames to lost / to re-acquired |\n|---|---|---|---|---|---|---|---|')
+TABLE_HEADER = ('| bag | beacon | visible frames | centre RMS (px) | max (px) | frames lost | '
+                'identity swaps | occlusions: frames to lost / to re-acquired |\n'
+                '|---|---|---|---|---|---|---|---|')
 
 
 def main(argv=None):

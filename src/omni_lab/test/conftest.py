@@ -12,7 +12,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'
 
 @pytest.fixture(scope='session')
 def true_lens():
-    """The simulator's calibration lens: the truth the calibration tests compare with."""
+    """Return the simulator's calibration lens: the truth the calibration tests compare with."""
     from omni_calib.fisheye_model import FisheyeModel
     from omni_sim.calibration_scenes import TRUE_LENS
     return FisheyeModel(**TRUE_LENS)

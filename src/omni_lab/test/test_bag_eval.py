@@ -20,7 +20,8 @@ def bag(name):
 
 def test_geometry_only_on_the_waypoint_bag_is_exact(tmp_path, capsys):
     out_json, out_png = tmp_path / 'summary.json', tmp_path / 'plot.png'
-    code = bag_eval.main([bag('experiment1_waypoints'), '--geometry-only', '--paper-experiment', '1',
+    code = bag_eval.main([bag('experiment1_waypoints'), '--geometry-only', '--paper-experiment',
+                          '1',
                           '--json', str(out_json), '--plot', str(out_png), '--quiet'])
     printed = capsys.readouterr().out
     assert code == 0
@@ -35,7 +36,8 @@ def test_geometry_only_on_the_waypoint_bag_is_exact(tmp_path, capsys):
     assert len(summary['waypoints']) == 8
     assert out_png.read_bytes()[:4] == b'\x89PNG'
     # outputs are not replaced silently
-    assert bag_eval.main([bag('experiment1_waypoints'), '--geometry-only', '--json', str(out_json)]) == 1
+    assert bag_eval.main([bag('experiment1_waypoints'), '--geometry-only', '--json',
+                          str(out_json)]) == 1
     assert 'not overwriting' in capsys.readouterr().err
 
 
@@ -48,7 +50,8 @@ def test_offline_pipeline_on_the_occlusion_bag(capsys):
     values = bag_eval.localizer_values({})
     estimates = bag_eval.run_offline(bag('stress_occlusion_short'), values,
                                      bag_eval.beacon_colours({}, ['a', 'b']), progress=False)
-    summary, _ = bag_eval.report(bag('stress_occlusion_short'), ground_truth, estimates, None, 'offline')
+    summary, _ = bag_eval.report(bag('stress_occlusion_short'), ground_truth,
+                                 estimates, None, 'offline')
     # beacon A is hidden for half of this excerpt: poses only where both are tracked, all accurate
     assert summary['poses'] >= 4 and summary['rejected'].get('too_few_beacons', 0) >= 4
     assert summary['position_error_max_m'] < 0.03 and summary['heading_error_max_deg'] < 1.0
@@ -60,8 +63,10 @@ def test_live_graph_on_the_occlusion_bag(tmp_path, mode):
     from omni_testing.processes import find_executable
     out_json = tmp_path / 'live.json'
     extra = ['--realtime', '--rate', '0.5'] if mode == 'realtime' else []
-    result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag('stress_occlusion_short'),
-                             '--json', str(out_json), '--quiet', '--log-dir', str(tmp_path / 'logs')]
+    result = subprocess.run([find_executable('omni_lab', 'bag_eval'),
+                             bag('stress_occlusion_short'),
+                             '--json', str(out_json), '--quiet', '--log-dir',
+                             str(tmp_path / 'logs')]
                             + extra, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads(out_json.read_text())
@@ -102,13 +107,16 @@ def test_bad_inputs_give_one_line_and_a_non_zero_exit(tmp_path):
         ([str(tmp_path)], 'not a rosbag2 bag'),
         ([bag('experiment1_waypoints'), '--params', str(bad_params)], 'ros__parameters'),
         ([bag('experiment1_waypoints'), '--params', str(tmp_path / 'nope.yaml')], 'cannot read'),
-        ([bag('experiment1_waypoints'), '--calibration', str(tmp_path / 'nope.yaml')], 'cannot read'),
+        ([bag('experiment1_waypoints'), '--calibration', str(tmp_path / 'nope.yaml')],
+         'cannot read'),
     ]
     for args, message in cases:
-        result = subprocess.run([exe] + args + ['--geometry-only'], capture_output=True, text=True, timeout=60)
+        result = subprocess.run([exe] + args + ['--geometry-only'], capture_output=True,
+                                text=True, timeout=60)
         assert result.returncode == 1, (args, result.stdout, result.stderr)
         lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and message in lines[0] and 'Traceback' not in result.stderr, result.stderr
+        assert len(lines) == 1 and message in lines[0], result.stderr
+        assert 'Traceback' not in result.stderr, result.stderr
 
 
 def test_graph_parameter_file_is_validated(tmp_path):
@@ -116,7 +124,8 @@ def test_graph_parameter_file_is_validated(tmp_path):
     path.write_text(yaml.safe_dump({
         '/**': {'ros__parameters': {'lens_height': 0.9}},
         'localizer': {'ros__parameters': {'lens_height': 1, 'beacon_names': ['a', 'b']}},
-        'beacon_detector': {'ros__parameters': {'beacon_colours': [1.0, 2.0, 250.0, 250.0, 2.0, 1.0]}}}))
+        'beacon_detector': {
+            'ros__parameters': {'beacon_colours': [1.0, 2.0, 250.0, 250.0, 2.0, 1.0]}}}))
     graph = bag_eval.load_graph_params(str(path))
     values = bag_eval.localizer_values(graph, calibration='/x.yaml')
     assert values.lens_height == 1.0 and values.calibration_file == '/x.yaml'

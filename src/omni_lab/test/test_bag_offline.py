@@ -26,7 +26,8 @@ def _waypoint_trajectory(experiment, mirror=False, steps=6):
             f = s / steps
             if s == 0:
                 waypoint_index.append(len(poses))
-            poses.append([*(actual[i, :2] + f * (actual[i + 1, :2] - actual[i, :2])), actual[i, 2] + f * turn])
+            poses.append([*(actual[i, :2] + f * (actual[i + 1, :2] - actual[i, :2])),
+                          actual[i, 2] + f * turn])
     waypoint_index.append(len(poses))
     poses.append(actual[-1])
     poses = np.array(poses)
@@ -110,7 +111,8 @@ def test_offline_geometry_evaluation_on_a_synthetic_bag(tmp_path, mirror):
     tolerance = 3.0 * math.sqrt(6.0 / len(mahalanobis2))     # 3 sigma of a chi2(3) sample mean
     assert abs(mahalanobis2.mean() - 3.0) < tolerance
     # far from the beacons 0.3 px of centre noise is already ~1 cm: the trackers must do better
-    assert 0.004 < summary['position_error_mean_m'] < 0.025 and summary['heading_error_mean_deg'] < 0.5
+    assert 0.004 < summary['position_error_mean_m'] < 0.025
+    assert summary['heading_error_mean_deg'] < 0.5
     table = evaluation.format_paper_table(actual, localized, 'Experiment 1')
     assert table.count('Actual Coordinates') == 2
 

@@ -1,4 +1,4 @@
-"""The calibrate command end to end on rendered calibration images (the bag generator's renderer)."""
+"""The calibrate command end to end on rendered calibration images (the bag generator's)."""
 import json
 import os
 import subprocess
@@ -13,7 +13,8 @@ from omni_calib.calibration_file import load_calibration
 
 
 def run_calibrate(*args):
-    return subprocess.run([sys.executable, '-m', 'omni_calib.calibrate', '--no-progress'] + [str(a) for a in args],
+    return subprocess.run([sys.executable, '-m', 'omni_calib.calibrate', '--no-progress']
+                          + [str(a) for a in args],
                           capture_output=True, text=True, timeout=300)
 
 
@@ -25,7 +26,8 @@ def image_files(tmp_path_factory, cylinder_image, grid_image, true_lens):
     cv2.imwrite(str(folder / 'grid.png'), grid_image[0])
     boards = folder / 'boards'
     boards.mkdir()
-    for i, (image, _) in enumerate(render_checkerboard_views(true_lens, n_views=12, seed=0, supersample=2)):
+    for i, (image, _) in enumerate(render_checkerboard_views(true_lens, n_views=12,
+                                                             seed=0, supersample=2)):
         cv2.imwrite(str(boards / ('view%02d.jpg' % i)), image, [cv2.IMWRITE_JPEG_QUALITY, 92])
     (folder / 'truth.yaml').write_text(yaml.safe_dump({'grid': grid_image[1]}))
     (boards / 'notes.txt').write_text('not an image')
@@ -35,11 +37,13 @@ def image_files(tmp_path_factory, cylinder_image, grid_image, true_lens):
 
 def test_grid_and_cylinder_run(image_files, tmp_path, true_lens):
     out, summary, plots = tmp_path / 'lens.yaml', tmp_path / 'summary.json', tmp_path / 'plots'
-    result = run_calibrate('--cylinder', image_files / 'cylinder.png', '--grid', image_files / 'grid.png',
+    result = run_calibrate('--cylinder', image_files / 'cylinder.png', '--grid',
+                           image_files / 'grid.png',
                            '--out', out, '--json', summary, '--plots', plots, '--quick',
                            '--truth', image_files / 'truth.yaml')
     assert result.returncode == 0, result.stderr
-    for heading in ('lens centre', 'svr', 'opencv_fisheye', 'equidistant', 'radial_polynomial', 'exact RMS'):
+    for heading in ('lens centre', 'svr', 'opencv_fisheye', 'equidistant',
+                    'radial_polynomial', 'exact RMS'):
         assert heading in result.stdout
     data = json.load(open(summary))
     assert data['rms_px'] <= 0.2 and data['views'][0]['name'] == 'grid'
@@ -48,7 +52,8 @@ def test_grid_and_cylinder_run(image_files, tmp_path, true_lens):
     calibration = load_calibration(str(out))
     assert calibration.svr is not None
     assert abs(calibration.camera_model.f - true_lens.f) < 0.5
-    assert {'radius_vs_angle.png', 'incidence_map.png', 'grid_residuals.png'} <= set(os.listdir(plots))
+    assert {'radius_vs_angle.png', 'incidence_map.png', 'grid_residuals.png'} <= set(
+        os.listdir(plots))
     # An existing --out is never replaced silently.
     before = open(out).read()
     again = run_calibrate('--grid', image_files / 'grid.png', '--out', out, '--quick')
@@ -58,7 +63,8 @@ def test_grid_and_cylinder_run(image_files, tmp_path, true_lens):
 
 def test_checkerboard_folder_run(image_files, tmp_path):
     out, summary = tmp_path / 'board.yaml', tmp_path / 'board.json'
-    result = run_calibrate('--checkerboard', image_files / 'boards', '--board', '9x6', '--square', '0.04',
+    result = run_calibrate('--checkerboard', image_files / 'boards', '--board', '9x6', '--square',
+                           '0.04',
                            '--out', out, '--json', summary)
     assert result.returncode == 0, result.stderr
     data = json.load(open(summary))
@@ -89,7 +95,8 @@ def test_bad_inputs_one_clear_line(tmp_path, args, message):
     (None, 'no such truth file'),
     ('grid: [1, 2\n', 'not a readable YAML truth file'),
     ('bag: x\n', 'no grid section'),
-    ('grid: {target_points: [[0, 0, 1]], image_points: [[1, 2]], ideal_points: [[1, 2]]}\n', 'lacks or mangles'),
+    ('grid: {target_points: [[0, 0, 1]], image_points: [[1, 2]], ideal_points: [[1, 2]]}\n',
+     'lacks or mangles'),
     ('grid: {target_points: [[0, 0]], image_points: [[1, 2]], ideal_points: [[1, 2]], '
      'ideal_reference: {f: 236, cx: 400, cy: 400}}\n', 'grid truth needs finite'),
 ])
@@ -97,7 +104,8 @@ def test_bad_truth_file_one_clear_line(image_files, tmp_path, content, message):
     truth = tmp_path / 'truth.yaml'
     if content is not None:
         truth.write_text(content)
-    result = run_calibrate('--grid', image_files / 'grid.png', '--truth', truth, '--out', tmp_path / 'x.yaml',
+    result = run_calibrate('--grid', image_files / 'grid.png', '--truth', truth, '--out',
+                           tmp_path / 'x.yaml',
                            '--quick')
     assert result.returncode == 2 and message in result.stderr, result.stderr
     assert 'Traceback' not in result.stderr and len(result.stderr.strip().splitlines()) == 1
@@ -107,7 +115,8 @@ def test_bad_truth_file_one_clear_line(image_files, tmp_path, content, message):
 def test_image_that_is_not_a_grid(tmp_path):
     noise = np.random.default_rng(0).integers(0, 255, (800, 800, 3), dtype=np.uint8)
     cv2.imwrite(str(tmp_path / 'noise.png'), noise)
-    result = run_calibrate('--grid', tmp_path / 'noise.png', '--out', tmp_path / 'x.yaml', '--quick')
+    result = run_calibrate('--grid', tmp_path / 'noise.png', '--out',
+                           tmp_path / 'x.yaml', '--quick')
     assert result.returncode != 0 and 'Traceback' not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 
@@ -122,10 +131,12 @@ def test_calibration_bag_run(image_files, tmp_path, cylinder_image):
     with BagWriter(str(bag)) as writer:
         writer.add_topic('/calib/cylinder/image_raw', 'sensor_msgs/msg/Image')
         writer.add_topic('/calib/checkerboard/image_raw', 'sensor_msgs/msg/Image')
-        writer.write('/calib/cylinder/image_raw', 1, bgr_to_image(cylinder_image[0], Time(sec=0), 'omni_camera_optical_frame'))
+        writer.write('/calib/cylinder/image_raw', 1,
+                     bgr_to_image(cylinder_image[0], Time(sec=0), 'omni_camera_optical_frame'))
         for i, path in enumerate(boards):
             writer.write('/calib/checkerboard/image_raw', 10 + i,
-                         bgr_to_image(cv2.imread(str(path)), Time(sec=i + 1), 'omni_camera_optical_frame'))
+                         bgr_to_image(cv2.imread(str(path)), Time(sec=i + 1),
+                                      'omni_camera_optical_frame'))
     out, summary = tmp_path / 'bag.yaml', tmp_path / 'bag.json'
     result = run_calibrate('--bag', bag, '--out', out, '--json', summary)
     assert result.returncode == 0, result.stderr

@@ -1,4 +1,4 @@
-"""Checkerboard calibration on rendered views (some past 90 degrees, partial, JPEG, missed boards)."""
+"""Checkerboard calibration on rendered views (past 90 degrees, partial, JPEG, missed boards)."""
 import numpy as np
 import pytest
 
@@ -38,14 +38,17 @@ def test_calibration_meets_the_reprojection_target(views, true_lens):
             continue
         rvec, tvec = result.poses[result.views[i].name]
         # The detected grid's own centre (its labelling may be transposed or mirrored).
-        centre_fit = rodrigues_batch(np.array([rvec]))[0] @ np.array([(cols - 1) * 0.02, (rows - 1) * 0.02, 0]) + tvec
-        centre_true = rodrigues_batch(np.array([truth['rvec']]))[0] @ np.array([0.16, 0.1, 0]) + truth['tvec']
+        centre_fit = (rodrigues_batch(np.array([rvec]))[0]
+                      @ np.array([(cols - 1) * 0.02, (rows - 1) * 0.02, 0]) + tvec)
+        centre_true = (rodrigues_batch(np.array([truth['rvec']]))[0] @ np.array([0.16, 0.1, 0])
+                       + truth['tvec'])
         assert np.linalg.norm(np.array(centre_fit) - centre_true) < 0.01
 
 
 def test_jpeg_views_still_calibrate(true_lens):
     from omni_sim.calibration_scenes import render_checkerboard_views
-    views = render_checkerboard_views(true_lens, n_views=12, seed=3, supersample=2, jpeg_quality=85)
+    views = render_checkerboard_views(true_lens, n_views=12, seed=3,
+                                      supersample=2, jpeg_quality=85)
     result = calibrate_checkerboard([v[0] for v in views], (9, 6), 0.04)
     assert result.rms_px < 0.25
 

@@ -27,7 +27,8 @@ def test_match_by_stamp_exact_and_tolerant():
 
 
 def test_pose_errors_wrap_heading():
-    position, heading = ev.pose_errors([[1.0, 1.0, math.radians(179)]], [[1.3, 1.4, math.radians(-179)]])
+    position, heading = ev.pose_errors([[1.0, 1.0, math.radians(179)]],
+                                       [[1.3, 1.4, math.radians(-179)]])
     assert position[0] == pytest.approx(0.5) and heading[0] == pytest.approx(2.0)
 
 
@@ -45,7 +46,8 @@ def test_summary_statistics_against_known_errors():
     assert summary['position_error_rms_m'] == pytest.approx(math.sqrt(np.mean(position ** 2)))
     assert summary['heading_error_mean_deg'] == pytest.approx(heading.mean())
     # 2-D Gaussian of sigma 1 cm: mean distance sigma*sqrt(pi/2)
-    assert summary['position_error_mean_m'] == pytest.approx(0.01 * math.sqrt(math.pi / 2), rel=0.15)
+    assert summary['position_error_mean_m'] == pytest.approx(0.01 * math.sqrt(math.pi / 2),
+                                                             rel=0.15)
     assert summary['latency_mean_s'] == pytest.approx(0.02)
     text = ev.format_summary(summary)
     assert 'poses published 180 (90.0 %)' in text and 'latency' in text
@@ -60,7 +62,8 @@ def test_paper_table_layout_and_waypoint_rows():
     actual_rad[:, 2] = np.radians(actual[:, 2])
     stamps = np.arange(8) * 10
     estimates = actual_rad[[0, 1, 2, 4, 5, 6, 7]] + [0.01, -0.01, 0.0]
-    rows_actual, rows_localized = ev.waypoint_rows(stamps, actual_rad, stamps[[0, 1, 2, 4, 5, 6, 7]],
+    rows_actual, rows_localized = ev.waypoint_rows(stamps, actual_rad,
+                                                   stamps[[0, 1, 2, 4, 5, 6, 7]],
                                                    estimates)
     np.testing.assert_allclose(rows_actual, actual, atol=1e-9)
     assert np.all(np.isnan(rows_localized[3]))
@@ -108,7 +111,8 @@ def test_plot_trajectory_writes_a_png(tmp_path):
 
 def test_demo_comparison_table():
     from omni_lab.demo import comparison_table
-    summary = {'position_error_mean_m': 0.004, 'position_error_max_m': 0.012, 'heading_error_mean_deg': 0.1,
+    summary = {'position_error_mean_m': 0.004, 'position_error_max_m': 0.012,
+               'heading_error_mean_deg': 0.1,
                'heading_error_max_deg': 0.4, 'poses': 320, 'frames': 320,
                'waypoint_position_error_mean_m': 0.003, 'waypoint_position_error_max_m': 0.005,
                'waypoint_heading_error_mean_deg': 0.05, 'waypoint_heading_error_max_deg': 0.1}

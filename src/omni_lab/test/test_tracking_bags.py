@@ -1,4 +1,5 @@
-"""Detector and trackers on the simulator's bags, against /ground_truth/beacon_pixels.
+"""
+Detector and trackers on the simulator's bags, against /ground_truth/beacon_pixels.
 
 The committed short bags are read from the workspace's bags/; the full runs come from
 omni_sim.bag_library.ensure_bag (rendered once into bags/generated/<hash>/, then cached). The
@@ -106,8 +107,12 @@ def test_stress_bags_no_loss_no_swap(scores, bag):
 
 
 def test_first_frame_decoy_is_rejected_by_the_beacon_map():
-    """Cold starts (no prior) on the decoy bag: colour alone takes the decoy for beacon A; the
-    beacon-spacing check through the camera model takes the real one on every frame."""
+    """
+    Cold starts (no prior) on the decoy bag: the beacon-spacing check beats the decoy.
+
+    Colour alone takes the decoy for beacon A; the beacon-spacing check through the camera model
+    takes the real one on every frame.
+    """
     plain = BeaconDetector(APPEARANCES)
     geometric = BeaconDetector(APPEARANCES, geometry=paper_consistency())
     plain_wrong = checked = 0
@@ -118,8 +123,12 @@ def test_first_frame_decoy_is_rejected_by_the_beacon_map():
         det = geometric.detect(image)
         for name in 'ab':
             assert name in det, (k, name)
-            assert math.hypot(det[name].u - truth[name][0], det[name].v - truth[name][1]) < 0.5, (k, name)
+            assert math.hypot(det[name].u - truth[name][0],
+                              det[name].v - truth[name][1]) < 0.5, (k, name)
         naive = plain.detect(image)
-        plain_wrong += 'a' in naive and math.hypot(naive['a'].u - truth['a'][0], naive['a'].v - truth['a'][1]) > 5
+        plain_wrong += ('a' in naive
+                        and math.hypot(naive['a'].u - truth['a'][0],
+                                       naive['a'].v - truth['a'][1]) > 5)
     assert checked >= 10
-    assert plain_wrong >= checked // 2, 'the decoy should fool colour alone, or the test proves nothing'
+    assert plain_wrong >= checked // 2, \
+        'the decoy should fool colour alone, or the test proves nothing'
