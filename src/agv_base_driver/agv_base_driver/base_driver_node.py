@@ -79,6 +79,7 @@ SPECS = [
 ]
 
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
+DRIVE_STATE_NAMES = {0: 'disabled', 1: 'enabled', 2: 'estop'}
 
 
 class BaseDriverNode(Node):
@@ -322,8 +323,7 @@ class BaseDriverNode(Node):
             faults=','.join(faults) or 'none')
         if status is not None:
             values.update(battery_voltage=status.battery_voltage,
-                          drive_state={0: 'disabled', 1: 'enabled', 2: 'estop'}.get(
-                              status.drive_state, '?'),
+                          drive_state=DRIVE_STATE_NAMES.get(status.drive_state, '?'),
                           controller_rx_errors=status.rx_errors)
         if core.version is not None:
             values['firmware'] = '%s %d.%d.%d' % (core.version.name_str, core.version.major,

@@ -49,9 +49,9 @@ def save_calibration(path, camera_model, svr=None, lens_centre=None,
     for target in filter(None, (path, npz_path)):
         if os.path.exists(target) and not overwrite:
             raise FileExistsError('%s exists; refusing to overwrite it (use --force)' % target)
+    now = datetime.datetime.now(datetime.timezone.utc)
     document = {'schema_version': SCHEMA_VERSION, 'kind': KIND,
-                'created': datetime.datetime.now(datetime.timezone.utc).isoformat(
-                    timespec='seconds'),
+                'created': now.isoformat(timespec='seconds'),
                 'camera_model': camera_model.to_dict()}
     if lens_centre is not None:
         document['lens_centre'] = lens_centre

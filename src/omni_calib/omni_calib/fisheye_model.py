@@ -149,8 +149,8 @@ class FisheyeModel:
             return cls(f=float(data['f']), cx=float(data['cx']), cy=float(data['cy']),
                        k=[float(c) for c in data.get('k', [])],
                        width=int(data.get('width', 800)), height=int(data.get('height', 800)),
-                       max_incidence=math.radians(
-                           float(data.get('max_incidence_deg', FULL_FIELD_DEG / 2))))
+                       max_incidence=math.radians(float(data.get('max_incidence_deg',
+                                                                 FULL_FIELD_DEG / 2))))
         except KeyError as exc:
             raise ValueError('camera model lacks required field %s' % exc) from None
         except (TypeError, ValueError) as exc:

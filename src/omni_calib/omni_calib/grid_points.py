@@ -76,8 +76,8 @@ def detect_grid_points(image, rig=None, centre=None, max_shift_px=2.5, edge_marg
         if len(candidates) == 0:
             continue
         refined = refine_junctions(gray, predicted, window)
-        good = (np.linalg.norm(refined - predicted, axis=1) < max_shift_px) & x_junction_mask(
-            gray, refined)
+        good = ((np.linalg.norm(refined - predicted, axis=1) < max_shift_px)
+                & x_junction_mask(gray, refined))
         located[candidates[good]] = refined[good]
         found[candidates[good]] = True
         if found.sum() >= 12:

@@ -44,8 +44,8 @@ def perspective_maps(model, width=640, height=640, fov_deg=120.0):
 def panorama_rays(width, height, min_elevation_deg=-2.5, max_elevation_deg=60.0):
     columns = (np.arange(width) + 0.5) / width
     azimuth = math.pi - 2.0 * math.pi * columns                  # base_link yaw, CCW, left first
-    top, bottom = math.tan(math.radians(max_elevation_deg)), math.tan(
-        math.radians(min_elevation_deg))
+    top = math.tan(math.radians(max_elevation_deg))
+    bottom = math.tan(math.radians(min_elevation_deg))
     rows = (np.arange(height) + 0.5) / height
     elevation = np.arctan(top + (bottom - top) * rows)
     az, el = np.meshgrid(azimuth, elevation)

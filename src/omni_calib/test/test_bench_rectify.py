@@ -72,6 +72,6 @@ def test_bench_build_maps_svr_tabulated(benchmark, quick_calibration):
                               rounds=1, iterations=1)
     direct = perspective_maps(svr, 64, 64, 120.0)
     sampled = perspective_maps(svr.tabulated(), 64, 64, 120.0)
-    assert np.max(np.abs(direct[0] - sampled[0])) < 0.02 and np.max(
-        np.abs(direct[1] - sampled[1])) < 0.02
+    assert np.max(np.abs(direct[0] - sampled[0])) < 0.02
+    assert np.max(np.abs(direct[1] - sampled[1])) < 0.02
     assert maps[0].shape == (640, 640)

@@ -52,8 +52,8 @@ def test_grid_and_cylinder_run(image_files, tmp_path, true_lens):
     calibration = load_calibration(str(out))
     assert calibration.svr is not None
     assert abs(calibration.camera_model.f - true_lens.f) < 0.5
-    assert {'radius_vs_angle.png', 'incidence_map.png', 'grid_residuals.png'} <= set(
-        os.listdir(plots))
+    expected_plots = {'radius_vs_angle.png', 'incidence_map.png', 'grid_residuals.png'}
+    assert expected_plots <= set(os.listdir(plots))
     # An existing --out is never replaced silently.
     before = open(out).read()
     again = run_calibrate('--grid', image_files / 'grid.png', '--out', out, '--quick')

@@ -290,8 +290,8 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
             if isfinite(omega) and isfinite(alpha) and all(isfinite(c) for c in angle_cov):
                 if not all(isfinite(c) for c in tangent_cov):
                     tangent, tangent_cov = (math.nan, math.nan), _NAN4
-                omegas.append(omega), alphas.append(alpha), covs.append(
-                    angle_cov), oks.append(True)
+                omegas.append(omega), alphas.append(alpha)
+                covs.append(angle_cov), oks.append(True)
                 tangents.append(tangent), tangent_covs.append(tangent_cov)
                 continue
             ok = False
@@ -318,8 +318,8 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
             omegas.append(math.nan), alphas.append(math.nan), covs.append(_NAN4), oks.append(False)
             tangents.append((math.nan, math.nan)), tangent_covs.append(_NAN4)
             continue
-        omegas.append(angles[0][0]), alphas.append(angles[0][1]), covs.append(
-            angle_cov), oks.append(True)
+        omegas.append(angles[0][0]), alphas.append(angles[0][1])
+        covs.append(angle_cov), oks.append(True)
         tangent, tangent_cov = (math.nan, math.nan), _NAN4
         if centre[2] > 0 and all(p[2] != 0 for p in probes):
             t = [(p[0] / p[2], p[1] / p[2]) for p in probes]

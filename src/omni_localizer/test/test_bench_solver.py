@@ -25,8 +25,8 @@ def setup():
     poses = _poses(1000)
     poses[np.abs(poses[:, 1]) < 0.1, 1] = 0.5
     pixels = render_pixels(model, poses) + np.random.default_rng(1).normal(0, 0.3, (1000, 2, 2))
-    return model, PoseSolver(PAPER_BEACONS, LENS_HEIGHT), poses, pixels, isotropic_cov(
-        1000, 2, 0.3)
+    cov = isotropic_cov(1000, 2, 0.3)
+    return model, PoseSolver(PAPER_BEACONS, LENS_HEIGHT), poses, pixels, cov
 
 
 @pytest.mark.benchmark(group='pose_solver')

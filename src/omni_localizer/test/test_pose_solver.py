@@ -78,8 +78,8 @@ def test_single_frame_api_matches_batch():
     obs = observe_pixels(model, pixels, isotropic_cov(1, 2, 0.5)[0])
     result = solver.solve(obs)
     assert result.ok and result.reason_key == 'ok' and result.message == 'ok'
-    assert abs(result.x - 0.8) < 1e-8 and abs(result.y + 1.2) < 1e-8 and abs(
-        result.yaw - 2.5) < 1e-8
+    assert abs(result.x - 0.8) < 1e-8 and abs(result.y + 1.2) < 1e-8
+    assert abs(result.yaw - 2.5) < 1e-8
     assert result.cov.shape == (3, 3) and result.dof == 1
 
 
