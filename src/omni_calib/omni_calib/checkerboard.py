@@ -75,8 +75,8 @@ def detect_board(image, board, square, name='', min_pattern=(4, 3)):
             cols, rows, board[0], board[1])
         return view
     r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing='ij')
-    view.object_points = np.stack([c.ravel() * square, r.ravel() * square, np.zeros(rows * cols)],
-                                  -1)
+    view.object_points = np.stack(
+        [c.ravel() * square, r.ravel() * square, np.zeros(rows * cols)], -1)
     view.image_points = corners.reshape(-1, 2).astype(float)
     view.grid = (int(rows), int(cols))
     view.status = 'detected'

@@ -16,8 +16,8 @@ BEACON_MAP_PARAMETERS = [
     ParamSpec('beacon_names', list(PAPER_BEACONS),
               'beacon names, in beacon order; beacon <name> uses /omni/beacon_<name>/* topics'),
     ParamSpec('beacon_positions', [c for p in PAPER_BEACONS.values() for c in p],
-              'beacon centres in map (x, y, z per beacon, in beacon_names order), m', -1000.0,
-              1000.0),
+              'beacon centres in map (x, y, z per beacon, in beacon_names order), m',
+              -1000.0, 1000.0),
     ParamSpec('lens_height', PAPER_LENS_HEIGHT,
               'height of the lens above the floor, m', 0.05, 10.0),
 ]
