@@ -6,7 +6,7 @@ and at 30 Hz, machine as it is. ``make bench`` (``--benchmark-only``) runs the f
 320-frame experiment 1 in lockstep and at 10, 30 and 60 Hz, idle and with a CPU hog on one core.
 The tables (frames kept per node, latency, CPU per frame per node) are printed; README.md's
 "Throughput" section holds a measured set. Nothing here asserts a speed: only that lockstep
-kept every frame and that the runs produced poses.
+kept every frame, gave the same poses idle and loaded, and that the runs produced poses.
 """
 from pathlib import Path
 
@@ -27,6 +27,8 @@ def test_bench_throughput_of_the_multi_process_graph(benchmark, request, capsys,
                                  kwargs={'progress': lambda line: None}, rounds=1, iterations=1)
     with capsys.disabled():
         print('\n' + markdown_tables(results))
+    # lockstep: the same poses whatever the load
+    assert len({r['poses_sha256'] for r in results if r['mode'] == 'lockstep'}) == 1
     for result in results:
         assert result['poses'] > 0, result
         if result['mode'] == 'lockstep':

@@ -9,9 +9,12 @@ frame dropped, by construction) and at each rate on real time. For every run it 
 frames each node received and dropped (their own diagnostics counters), the CPU each node spent
 per replayed frame (utime + stime from /proc/<pid>/stat over the replay), and the latency from
 publishing an image to receiving its /agv/pose (mean, p95). ``hog`` runs the same with a busy
-loop taking one core. The tables go to stdout as Markdown (the README's "Throughput" section).
+loop taking one core. The tables go to stdout as Markdown (the README's "Throughput" section),
+with the SHA-256 of each lockstep run's /agv/pose messages (sorted), which must not depend on
+the load.
 """
 import argparse
+import hashlib
 import os
 import subprocess
 import sys
@@ -61,6 +64,7 @@ class GraphBench:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node('throughput_bench', context=self.context)
         self.pose_times = {}       # stamp ns -> monotonic arrival of its pose
+        self.pose_bytes = []       # every /agv/pose as CDR bytes (lockstep runs are compared)
         self.outcome_time = [0.0]
         self.counters = {}         # node -> (monotonic arrival, key-values)
 
@@ -78,6 +82,9 @@ class GraphBench:
         self.watched = [
             self.node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', on_pose,
                                           RELIABLE_QOS),
+            self.node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
+                                          lambda data: self.pose_bytes.append(bytes(data)),
+                                          RELIABLE_QOS, raw=True),
             self.node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC, on_outcome,
                                           RELIABLE_QOS)]
         self.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
@@ -125,6 +132,7 @@ class GraphBench:
         replayer.wait_for_subscribers()
         before_counts = self.counts(time.monotonic())
         self.pose_times.clear()
+        self.pose_bytes.clear()
         published_at = {}
         cpu_before = {n: cpu_seconds(p.pid) for n, p in self.nodes.items()}
 
@@ -151,7 +159,9 @@ class GraphBench:
                      for key in after_counts[name]}
             delta['cpu_ms_per_frame'] = 1000.0 * cpu[name] / max(frames, 1)
             nodes[name] = delta
+        digest = hashlib.sha256(b''.join(sorted(self.pose_bytes))).hexdigest()
         return {'mode': 'lockstep' if lockstep else '%g Hz' % rate_hz, 'frames': frames,
+                'poses_sha256': digest,
                 'wall_s': wall, 'frames_per_s': frames / wall if wall > 0 else 0.0,
                 'poses': len(latencies), 'nodes': nodes,
                 'lockstep_timeouts': len(replayer.gate.timeouts) if lockstep else None,
@@ -219,6 +229,9 @@ def markdown_tables(results):
         cpu = [r['nodes'][n]['cpu_ms_per_frame'] for n in NODES if n in r['nodes']]
         lines.append('| %s | %s | %s | %s |' % (
             r['load'], r['mode'], ' | '.join(_ms(c) for c in cpu), _ms(sum(cpu))))
+    lines.append('')
+    lines += ['lockstep %s: /agv/pose sha256 %s' % (r['load'], r['poses_sha256'])
+              for r in results if r['mode'] == 'lockstep']
     return '\n'.join(lines) + '\n'
 
 
@@ -226,8 +239,8 @@ def parse_args(argv):
     """Command line of throughput_bench."""
     parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.split('\n\n')[0])
     parser.add_argument('bag', nargs='?', help='image bag (default: the cached experiment 1)')
-    parser.add_argument('--rates', nargs='+', type=float, default=[10.0, 30.0, 60.0],
-                        metavar='HZ', help='real-time replay rates')
+    parser.add_argument('--rates', nargs='*', type=float, default=[10.0, 30.0, 60.0],
+                        metavar='HZ', help='real-time replay rates (none: lockstep only)')
     parser.add_argument('--loads', nargs='+', choices=('idle', 'hog'), default=['idle', 'hog'])
     parser.add_argument('--json', help='write the runs here (JSON)')
     parser.add_argument('--log-dir', help='keep the node logs here')
