@@ -10,9 +10,10 @@ A tracker that was waiting or lost may still be initialised on that very frame b
 and publish its track afterwards. So a released frame the caller could not solve (it did not
 call ``mark_solved``) is kept for a while: a late track re-opens it and it is released again.
 
-A beacon answering again for a frame it has already sent a track for means the stamps went
-back (a bag replayed again, ``replay --loop``): everything remembered is forgotten and the frame
-starts afresh, as ROS nodes reset on a backward clock jump (``restarts`` counts them).
+A second track from one beacon for one frame means the stamps went back (a bag replayed again,
+``replay --loop``): everything remembered is forgotten and the frame starts afresh, as ROS nodes
+reset on a backward clock jump (``restarts`` counts them). A not-tracking status after a track
+is no such sign: the executor may take a tracker's track before its earlier status.
 """
 from collections import OrderedDict, deque
 from dataclasses import dataclass, field
@@ -82,7 +83,6 @@ class TrackSynchronizer:
 
     def add_absent(self, name, stamp_ns, now):
         """Record that the beacon's tracker saw this frame but is not tracking (lost / waiting)."""
-        self._restart_on_repeat(name, stamp_ns)
         entry = self._entry(name, stamp_ns, now)
         if entry is None:
             return False

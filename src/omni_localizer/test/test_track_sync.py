@@ -147,10 +147,13 @@ def test_a_replayed_bag_restarts_the_synchroniser():
         sync.add_track('b', stamp, [3.0, 4.0], COV, now=0.0)
         (frame,) = sync.pop_ready(now=0.0)
         sync.mark_solved(frame.stamp_ns)
-    # pass two: the first answer for stamp 10 again (the tracker restarted: waiting)
-    assert sync.add_absent('a', 10, now=1.0)
-    assert sync.restarts == 1 and sync.late_messages == 0
+    # pass two: the trackers restarted; their statuses for stamp 10 come too late to count
+    assert not sync.add_absent('a', 10, now=1.0)
+    assert sync.restarts == 0
+    # ... but a second track for stamp 10 is the sign: start afresh
     assert sync.add_track('b', 10, [3.0, 4.0], COV, now=1.0)
+    assert sync.restarts == 1 and sync.late_messages == 0
+    assert sync.add_absent('a', 10, now=1.0)
     (frame,) = sync.pop_ready(now=1.0)
     assert frame.stamp_ns == 10 and frame.complete and frame.valid.tolist() == [False, True]
     for stamp in (20, 30):
@@ -161,10 +164,16 @@ def test_a_replayed_bag_restarts_the_synchroniser():
     assert sync.restarts == 1 and sync.frames_seen == 6 and sync.frames_released == 6
 
 
-def test_a_late_track_after_a_not_tracking_status_is_no_restart():
+def test_a_late_track_or_a_status_taken_after_the_track_is_no_restart():
     sync = TrackSynchronizer(['a', 'b'], timeout=1.0)
     sync.add_absent('a', 10, now=0.0)
     sync.add_absent('b', 10, now=0.0)
     sync.pop_ready(now=0.0)
     assert sync.add_track('a', 10, [1.0, 2.0], COV, now=0.1)     # initialised on that frame
     assert sync.restarts == 0 and sync.reopened == 1
+    # b's track taken before its (earlier) waiting status: the frame still gets both
+    assert sync.add_track('b', 20, [3.0, 4.0], COV, now=0.2)
+    assert sync.add_absent('b', 20, now=0.2)
+    assert sync.add_track('a', 20, [1.0, 2.0], COV, now=0.2)
+    ready = [f for f in sync.pop_ready(now=0.2) if f.stamp_ns == 20]
+    assert sync.restarts == 0 and ready[0].valid.tolist() == [True, True]
