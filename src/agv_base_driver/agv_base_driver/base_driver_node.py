@@ -19,7 +19,8 @@ from agv_base_driver import protocol as p
 from agv_base_driver.driver_core import DISCONNECTED, HANDSHAKE, SILENT, DriverConfig, DriverCore
 from agv_base_driver.serial_link import SerialLink
 from omni_common.diagnostics import ERROR, OK, STALE, WARN, DiagnosticsReporter
-from omni_common.params import ParamSpec, ParameterError, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParamSpec, ParameterError, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 
 SPECS = [

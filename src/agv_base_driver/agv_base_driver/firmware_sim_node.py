@@ -28,7 +28,8 @@ from agv_base_driver.firmware_model import (FirmwareConfig, FirmwareEndpoint, Li
                                             obstacle_array)
 from agv_base_driver.kinematics import wheel_speeds_to_twist
 from agv_base_driver.pty_port import LinkPathError, PtyPort
-from omni_common.params import ParamSpec, ParameterError, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParamSpec, ParameterError, declare_parameters
 from omni_common.qos import RELIABLE_QOS
 
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']

@@ -107,17 +107,11 @@ def _json_safe(value):
 
 def read_grid_truth(path):
     """Read and check the 'grid' section of a simulator truth.yaml (UsageError with the reason)."""
-    import yaml
+    from omni_common.safe_files import SafeFileError, load_yaml_file
     try:
-        with open(path) as stream:
-            document = yaml.safe_load(stream)
-    except FileNotFoundError:
-        raise UsageError('%s: no such truth file' % path) from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise UsageError('%s: not a readable YAML truth file (%s)'
-                         % (path,
-                            str(exc).splitlines()[0] if str(exc)
-                            else type(exc).__name__)) from None
+        document = load_yaml_file(path)
+    except SafeFileError as exc:
+        raise UsageError('truth file %s' % exc) from None
     grid = document.get('grid') if isinstance(document, dict) else None
     if not isinstance(grid, dict):
         raise UsageError(

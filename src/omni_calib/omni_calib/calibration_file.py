@@ -12,7 +12,8 @@ Layout (``schema_version: 2``; version 1 files, whose SVR maps the whole distort
     svr: {arrays: NAME.npz, f_ideal, ideal_centre: [x, y]}    # optional, SVR as plain arrays
     figures: {...}                                             # what the calibration measured
 
-Loading uses ``yaml.safe_load`` and ``np.load(allow_pickle=False)`` only, checks the schema, the
+Loading uses ``omni_common.safe_files`` (regular files only, ``yaml.safe_load`` with bounded
+nesting) and ``np.load(allow_pickle=False)`` only, checks the schema, the
 types, shapes and ranges, and raises ``CalibrationFileError`` whose message says what is wrong.
 """
 import datetime
@@ -24,6 +25,7 @@ import yaml
 
 from omni_calib.fisheye_model import FisheyeModel
 from omni_common.plain_data import to_plain
+from omni_common.safe_files import SafeFileError, load_yaml_file, open_regular_file
 
 SCHEMA_VERSION = 2
 # 2: the SVR may learn the residual of the radial model (svr arrays carry base_model).
@@ -126,10 +128,10 @@ def _load_svr(section, yaml_path):
             'svr.arrays must be a bare .npz file name next to the YAML, got %r' % (name,))
     npz_path = os.path.join(os.path.dirname(os.path.abspath(yaml_path)), name)
     try:
-        with np.load(npz_path, allow_pickle=False) as archive:
+        with open_regular_file(npz_path) as stream, np.load(stream, allow_pickle=False) as archive:
             arrays = {key: archive[key] for key in archive.files}
-    except FileNotFoundError:
-        raise CalibrationFileError('SVR arrays file %s is missing' % npz_path) from None
+    except SafeFileError as exc:
+        raise CalibrationFileError('SVR arrays file %s' % exc) from None
     except (ValueError, OSError, EOFError) as exc:
         raise CalibrationFileError('SVR arrays file %s is unreadable or holds non-numeric data: %s'
                                    % (npz_path, exc)) from None
@@ -173,21 +175,9 @@ def _load_svr(section, yaml_path):
 def load_calibration(path, load_svr=True):
     """Read and validate a calibration file. Raises CalibrationFileError with the reason."""
     try:
-        size = os.path.getsize(path)
-    except OSError as exc:
-        raise CalibrationFileError('cannot read calibration file %s: %s'
-                                   % (path, exc.strerror)) from None
-    if size > MAX_FILE_BYTES:
-        raise CalibrationFileError('%s is %d bytes; a calibration file is at most %d'
-                                   % (path, size, MAX_FILE_BYTES))
-    try:
-        with open(path, 'rb') as stream:
-            document = yaml.safe_load(stream)
-    except yaml.YAMLError as exc:
-        raise CalibrationFileError('%s is not a plain YAML calibration file: %s' % (
-            path, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationFileError('cannot read calibration file %s: %s' % (path, exc)) from None
+        document = load_yaml_file(path, max_bytes=MAX_FILE_BYTES)
+    except SafeFileError as exc:
+        raise CalibrationFileError('calibration file %s' % exc) from None
     if not isinstance(document, dict):
         raise CalibrationFileError('%s: top level must be a mapping with schema_version, got %s'
                                    % (path, type(document).__name__))

@@ -96,7 +96,7 @@ class Rectifier(Node):
 
 
 def main(args=None):
-    from omni_common.params import run_node
+    from omni_common.node_main import run_node
     return run_node(Rectifier, args)
 
 

@@ -106,7 +106,7 @@ def test_hostile_yaml_never_executes(tmp_path):
     path = tmp_path / 'evil.yaml'
     path.write_text(
         'schema_version: 1\ncamera_model: !!python/object/apply:os.system ["touch %s"]\n' % marker)
-    with pytest.raises(CalibrationFileError, match='not a plain YAML'):
+    with pytest.raises(CalibrationFileError, match='not valid YAML'):
         load_calibration(str(path))
     assert not marker.exists()
     path.write_text('- just\n- a list\n')
@@ -141,7 +141,7 @@ def test_bad_npz_is_refused(saved):
     with pytest.raises(CalibrationFileError, match='lacks forward_support_vectors_x'):
         load_calibration(saved)
     os.remove(npz)
-    with pytest.raises(CalibrationFileError, match='is missing'):
+    with pytest.raises(CalibrationFileError, match='SVR arrays file .* cannot read'):
         load_calibration(saved)
     # The camera model alone does not need the SVR arrays.
     assert load_camera_model(saved).f == 236.0

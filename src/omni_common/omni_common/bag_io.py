@@ -21,6 +21,8 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_typestore
 
+from omni_common.safe_files import SafeFileError, load_yaml_file
+
 MCAP_LIBRARY = 'omni_common.bag_io'
 CHUNK_SIZE = 4 * 1024 * 1024
 
@@ -309,6 +311,11 @@ class BagReader:
         if not (bag_dir / 'metadata.yaml').is_file():
             raise BagError('%s is not a rosbag2 bag (no metadata.yaml)' % self.path)
         self.bag_dir = bag_dir
+        try:
+            # rosbags' own YAML reading would hang on a FIFO and recurse on deep nesting
+            load_yaml_file(bag_dir / 'metadata.yaml')
+        except SafeFileError as exc:
+            raise BagError('%s is not a readable bag: %s' % (self.path, exc)) from None
         try:
             self._reader = Reader(bag_dir)
             self._reader.open()

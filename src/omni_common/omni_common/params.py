@@ -6,8 +6,6 @@ out-of-range updates; values from ``--params-file`` are checked here at start-up
 elements and NaN, and reported as one clear ParameterError instead of a traceback.
 """
 import math
-import signal
-import sys
 from dataclasses import dataclass
 from types import SimpleNamespace
 
@@ -104,35 +102,3 @@ def declare_parameters(node, specs):
 
 def _one_line(exc):
     return ' '.join(str(exc).split())
-
-
-def run_node(node_factory, args=None):
-    """
-    Run a node as the standard main(): init, build, spin until Ctrl-C/SIGTERM, shut down cleanly.
-
-    Returns the process exit code: 0 on a normal stop, 2 when a parameter is refused. A node's
-    ``close()`` (if it has one) runs before the context goes down, e.g. to stop the motors.
-    """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = node_factory()
-    except ParameterError as exc:
-        print('[ERROR] %s' % exc, file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut close() short
-        close = getattr(node, 'close', None)
-        if callable(close):
-            close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0

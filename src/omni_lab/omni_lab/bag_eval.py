@@ -32,6 +32,7 @@ import yaml
 
 from omni_calib.camera_params import camera_model_from_parameters
 from omni_common.beacon_map import beacon_map_from_parameters
+from omni_common.safe_files import SafeFileError, load_yaml_file
 from omni_lab import evaluation, offline_eval
 from omni_lab.bag_truth import IMAGE_TOPIC, read_ground_truth
 
@@ -49,13 +50,9 @@ class EvalError(Exception):
 def load_graph_params(path):
     """Whole-graph parameter file -> {node name: {param: value}}; '/**' entries apply to all."""
     try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise EvalError('cannot read parameter file %s: %s' % (path, exc.strerror)) from None
-    except yaml.YAMLError as exc:
-        raise EvalError('parameter file %s is not valid YAML: %s'
-                        % (path, ' '.join(str(exc).split()))) from None
+        data = load_yaml_file(path)
+    except SafeFileError as exc:
+        raise EvalError('parameter file %s' % exc) from None
     if not isinstance(data, dict):
         raise EvalError('parameter file %s must map node names to ros__parameters' % path)
     nodes = {}

@@ -20,7 +20,8 @@ from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parame
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, frame_status_message
-from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import ScalarLens
 from omni_localizer.localizer_messages import (TrackError, path_pose,

@@ -21,7 +21,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
-from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 from omni_navigation.messages import (MessageError, path_message, path_points,
                                       pose_with_covariance)

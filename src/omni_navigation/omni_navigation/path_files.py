@@ -18,6 +18,8 @@ import os
 import numpy as np
 import yaml
 
+from omni_common.safe_files import SafeFileError, load_yaml_file
+
 
 class PathFileError(ValueError):
     """A path file that cannot be used; the message names the file and the problem."""
@@ -58,13 +60,9 @@ def parse_path(data, where='path'):
 def load_path(path):
     """(N, 3) waypoints from a YAML file; PathFileError with a clear message otherwise."""
     try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise PathFileError('%s: cannot read: %s' % (path, exc.strerror or exc)) from None
-    except yaml.YAMLError as exc:
-        raise PathFileError('%s: not valid YAML: %s'
-                            % (path, ' '.join(str(exc).split()))) from None
+        data = load_yaml_file(path)
+    except SafeFileError as exc:
+        raise PathFileError(str(exc)) from None
     return parse_path(data, where=path)
 
 

@@ -14,7 +14,8 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
-from omni_common.params import ParamSpec, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParamSpec, declare_parameters
 from omni_common.qos import RELIABLE_QOS
 from omni_navigation.ekf import EkfConfig, PoseEkf
 from omni_common.stamps import seconds_to_stamp, stamp_to_seconds

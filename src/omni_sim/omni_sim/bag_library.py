@@ -31,6 +31,7 @@ from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene, SceneError, default_scene_path, load_scene
 from omni_sim.trajectories import EXPERIMENTS, Trajectory, mirrored, yaw_to_quaternion
 from omni_common.plain_data import to_plain
+from omni_common.safe_files import SafeFileError, load_yaml_file
 from omni_common.stamps import ns_to_stamp
 
 IMAGE_TOPIC = '/omni/image_raw'
@@ -412,11 +413,9 @@ def verify_bag(path):
     from omni_common.image_codec import ImageDecodeError, image_to_bgr
     path = Path(path)
     try:
-        with open(path / TRUTH_FILE, 'r', encoding='utf-8') as stream:
-            truth = yaml.safe_load(stream)
-        with open(path / 'metadata.yaml', 'r', encoding='utf-8') as stream:
-            metadata = yaml.safe_load(stream)['rosbag2_bagfile_information']
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        truth = load_yaml_file(path / TRUTH_FILE)
+        metadata = load_yaml_file(path / 'metadata.yaml')['rosbag2_bagfile_information']
+    except (SafeFileError, KeyError, TypeError) as exc:
         raise LibraryError('%s: unreadable truth or metadata: %s' % (path, exc)) from None
     if metadata.get('version') != 9 or metadata.get('storage_identifier') != 'mcap':
         raise LibraryError('%s: expected rosbag2 metadata version 9 with mcap storage' % path)
@@ -559,10 +558,9 @@ def load_truth(bag_path):
     """Load the bag's truth.yaml as plain data (validated to be a mapping)."""
     path = Path(bag_path) / TRUTH_FILE
     try:
-        with open(path, 'r', encoding='utf-8') as stream:
-            truth = yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as exc:
-        raise LibraryError('cannot read %s: %s' % (path, exc)) from None
+        truth = load_yaml_file(path)
+    except SafeFileError as exc:
+        raise LibraryError(str(exc)) from None
     if not isinstance(truth, dict) or 'camera' not in truth:
         raise LibraryError('%s is not a bag truth file (no camera entry)' % path)
     return truth

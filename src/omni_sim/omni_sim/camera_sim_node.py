@@ -20,7 +20,8 @@ from sensor_msgs.msg import Image
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.image_codec import bgr_to_image
-from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_sim.renderer import Renderer
 from omni_sim.scene import SceneError, load_scene

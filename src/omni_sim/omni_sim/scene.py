@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 
 from omni_calib.fisheye_model import FisheyeModel
+from omni_common.safe_files import SafeFileError, load_yaml_file
 
 DEFAULT_SCENE_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'config',
                                   'paper_room.yaml')
@@ -272,13 +273,9 @@ def load_scene(path=None):
     """Read and validate a scene YAML; raises SceneError with a one-line reason."""
     path = path or default_scene_path()
     try:
-        with open(path, 'r', encoding='utf-8') as stream:
-            data = yaml.safe_load(stream)
-    except OSError as exc:
-        raise SceneError('cannot read scene file %s: %s' % (path, exc.strerror or exc)) from None
-    except yaml.YAMLError as exc:
-        raise SceneError('scene file %s is not valid YAML: %s' % (path, str(exc).splitlines()[0]))\
-            from None
+        data = load_yaml_file(path)
+    except SafeFileError as exc:
+        raise SceneError('scene file %s' % exc) from None
     try:
         return Scene(data)
     except SceneError as exc:

@@ -24,7 +24,8 @@ from omni_common.frame_status import (DETECTOR_STATUS_NAME, DETECTOR_STATUS_TOPI
                                       frame_status_message)
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
 from omni_common.input_counts import InputCounts
-from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters

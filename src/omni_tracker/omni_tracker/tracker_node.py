@@ -17,7 +17,8 @@ from sensor_msgs.msg import Image
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
 from omni_common.input_counts import InputCounts
-from omni_common.params import ParameterError, ParamSpec, declare_parameters, run_node
+from omni_common.node_main import run_node
+from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker, TrackerConfig

@@ -1,0 +1,86 @@
+"""The shared node main(): ROS arguments checked before rcl, overrides matched to declarations."""
+from types import SimpleNamespace
+
+import pytest
+
+from omni_common.node_main import (ArgumentError, Overrides, parse_override, read_params_file,
+                                   ros_arguments, unmatched_overrides)
+
+
+def test_ros_arguments_are_the_ros_args_sections():
+    argv = ['exe', '--link', 'x', '--ros-args', '-p', 'a:=1', '--', 'tail', '--ros-args', '-r',
+            'b:=c']
+    assert ros_arguments(argv) == ['-p', 'a:=1', '-r', 'b:=c']
+
+
+@pytest.mark.parametrize('rule, expected', [
+    ('n_particles:=500', (None, 'n_particles', 500)),
+    ('beacon_tracker_a:seed:=3', ('beacon_tracker_a', 'seed', 3)),
+    ('camera_k:=[0.1, 0.2]', (None, 'camera_k', [0.1, 0.2])),
+    ('name:=', (None, 'name', None)),
+])
+def test_good_overrides_parse(rule, expected):
+    assert parse_override(rule) == expected
+
+
+@pytest.mark.parametrize('rule, message', [
+    ('foo', 'written name:=value'), (':=3', 'written name:=value'),
+    ('lens_height:=[1,2', "the value '\\[1,2' is not valid YAML"),
+])
+def test_bad_overrides_name_the_argument(rule, message):
+    with pytest.raises(ArgumentError, match=message) as info:
+        parse_override(rule)
+    assert str(info.value).startswith('-p %s' % rule)
+
+
+def test_params_file_sections_and_nested_namespaces(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**:\n  ros__parameters: {lens_height: 1.0}\n'
+                    'beacon_tracker_a:\n  ros__parameters: {n_particle: 5, nested: {x: 1}}\n'
+                    'robot:\n  localizer:\n    ros__parameters: {map_frame: m}\n')
+    assert read_params_file(path) == {'/**': {'lens_height': 1.0},
+                                      'beacon_tracker_a': {'n_particle': 5, 'nested.x': 1},
+                                      'robot/localizer': {'map_frame': 'm'}}
+
+
+@pytest.mark.parametrize('text, message', [
+    ('- a\n- b\n', 'top level must map node names'),
+    ('node: {x: 1}\n', "entry 'node/x' needs a ros__parameters mapping"),
+    ('node: {ros__parameters: [1]}\n', "entry 'node' needs a ros__parameters mapping"),
+])
+def test_bad_params_files_name_the_file(tmp_path, text, message):
+    path = tmp_path / 'p.yaml'
+    path.write_text(text)
+    with pytest.raises(ArgumentError, match=message) as info:
+        read_params_file(path)
+    assert str(info.value).startswith('--params-file %s' % path)
+
+
+def _node(name, declared):
+    return SimpleNamespace(get_name=lambda: name, get_fully_qualified_name=lambda: '/' + name,
+                           _parameters=dict.fromkeys(declared))
+
+
+def test_only_overrides_addressed_to_the_node_are_checked(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**:\n  ros__parameters: {lens_height: 1.0}\n'
+                    '/beacon_tracker_a:\n  ros__parameters: {n_particle: 5, seed: 1}\n'
+                    'localizer:\n  ros__parameters: {map_frmae: m}\n')
+    overrides = Overrides(['exe', '--ros-args', '--params-file', str(path), '-p', 'sed:=1',
+                           '-p', 'localizer:oops:=2', '-p', 'beacon_tracker_a:seeed:=3'])
+    tracker = _node('beacon_tracker_a', ['n_particles', 'seed'])
+    localizer = _node('localizer', ['map_frame', 'lens_height'])
+    # '/**' entries are shared by all nodes: lens_height is no typo for the tracker
+    assert unmatched_overrides(tracker, overrides) == ['n_particle', 'sed', 'seeed']
+    assert unmatched_overrides(localizer, overrides) == ['map_frmae', 'oops', 'sed']
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--params-file'], '--params-file needs a file name'),
+    (['-p'], '-p needs name:=value'),
+    (['--log-level', 'loud'], '--log-level loud: the level must be one of'),
+    (['--params-file', '/no/such.yaml'], '--params-file /no/such.yaml: cannot read'),
+])
+def test_bad_arguments_are_refused_before_rcl(argv, message):
+    with pytest.raises(ArgumentError, match=message):
+        Overrides(['exe', '--ros-args'] + argv)
