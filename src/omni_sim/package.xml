@@ -8,7 +8,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>omni_calib</exec_depend>
-  <exec_depend>omni_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
