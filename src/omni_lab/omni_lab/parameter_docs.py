@@ -54,7 +54,12 @@ def _range(spec):
 
 def node_table(package, executable, module, attribute):
     specs = getattr(importlib.import_module(module), attribute)
-    lines = ['## `%s` (`ros2 run %s %s`)' % (executable, package, executable), '',
+    return spec_table('## `%s` (`ros2 run %s %s`)' % (executable, package, executable), specs)
+
+
+def spec_table(title, specs):
+    """Render one markdown table of ParamSpecs under ``title``."""
+    lines = [title, '',
              '| parameter | default | range | live | description |', '|---|---|---|---|---|']
     for spec in specs:
         description = spec.description.replace('|', '\\|')
@@ -65,7 +70,10 @@ def node_table(package, executable, module, attribute):
 
 
 def render():
-    return HEADER + '\n' + '\n\n'.join(node_table(*node) for node in NODES) + '\n'
+    from omni_common.node_main import COMMON_PARAMETERS
+    common = spec_table('## Every node (declared by `omni_common.node_main.run_node`)',
+                        COMMON_PARAMETERS)
+    return HEADER + '\n' + '\n\n'.join([common] + [node_table(*node) for node in NODES]) + '\n'
 
 
 def main(argv=None):
