@@ -232,3 +232,137 @@ def test_sigint_and_sigterm_stop_every_executable_cleanly_after_the_stop_command
         assert started[name].popen.wait(30) == 0, (name, started[name].log())
     for name, proc in started.items():
         assert 'Traceback' not in proc.log(), (name, proc.log())
+
+
+def _beacon_pixels(pose):
+    """Exact pixels of beacons A and B seen from ``pose`` (x, y, yaw) through the nominal lens."""
+    import numpy as np
+    from omni_calib.fisheye_model import FisheyeModel, NOMINAL_LENS, base_to_optical
+    beacons = np.array([[0.0, 0.0, 2.43], [1.67, 0.0, 2.46]])  # the graph's default map
+    x, y, yaw = pose
+    d = beacons - np.array([x, y, 0.88])
+    c, s = np.cos(yaw), np.sin(yaw)
+    rays = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]], -1)
+    lens = FisheyeModel(NOMINAL_LENS['f'], NOMINAL_LENS['cx'], NOMINAL_LENS['cy'],
+                        NOMINAL_LENS['k'])
+    return lens.ray_to_pixel(base_to_optical(rays))
+
+
+class TrackFeed:
+    """The probe as both trackers: tracks and statuses for frames stamped as asked."""
+
+    def __init__(self, node, pose):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from nav_msgs.msg import Odometry, Path
+        from omni_common.qos import LATCHED_QOS
+        self.node, self.pixels = node, _beacon_pixels(pose)
+        self.poses, self.paths, self.values = [], [], {}
+        self.publishers = {name: (node.create_publisher(Odometry, '/omni/beacon_%s/track' % name,
+                                                        RELIABLE_QOS),
+                                  node.create_publisher(DiagnosticArray,
+                                                        '/omni/beacon_%s/status' % name,
+                                                        RELIABLE_QOS))
+                           for name in 'ab'}
+        node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', self.poses.append,
+                                 RELIABLE_QOS)
+        node.create_subscription(Path, '/agv/path', self.paths.append, LATCHED_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics,
+                                 RELIABLE_QOS)
+
+    def on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == 'localizer':
+                self.values.update({kv.key: kv.value for kv in status.values})
+
+    def connected(self):
+        return all(p.get_subscription_count() > 0 for pair in self.publishers.values()
+                   for p in pair)
+
+    def frame(self, stamp_ns):
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from nav_msgs.msg import Odometry
+        from omni_common.stamps import ns_to_stamp
+        stamp = ns_to_stamp(stamp_ns)
+        for index, name in enumerate('ab'):
+            status = DiagnosticArray()
+            status.header.stamp = stamp
+            status.status = [DiagnosticStatus(name='beacon_%s' % name, message='tracking',
+                                              values=[KeyValue(key='state', value='tracking')])]
+            track = Odometry()
+            track.header.stamp = stamp
+            track.child_frame_id = 'beacon_%s' % name
+            track.pose.pose.position.x, track.pose.pose.position.y = map(
+                float, self.pixels[index])
+            track.pose.covariance[0] = track.pose.covariance[7] = 0.25
+            self.publishers[name][1].publish(status)
+            self.publishers[name][0].publish(track)
+
+    def path_stamps(self):
+        from omni_common.stamps import stamp_to_ns
+        return [stamp_to_ns(p.header.stamp) for p in self.paths[-1].poses] if self.paths else []
+
+
+def test_absurd_stamps_ignored_and_a_jump_back_restarts_the_path(node_processes, ros_node):
+    from omni_common.stamps import NS_PER_S, stamp_to_ns
+    localizer = node_processes.start('omni_localizer', 'localizer')
+    feed = TrackFeed(ros_node, (1.31, 1.35, 0.785))
+    assert spin_until(ros_node, feed.connected, 60), localizer.log()
+    now = ros_node.get_clock().now().nanoseconds
+    normal = [now + i * NS_PER_S // 10 for i in range(12)]
+
+    def send(stamps, poses_expected):
+        for stamp in stamps:
+            feed.frame(stamp)
+        assert spin_until(ros_node, lambda: len(feed.poses) >= poses_expected, 30), \
+            (len(feed.poses), localizer.log())
+
+    send(normal[:4], 4)
+    # one frame stamped a day ahead, one stamped 0: ignored, counted; the path goes on growing
+    feed.frame(now + 86400 * NS_PER_S)
+    feed.frame(0)
+    send(normal[4:8], 8)
+    assert spin_until(ros_node, lambda: feed.path_stamps() == normal[:8], 10), feed.path_stamps()
+    assert spin_until(ros_node, lambda: int(feed.values.get('stamps_future', 0)) >= 4
+                      and int(feed.values.get('stamps_zero', 0)) >= 4, 10), feed.values
+    # a frame 30 s ahead is still plausible; the stamps then jump back: a new path, not frozen
+    send([now + 30 * NS_PER_S], 9)
+    send(normal[8:12], 13)
+    assert spin_until(ros_node, lambda: feed.path_stamps() == normal[8:12], 10), feed.path_stamps()
+    assert all(stamp_to_ns(p.header.stamp) > 0 for p in feed.poses)
+    assert sorted(stamp_to_ns(p.header.stamp) for p in feed.poses) == sorted(
+        normal + [now + 30 * NS_PER_S])
+    assert spin_until(ros_node, lambda: int(feed.values.get('path_restarts', 0)) == 1, 10), \
+        feed.values
+    assert localizer.alive()
+
+
+def test_tracker_ignores_a_zero_stamped_image(node_processes, ros_node):
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import Image
+    from omni_common.image_codec import bgr_to_image
+    from omni_common.qos import SENSOR_QOS
+    from omni_common.stamps import ns_to_stamp, stamp_to_ns
+    tracker = node_processes.start('omni_tracker', 'beacon_tracker')
+    statuses, values = [], {}
+    ros_node.create_subscription(DiagnosticArray, '/omni/beacon_a/status',
+                                 lambda m: statuses.append(stamp_to_ns(m.header.stamp)),
+                                 RELIABLE_QOS)
+    ros_node.create_subscription(
+        DiagnosticArray, '/diagnostics', lambda m: values.update(
+            {kv.key: kv.value for s in m.status if s.name == 'beacon_tracker_a'
+             for kv in s.values}), RELIABLE_QOS)
+    images = ros_node.create_publisher(Image, '/omni/image_raw', SENSOR_QOS)
+    assert spin_until(ros_node, lambda: images.get_subscription_count() > 0, 60), tracker.log()
+    now = ros_node.get_clock().now().nanoseconds
+    frame = np.zeros((800, 800, 3), np.uint8)
+    sent = 0
+    # best effort: resend until the normal frame's status shows the tracker took images
+    while spin_until(ros_node, lambda: now in statuses, 0.5) is False and sent < 40:
+        images.publish(bgr_to_image(frame, ns_to_stamp(0), 'omni_camera_optical_frame'))
+        images.publish(bgr_to_image(frame, ns_to_stamp(now), 'omni_camera_optical_frame'))
+        sent += 1
+    assert now in statuses, tracker.log()
+    assert spin_until(ros_node, lambda: int(values.get('stamps_zero', 0)) >= 1, 10), values
+    assert 0 not in statuses

@@ -26,4 +26,6 @@ localizer:
     sync_timeout: 0.3
     sync_max_pending: 50
     path_max_length: 2000
+    path_jump_back: 1.0
+    max_stamp_future: 60.0
     map_frame: map

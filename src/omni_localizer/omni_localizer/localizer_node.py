@@ -29,9 +29,10 @@ from omni_localizer.localizer_messages import (TrackError, path_pose,
                                                track_measurement)
 from omni_localizer.pose_solver import REASON_KEYS, REASONS, PoseSolver, SolverConfig
 from omni_localizer.track_sync import TrackSynchronizer
-from omni_common.stamps import ns_to_stamp, stamp_to_ns
+from omni_common.stamps import (NS_PER_S, STAMP_PARAMETERS, AbsurdStamps, ns_to_stamp,
+                                stamp_to_ns)
 
-PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
+PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
     ParamSpec('pixel_sigma_floor', 0.1,
               'pixel noise added in quadrature to every track covariance, px',
               0.0, 100.0),
@@ -58,6 +59,9 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
               0.0, 10.0),
     ParamSpec('sync_max_pending', 50, 'frames waiting for beacons at most', 1, 10000),
     ParamSpec('path_max_length', 2000, 'poses kept in /agv/path', 1, 1000000),
+    ParamSpec('path_jump_back', 1.0,
+              'a pose this much older than the newest in /agv/path means the stamps jumped back '
+              '(bag replayed, clock reset): the path starts again, s', 0.0, 1.0e9),
     ParamSpec('map_frame', 'map', 'frame_id of the published pose and path'),
 ]
 
@@ -97,6 +101,9 @@ class LocalizerNode(Node):
         self.path.header.frame_id = self.values.map_frame
         self.path_poses = deque(maxlen=self.values.path_max_length)
         self.last_path_stamp = -1
+        self.path_restarts = 0
+        self.path_sync_restarts = 0
+        self.absurd_stamps = AbsurdStamps.from_parameters(self.values)
         self.diagnostics = DiagnosticsReporter(self, 'localizer')
         self.poses_published = 0
         self.rejections = Counter()
@@ -118,6 +125,9 @@ class LocalizerNode(Node):
             self.solver.lens_height, self.camera_model))
 
     def on_track(self, name, msg):
+        if self.absurd_stamps.ignore(stamp_to_ns(msg.header.stamp), self, self.diagnostics,
+                                     'beacon %s track' % name):
+            return
         try:
             stamp_ns, pixel, cov = track_measurement(msg, self.values.default_pixel_sigma)
         except TrackError as exc:
@@ -131,6 +141,9 @@ class LocalizerNode(Node):
 
     def on_status(self, name, msg):
         stamp_ns, state = status_state(msg, 'beacon_%s' % name)
+        if self.absurd_stamps.ignore(stamp_ns, self, self.diagnostics,
+                                     'beacon %s status' % name):
+            return
         if state is None:
             self.diagnostics.bad_input('beacon %s: status without a beacon_%s state'
                                        % (name, name))
@@ -185,6 +198,7 @@ class LocalizerNode(Node):
         pose = pose_message(result, stamp, self.values.map_frame)
         self.pose_publisher.publish(pose)
         self.poses_published += 1
+        self._restart_path_on_jump_back(frame.stamp_ns)
         if frame.stamp_ns > self.last_path_stamp:
             self.last_path_stamp = frame.stamp_ns
             self.path_poses.append(path_pose(pose))
@@ -204,6 +218,20 @@ class LocalizerNode(Node):
                              reopened_frames=self.sync.reopened,
                              **self._rejection_values())
         return 'ok'
+
+    def _restart_path_on_jump_back(self, stamp_ns):
+        # The path only grows with newer stamps (frames may be solved out of order); stamps that
+        # went back, or a replayed bag the synchroniser restarted on, start a new path instead
+        # of freezing the old one until the clock catches up.
+        jumped = stamp_ns < self.last_path_stamp - self.values.path_jump_back * NS_PER_S
+        if jumped or self.sync.restarts != self.path_sync_restarts:
+            self.path_sync_restarts = self.sync.restarts
+            self.path_poses.clear()
+            self.last_path_stamp = -1
+            self.path_restarts += 1
+            self.diagnostics.update(path_restarts=self.path_restarts)
+            self.get_logger().info('stamps jumped back to %d.%09d: /agv/path starts again'
+                                   % divmod(stamp_ns, NS_PER_S))
 
     def _forget_rejection(self, stamp_ns):
         key = self.rejected_frames.pop(stamp_ns, None)

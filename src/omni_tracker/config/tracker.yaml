@@ -31,6 +31,7 @@ beacon_detector:
     geometry_distance_sigma: 0.05
     geometry_gate: 3.0
     anchor_max_age: 0.5
+    max_stamp_future: 60.0
 
 beacon_tracker_a:
   ros__parameters:
@@ -58,6 +59,7 @@ beacon_tracker_a:
     reinit_max_gap: 0.5
     nominal_dt: 0.1
     max_dt: 1.0
+    max_stamp_future: 60.0
 
 beacon_tracker_b:
   ros__parameters:
@@ -85,3 +87,4 @@ beacon_tracker_b:
     reinit_max_gap: 0.5
     nominal_dt: 0.1
     max_dt: 1.0
+    max_stamp_future: 60.0

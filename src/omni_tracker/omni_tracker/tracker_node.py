@@ -25,9 +25,9 @@ from omni_tracker.beacon_tracking import TRACKING, BeaconTracker, TrackerConfig
 from omni_tracker.messages import (parse_detection, particles_message, status_message,
                                    track_message)
 from omni_tracker.particle_filter import ParticleFilterConfig
-from omni_common.stamps import stamp_to_ns
+from omni_common.stamps import STAMP_PARAMETERS, AbsurdStamps, stamp_to_ns
 
-PARAMS = [
+PARAMS = STAMP_PARAMETERS + [
     ParamSpec('beacon_name', 'a', 'beacon identity; topics are /omni/beacon_<name>/...'),
     ParamSpec('beacon_colour', [40.0, 40.0, 220.0], 'beacon colour, BGR 0..255', 0.0, 255.0),
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic'),
@@ -112,6 +112,7 @@ class BeaconTrackerNode(Node):
         self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0,
                        'losses': 0, 'backfilled': 0}
         self.input_counts = InputCounts()
+        self.absurd_stamps = AbsurdStamps.from_parameters(p)
         base = '/omni/beacon_%s' % self.name
         self.track_pub = self.create_publisher(Odometry, base + '/track', RELIABLE_QOS)
         self.status_pub = self.create_publisher(DiagnosticArray, base + '/status', RELIABLE_QOS)
@@ -125,6 +126,9 @@ class BeaconTrackerNode(Node):
 
     def on_image(self, msg, info):
         self.input_counts.on_received(info)
+        if self.absurd_stamps.ignore(stamp_to_ns(msg.header.stamp), self, self.diagnostics,
+                                     'image'):
+            return
         try:
             bgr = image_to_bgr(msg)
         except ImageDecodeError as exc:
