@@ -35,7 +35,7 @@ def _stamp_parameters():
                       'counted (stamps_future in /diagnostics), s; 0: no limit', 0.0, 1.0e9)]
 
 
-# declared by every node that takes stamped sensor data (detector, trackers, localizer)
+# declared by the nodes whose outputs carry their inputs' stamps (trackers, localizer)
 STAMP_PARAMETERS = _stamp_parameters()
 
 

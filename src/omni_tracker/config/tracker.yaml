@@ -31,7 +31,6 @@ beacon_detector:
     geometry_distance_sigma: 0.05
     geometry_gate: 3.0
     anchor_max_age: 0.5
-    max_stamp_future: 60.0
 
 beacon_tracker_a:
   ros__parameters:

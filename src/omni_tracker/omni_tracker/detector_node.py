@@ -33,9 +33,9 @@ from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_geometry import BeaconMap, PairConsistency
 from omni_tracker.detector import BeaconDetector, DetectorConfig
 from omni_tracker.messages import detection_message, parse_status
-from omni_common.stamps import STAMP_PARAMETERS, AbsurdStamps, stamp_to_ns
+from omni_common.stamps import stamp_to_ns
 
-PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
+PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
               'beacon colours, BGR 0..255, three values per beacon in beacon order', 0.0, 255.0),
     ParamSpec('initial_pixels', [-1.0, -1.0, -1.0, -1.0],
@@ -130,7 +130,6 @@ class BeaconDetectorNode(Node):
         self.diagnostics = DiagnosticsReporter(self, 'beacon_detector')
         self.detections_published = 0
         self.input_counts = InputCounts()
-        self.absurd_stamps = AbsurdStamps.from_parameters(p)
         # one per image: which beacons were searched for and found (lockstep replay waits on it)
         self.frame_status_pub = self.create_publisher(DiagnosticArray, DETECTOR_STATUS_TOPIC,
                                                       RELIABLE_QOS)
@@ -186,8 +185,6 @@ class BeaconDetectorNode(Node):
     def on_image(self, msg, info):
         self.input_counts.on_received(info)
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        if self.absurd_stamps.ignore(stamp_ns, self, self.diagnostics, 'image'):
-            return
         if self.last_image_ns is not None and stamp_ns < self.last_image_ns:
             self.restart(stamp_ns)
         self.last_image_ns = stamp_ns
