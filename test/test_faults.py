@@ -337,7 +337,8 @@ def test_absurd_stamps_ignored_and_a_jump_back_restarts_the_path(node_processes,
     assert localizer.alive()
 
 
-def test_tracker_ignores_a_zero_stamped_image(node_processes, ros_node):
+def test_tracker_and_detector_refuse_zero_stamps_and_wrong_image_sizes(node_processes,
+                                                                      ros_node):
     import numpy as np
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Image
@@ -345,24 +346,38 @@ def test_tracker_ignores_a_zero_stamped_image(node_processes, ros_node):
     from omni_common.qos import SENSOR_QOS
     from omni_common.stamps import ns_to_stamp, stamp_to_ns
     tracker = node_processes.start('omni_tracker', 'beacon_tracker')
-    statuses, values = [], {}
+    detector = node_processes.start('omni_tracker', 'beacon_detector')
+    statuses, values = [], {'beacon_tracker_a': {}, 'beacon_detector': {}}
     ros_node.create_subscription(DiagnosticArray, '/omni/beacon_a/status',
                                  lambda m: statuses.append(stamp_to_ns(m.header.stamp)),
                                  RELIABLE_QOS)
     ros_node.create_subscription(
-        DiagnosticArray, '/diagnostics', lambda m: values.update(
-            {kv.key: kv.value for s in m.status if s.name == 'beacon_tracker_a'
-             for kv in s.values}), RELIABLE_QOS)
+        DiagnosticArray, '/diagnostics', lambda m: [
+            values[s.name].update({kv.key: kv.value for kv in s.values})
+            for s in m.status if s.name in values], RELIABLE_QOS)
     images = ros_node.create_publisher(Image, '/omni/image_raw', SENSOR_QOS)
-    assert spin_until(ros_node, lambda: images.get_subscription_count() > 0, 60), tracker.log()
+    assert spin_until(ros_node, lambda: images.get_subscription_count() >= 2, 60), \
+        node_processes.dump_logs()
     now = ros_node.get_clock().now().nanoseconds
-    frame = np.zeros((800, 800, 3), np.uint8)
+    frame, small = np.zeros((800, 800, 3), np.uint8), np.zeros((480, 640, 3), np.uint8)
+    frame_id = 'omni_camera_optical_frame'
     sent = 0
-    # best effort: resend until the normal frame's status shows the tracker took images
-    while spin_until(ros_node, lambda: now in statuses, 0.5) is False and sent < 40:
-        images.publish(bgr_to_image(frame, ns_to_stamp(0), 'omni_camera_optical_frame'))
-        images.publish(bgr_to_image(frame, ns_to_stamp(now), 'omni_camera_optical_frame'))
+    # best effort: resend until the good frame's status shows the tracker took images
+    while not spin_until(ros_node, lambda: now in statuses, 0.5) and sent < 40:
+        images.publish(bgr_to_image(frame, ns_to_stamp(0), frame_id))
+        images.publish(bgr_to_image(small, ns_to_stamp(now - 1), frame_id))
+        images.publish(bgr_to_image(frame, ns_to_stamp(now), frame_id))
         sent += 1
     assert now in statuses, tracker.log()
-    assert spin_until(ros_node, lambda: int(values.get('stamps_zero', 0)) >= 1, 10), values
-    assert 0 not in statuses
+    # the detector keeps only the newest frame: give it the wrong-sized one alone
+    sent = 0
+    while not spin_until(ros_node, lambda: 'does not match' in detector.log(), 0.5) \
+            and sent < 40:
+        images.publish(bgr_to_image(small, ns_to_stamp(now + 1), frame_id))
+        sent += 1
+    assert spin_until(ros_node, lambda: int(values['beacon_tracker_a'].get('stamps_zero', 0))
+                      and int(values['beacon_tracker_a'].get('image_size_mismatches', 0))
+                      and int(values['beacon_detector'].get('image_size_mismatches', 0)), 10), \
+        values
+    assert 0 not in statuses and now - 1 not in statuses and now + 1 not in statuses
+    assert '640x480 does not match the camera model 800x800' in detector.log()

@@ -40,3 +40,11 @@ def camera_model_from_parameters(values):
                             math.radians(values.camera_max_incidence_deg))
     except (OSError, ValueError) as exc:
         raise ParameterError('camera model: %s' % ' '.join(str(exc).split())) from None
+
+
+def image_size_mismatch(model, width, height):
+    """Return why a ``width`` x ``height`` image cannot come from ``model``'s camera, or ''."""
+    if (int(width), int(height)) == (int(model.width), int(model.height)):
+        return ''
+    return ('image %dx%d does not match the camera model %dx%d (image_width, image_height or '
+            'the calibration file)' % (width, height, model.width, model.height))

@@ -28,7 +28,8 @@ from omni_common.node_main import run_node
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
-from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
+from omni_calib.camera_params import (CAMERA_PARAMETERS, camera_model_from_parameters,
+                                      image_size_mismatch)
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_geometry import BeaconMap, PairConsistency
 from omni_tracker.detector import BeaconDetector, DetectorConfig
@@ -130,6 +131,8 @@ class BeaconDetectorNode(Node):
         self.diagnostics = DiagnosticsReporter(self, 'beacon_detector')
         self.detections_published = 0
         self.input_counts = InputCounts()
+        self.camera_model = camera_model_from_parameters(p)
+        self.image_size_mismatches = 0
         # one per image: which beacons were searched for and found (lockstep replay waits on it)
         self.frame_status_pub = self.create_publisher(DiagnosticArray, DETECTOR_STATUS_TOPIC,
                                                       RELIABLE_QOS)
@@ -184,6 +187,12 @@ class BeaconDetectorNode(Node):
 
     def on_image(self, msg, info):
         self.input_counts.on_received(info)
+        mismatch = image_size_mismatch(self.camera_model, msg.width, msg.height)
+        if mismatch:
+            self.image_size_mismatches += 1
+            self.diagnostics.bad_input(mismatch)
+            self.diagnostics.update(image_size_mismatches=self.image_size_mismatches)
+            return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         if self.last_image_ns is not None and stamp_ns < self.last_image_ns:
             self.restart(stamp_ns)

@@ -14,6 +14,8 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
+from omni_calib.camera_params import (CAMERA_PARAMETERS, camera_model_from_parameters,
+                                      image_size_mismatch)
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
 from omni_common.input_counts import InputCounts
@@ -27,7 +29,8 @@ from omni_tracker.messages import (parse_detection, particles_message, status_me
 from omni_tracker.particle_filter import ParticleFilterConfig
 from omni_common.stamps import STAMP_PARAMETERS, AbsurdStamps, stamp_to_ns
 
-PARAMS = STAMP_PARAMETERS + [
+# the camera parameters give the image size frames must have
+PARAMS = STAMP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('beacon_name', 'a', 'beacon identity; topics are /omni/beacon_<name>/...'),
     ParamSpec('beacon_colour', [40.0, 40.0, 220.0], 'beacon colour, BGR 0..255', 0.0, 255.0),
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic'),
@@ -112,6 +115,8 @@ class BeaconTrackerNode(Node):
         self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0,
                        'losses': 0, 'backfilled': 0}
         self.input_counts = InputCounts()
+        self.camera_model = camera_model_from_parameters(p)
+        self.image_size_mismatches = 0
         self.absurd_stamps = AbsurdStamps.from_parameters(p)
         base = '/omni/beacon_%s' % self.name
         self.track_pub = self.create_publisher(Odometry, base + '/track', RELIABLE_QOS)
@@ -128,6 +133,12 @@ class BeaconTrackerNode(Node):
         self.input_counts.on_received(info)
         if self.absurd_stamps.ignore(stamp_to_ns(msg.header.stamp), self, self.diagnostics,
                                      'image'):
+            return
+        mismatch = image_size_mismatch(self.camera_model, msg.width, msg.height)
+        if mismatch:
+            self.image_size_mismatches += 1
+            self.diagnostics.bad_input(mismatch)
+            self.diagnostics.update(image_size_mismatches=self.image_size_mismatches)
             return
         try:
             bgr = image_to_bgr(msg)
