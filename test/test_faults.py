@@ -337,8 +337,7 @@ def test_absurd_stamps_ignored_and_a_jump_back_restarts_the_path(node_processes,
     assert localizer.alive()
 
 
-def test_tracker_and_detector_refuse_zero_stamps_and_wrong_image_sizes(node_processes,
-                                                                      ros_node):
+def test_tracker_and_detector_refuse_zero_stamps_and_wrong_sizes(node_processes, ros_node):
     import numpy as np
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Image
