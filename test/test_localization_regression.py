@@ -76,8 +76,9 @@ def test_live_graph_meets_the_targets_on_the_full_experiment(name, pinned, tmp_p
     assert summary['lockstep_timeouts'] == 0, context
     # every replayed frame reached both trackers (none lost on the way in) ...
     assert summary['frames_received'] == frames, context
-    # ... and every one of them got its pose, matched to the ground truth by stamp
-    assert summary['poses'] == summary['matched_poses'] == frames, context
+    # ... and every one of them got its pose, matched to the ground truth by stamp, but the
+    # run's first: the integrity monitor holds it back until the next pose confirms it
+    assert summary['poses'] == summary['matched_poses'] == frames - 1, context
     assert_targets(summary, name)
     assert summary['latency_mean_s'] > 0
 
@@ -95,7 +96,9 @@ def test_mirrored_trajectory_localizes_as_well_as_its_mirror_image(pinned):
     original, mirrored = summaries['experiment1'], summaries['experiment1_mirrored']
     assert np.all(mirrored['truth_y'] < 0) and np.all(original['truth_y'] > 0)
     for summary in (original, mirrored):
-        assert summary['poses'] == summary['matched_poses'] == summary['frames']
+        # all but the first frame, held back until the second confirms it (integrity monitor)
+        assert summary['poses'] == summary['matched_poses'] == summary['frames'] - 1
+        assert summary['rejected'] == {'unconfirmed': 1}
     assert_targets(mirrored, 'experiment1_mirrored')
     # as well as the original: the images' noise differs (seeded per run), the geometry does not
     for key in TARGETS:

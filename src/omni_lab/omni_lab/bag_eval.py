@@ -139,39 +139,47 @@ def run_offline(bag_path, values, colours, seed=0, progress=True):
     """Detector + trackers (omni_tracker.pipeline) + the localizer's solver, frame by frame."""
     from omni_tracker.appearance import BeaconAppearance
     from omni_tracker.pipeline import track_frames
-    from omni_localizer.localizer_node import build_solver
+    from omni_localizer.beacon_observations import observe_pixels
+    from omni_localizer.integrity import check_batch
+    from omni_localizer.localizer_node import build_integrity_monitor, build_solver
 
-    from omni_localizer.pose_solver import REASON_KEYS
     names, _ = beacon_map_from_parameters(values)
     solver, model = build_solver(values), camera_model_from_parameters(values)
     appearances = [BeaconAppearance(n, c) for n, c in zip(names, colours)]
     stamps = []
     frames = ((bgr, stamp_s)
               for bgr, stamp_s, stamp_ns in _recording(image_frames(bag_path, progress), stamps))
-    rows, covs, valid = [], [], []
+    rows, covs, valid, confidences = [], [], [], []
     for outputs in track_frames(frames, appearances, seed=seed):
         pixel = np.full((len(names), 2), np.nan)
         cov = np.tile(np.eye(2), (len(names), 1, 1))
+        confidence = np.zeros(len(names))
         for i, name in enumerate(names):
             out = outputs.get(name)
             if out is not None and out.tracking:
                 pixel[i] = out.u, out.v
+                confidence[i] = out.confidence
                 if out.covariance is not None:
                     cov[i] = out.covariance
         rows.append(pixel)
         covs.append(cov)
         valid.append(np.all(np.isfinite(pixel), axis=1))
+        confidences.append(confidence)
     if not rows:
         return offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)),
                                              np.zeros((0, 3, 3)), {})
-    batch = solver.solve_pixels(model, np.array(rows), np.array(covs), np.array(valid),
-                                values.pixel_sigma_floor)
+    observations = observe_pixels(model, np.array(rows),
+                                  np.array(covs) * values.track_covariance_scale,
+                                  np.array(valid), values.pixel_sigma_floor)
+    batch = solver.solve_batch(observations)
     stamps = np.asarray(stamps, dtype=np.int64)
-    keys, counts = np.unique(batch.reason[~batch.ok], return_counts=True)
+    reasons = check_batch(build_integrity_monitor(values), stamps * 1e-9, batch, observations,
+                          np.array(confidences))
+    keep = np.array([key == 'ok' for key in reasons], dtype=bool)
+    keys, counts = np.unique([key for key in reasons if key != 'ok'], return_counts=True)
     return offline_eval.OfflineEstimates(
-        stamps=stamps[batch.ok], poses=np.stack([batch.x, batch.y, batch.yaw], -1)[batch.ok],
-        covariances=batch.cov[batch.ok],
-        rejected={REASON_KEYS[int(k)]: int(c) for k, c in zip(keys, counts)})
+        stamps=stamps[keep], poses=np.stack([batch.x, batch.y, batch.yaw], -1)[keep],
+        covariances=batch.cov[keep], rejected={str(k): int(c) for k, c in zip(keys, counts)})
 
 
 def _recording(frames, stamps):

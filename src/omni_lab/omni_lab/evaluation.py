@@ -156,6 +156,12 @@ def format_summary(summary):
             value('heading_error_mean_deg'), value('heading_error_max_deg'),
             value('heading_error_rms_deg')),
     ]
+    if summary.get('nees_coverage') is not None or 'availability' in summary:
+        availability = summary.get('availability')
+        lines.append('availability (posed / frames with every beacon visible) %s; NEES inside the '
+                     '99%% region %s; poses > 10 cm off: %s' % (
+                         'n/a' if availability is None else '%.1f %%' % (100 * availability),
+                         value('nees_coverage', 100, '%.1f %%'), summary.get('gross_errors', 0)))
     if 'latency_mean_s' in summary:
         lines.append('latency image stamp -> pose: mean %s ms, p95 %s ms, max %s ms' % (
             value('latency_mean_s', 1e3, '%.1f'), value('latency_p95_s', 1e3, '%.1f'),

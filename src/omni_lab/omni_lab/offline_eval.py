@@ -47,12 +47,59 @@ def solve_ground_truth_pixels(ground_truth, solver, camera_model, pixel_sigma=0.
                             rejected={REASON_KEYS[int(k)]: int(c) for k, c in zip(keys, counts)})
 
 
+# Share of a 3-DoF Gaussian inside its 99% region: the NEES bound an honest covariance meets.
+NEES_REGION = 0.99
+# A beacon counts as visible in a frame when this share of its disc is in view (simulator truth).
+VISIBLE_FRACTION = 0.9
+# Poses further off than this are integrity failures whatever their covariance says (m).
+GROSS_ERROR_M = 0.10
+
+
+def integrity_figures(ground_truth, estimates, visible_fraction=VISIBLE_FRACTION):
+    """availability, NEES coverage and gross errors of the estimates against the bag's truth.
+
+    availability = posed frames among the frames whose beacons are all visible (at least
+    ``visible_fraction`` of each disc in view), None when there is no such frame;
+    nees_coverage = share of matched poses whose NEES e' P^-1 e (x, y, yaw) lies inside the 99%
+    chi-square region of 3 DoF; poses_beacon_hidden = poses in frames where a beacon is not
+    visible; gross_errors = poses more than GROSS_ERROR_M off.
+    """
+    from scipy.stats import chi2 as chi2_distribution
+    out = {}
+    stamps = np.asarray(estimates.stamps, dtype=np.int64)
+    posed = set(stamps.tolist())
+    pixels = ground_truth.beacon_pixels
+    if pixels.ndim == 3 and len(pixels):
+        visible = np.all(np.isfinite(pixels[..., 0]) & (pixels[..., 2] >= visible_fraction),
+                         axis=1)
+        both = ground_truth.pixel_stamps[visible].tolist()
+        hidden = ground_truth.pixel_stamps[~visible].tolist()
+        out['frames_all_beacons_visible'] = len(both)
+        out['availability'] = (sum(1 for s in both if s in posed) / len(both)) if both else None
+        out['poses_beacon_hidden'] = sum(1 for s in hidden if s in posed)
+    est_index, truth_index = evaluation.match_by_stamp(stamps, ground_truth.truth_stamps)
+    if len(est_index):
+        error = np.asarray(estimates.poses)[est_index] - ground_truth.truth[truth_index]
+        error[:, 2] = (error[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        cov = np.asarray(estimates.covariances)[est_index]
+        with np.errstate(all='ignore'):
+            nees = np.einsum('pi,pi->p', error, np.linalg.solve(cov, error[..., None])[..., 0])
+        limit = chi2_distribution.ppf(NEES_REGION, 3)
+        out['nees_coverage'] = float(np.mean(nees <= limit))
+        out['nees_mean'] = float(np.nanmean(nees))
+        out['gross_errors'] = int(np.sum(np.hypot(error[:, 0], error[:, 1]) > GROSS_ERROR_M))
+    else:
+        out.update(nees_coverage=None, nees_mean=None, gross_errors=0)
+    return out
+
+
 def evaluate(ground_truth, estimates, latencies_s=None):
     """Summarize all frames of the bag (see evaluation.summarize), plus the waypoint rows."""
     summary = evaluation.summarize(estimates.stamps, estimates.poses, ground_truth.truth_stamps,
                                    ground_truth.truth, frames=len(ground_truth.frame_stamps),
                                    latencies_s=latencies_s)
     summary['rejected'] = dict(estimates.rejected)
+    summary.update(integrity_figures(ground_truth, estimates))
     if ground_truth.has_waypoints:
         actual, localized = evaluation.waypoint_rows(ground_truth.waypoint_stamps,
                                                      ground_truth.waypoints,

@@ -15,7 +15,8 @@ localizer:
     image_width: 800
     image_height: 800
     camera_max_incidence_deg: 92.5
-    pixel_sigma_floor: 0.1
+    pixel_sigma_floor: 0.015
+    track_covariance_scale: 0.01
     default_pixel_sigma: 1.0
     min_incidence_deg: 2.0
     max_incidence_deg: 80.0
@@ -29,3 +30,9 @@ localizer:
     path_jump_back: 1.0
     max_stamp_future: 60.0
     map_frame: map
+    integrity_p_value: 0.001
+    max_speed: 2.5
+    max_yaw_rate: 7.0
+    motion_gap: 0.5
+    min_track_confidence: 0.0
+    publish_rejected: false

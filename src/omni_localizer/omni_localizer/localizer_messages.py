@@ -51,6 +51,19 @@ def status_state(array, status_name):
     return stamp_to_ns(array.header.stamp), None
 
 
+def status_confidence(array, status_name):
+    """Return the tracker's 'confidence' (float) from its status DiagnosticArray, or None."""
+    for status in array.status:
+        if status.name == status_name:
+            for value in status.values:
+                if value.key == 'confidence':
+                    try:
+                        return float(value.value)
+                    except ValueError:
+                        return None
+    return None
+
+
 def yaw_to_quaternion(yaw):
     """(x, y, z, w) of a rotation by ``yaw`` about +z."""
     return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)

@@ -23,9 +23,11 @@ from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, frame_
 from omni_common.node_main import run_node
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
-from omni_localizer.beacon_observations import ScalarLens
+from omni_localizer.beacon_observations import ScalarLens, observe_frame
+from omni_localizer.integrity import REASONS as INTEGRITY_REASONS
+from omni_localizer.integrity import IntegrityConfig, IntegrityMonitor
 from omni_localizer.localizer_messages import (TrackError, path_pose,
-                                               pose_message, status_state,
+                                               pose_message, status_confidence, status_state,
                                                track_measurement)
 from omni_localizer.pose_solver import REASON_KEYS, REASONS, PoseSolver, SolverConfig
 from omni_localizer.track_sync import TrackSynchronizer
@@ -33,9 +35,14 @@ from omni_common.stamps import (NS_PER_S, STAMP_PARAMETERS, AbsurdStamps, ns_to_
                                 stamp_to_ns)
 
 PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
-    ParamSpec('pixel_sigma_floor', 0.1,
-              'pixel noise added in quadrature to every track covariance, px',
-              0.0, 100.0),
+    ParamSpec('pixel_sigma_floor', 0.015,
+              'pixel noise added in quadrature to every track covariance: the lens model error '
+              'of a calibration (0.01 px on the double sphere stress lens) and what the trackers '
+              'miss, px', 0.0, 100.0),
+    ParamSpec('track_covariance_scale', 0.01,
+              'factor on the trackers\' pixel covariance: their centroid-noise estimate is about '
+              '100 times the variance of the centre error measured on the integrity bags (NEES)',
+              1e-4, 100.0),
     ParamSpec('default_pixel_sigma', 1.0,
               'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
@@ -63,6 +70,22 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
               'a pose this much older than the newest in /agv/path means the stamps jumped back '
               '(bag replayed, clock reset): the path starts again, s', 0.0, 1.0e9),
     ParamSpec('map_frame', 'map', 'frame_id of the published pose and path'),
+    ParamSpec('integrity_p_value', 1e-3,
+              'false-rejection rate of the integrity chi-square tests against the map; 0 '
+              'disables them', 0.0, 0.5),
+    ParamSpec('max_speed', 2.5, 'fastest the robot drives: larger pose jumps are rejected, m/s',
+              0.01, 100.0),
+    ParamSpec('max_yaw_rate', 7.0, 'fastest the robot turns: larger heading jumps are rejected, '
+              'rad/s', 0.01, 100.0),
+    ParamSpec('motion_gap', 0.5,
+              'after this long without a published pose the next needs a confirming one; the '
+              'motion test spans at most this; 0 disables both (poses of unrelated scenes), s',
+              0.0, 60.0),
+    ParamSpec('min_track_confidence', 0.0,
+              'poses from a beacon tracked with less confidence are rejected; 0 disables',
+              0.0, 1.0),
+    ParamSpec('publish_rejected', False,
+              'also publish poses the integrity monitor rejects on agv/pose_rejected (debugging)'),
 ]
 
 
@@ -81,6 +104,15 @@ def build_solver(values):
         raise ParameterError('localizer parameters: %s' % exc) from None
 
 
+def build_integrity_monitor(values):
+    """Build the IntegrityMonitor from the parameter namespace (shared with bag_eval)."""
+    _, positions = beacon_map_from_parameters(values)
+    return IntegrityMonitor(positions, values.lens_height, IntegrityConfig(
+        p_value=values.integrity_p_value, max_speed=values.max_speed,
+        max_yaw_rate=values.max_yaw_rate, max_gap=values.motion_gap,
+        min_confidence=values.min_track_confidence))
+
+
 class LocalizerNode(Node):
     def __init__(self):
         super().__init__('localizer')
@@ -93,6 +125,13 @@ class LocalizerNode(Node):
                                       self.values.sync_max_pending)
         self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped,
                                                     '/agv/pose', RELIABLE_QOS)
+        self.integrity = build_integrity_monitor(self.values)
+        self.rejected_publisher = None
+        if self.values.publish_rejected:
+            self.rejected_publisher = self.create_publisher(
+                PoseWithCovarianceStamped, 'agv/pose_rejected', RELIABLE_QOS)
+        # trackers' confidence by (beacon, image stamp), from their status messages
+        self.confidence = OrderedDict()
         self.path_publisher = self.create_publisher(Path, '/agv/path', LATCHED_QOS)
         # one per solved or rejected frame, with how many beacons it had (lockstep replay)
         self.pose_status_publisher = self.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC,
@@ -144,6 +183,11 @@ class LocalizerNode(Node):
         if self.absurd_stamps.ignore(stamp_ns, self, self.diagnostics,
                                      'beacon %s status' % name):
             return
+        confidence = status_confidence(msg, 'beacon_%s' % name)
+        if confidence is not None:
+            self.confidence[(name, stamp_ns)] = confidence
+            while len(self.confidence) > 200 * len(self.names):
+                self.confidence.popitem(last=False)
         if state is None:
             self.diagnostics.bad_input('beacon %s: status without a beacon_%s state'
                                        % (name, name))
@@ -176,22 +220,34 @@ class LocalizerNode(Node):
 
     def solve_frame(self, frame):
         # the scalar one-frame path: the batch path's results at a tenth of its cost
-        result = self.solver.solve_pixels_frame(self.camera_model, frame.pixels, frame.pixel_cov,
-                                                frame.valid,
-                                                self.values.pixel_sigma_floor, self.lens)
+        obs = observe_frame(self.camera_model, frame.pixels,
+                            frame.pixel_cov * self.values.track_covariance_scale, frame.valid,
+                            self.values.pixel_sigma_floor, self.lens)
+        result = self.solver.solve_frame(obs)
         stamp = ns_to_stamp(frame.stamp_ns)
         self._forget_rejection(frame.stamp_ns)
-        if not result.ok:
-            key = REASON_KEYS[result.reason]
+        integrity = 'ok'
+        if result.ok:
+            confidence = [self.confidence.get((name, frame.stamp_ns), math.nan)
+                          for name in self.names]
+            integrity = self.integrity.check(
+                frame.stamp_ns * 1e-9, (result.x, result.y, result.yaw), result.cov, obs.omega,
+                obs.alpha, np.asarray(obs.cov, dtype=float).reshape(-1, 2, 2), result.used,
+                result.chi2, result.dof, confidence)
+            if integrity != 'ok' and self.rejected_publisher is not None:
+                self.rejected_publisher.publish(pose_message(result, stamp, self.values.map_frame))
+        if not result.ok or integrity != 'ok':
+            key = REASON_KEYS[result.reason] if not result.ok else integrity
+            message = REASONS[result.reason] if not result.ok else INTEGRITY_REASONS[integrity]
             self.rejections[key] += 1
             self.rejected_frames[frame.stamp_ns] = key
             while len(self.rejected_frames) > 1000:
                 self.rejected_frames.popitem(last=False)
             self.get_logger().warning(
                 'no pose (yet) for frame %d.%09d: %s (%d beacons tracked)' % (
-                    frame.stamp_ns // 10**9, frame.stamp_ns % 10**9, REASONS[result.reason],
+                    frame.stamp_ns // 10**9, frame.stamp_ns % 10**9, message,
                     int(frame.valid.sum())), throttle_duration_sec=5.0)
-            self.diagnostics.set(WARN, 'last frame rejected: %s' % REASONS[result.reason],
+            self.diagnostics.set(WARN, 'last frame rejected: %s' % message,
                                  **self._rejection_values())
             return key
         self.sync.mark_solved(frame.stamp_ns)

@@ -44,7 +44,9 @@ def _status(stamp, name, state):
 
 @pytest.fixture
 def graph(node_processes, ros_node):
-    proc = node_processes.start('omni_localizer', 'localizer', params={'sync_timeout': 0.5})
+    # unrelated poses 1 s apart: no motion or confirmation test (motion_gap 0)
+    proc = node_processes.start('omni_localizer', 'localizer',
+                                params={'sync_timeout': 0.5, 'motion_gap': 0.0})
     assert wait_for_node(ros_node, '/localizer'), proc.log()
     poses, paths, diagnostics = [], [], []
     ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
@@ -140,7 +142,7 @@ def test_three_beacons_from_parameters(node_processes, ros_node):
     beacons = np.array([[0.0, 0.0, 2.43], [1.67, 0.0, 2.46], [0.4, 2.5, 2.8]])
     proc = node_processes.start('omni_localizer', 'localizer', params={
         'beacon_names': ['a', 'b', 'c'], 'beacon_positions': [float(v) for v in beacons.ravel()],
-        'sync_timeout': 2.0})
+        'sync_timeout': 2.0, 'motion_gap': 0.0})
     assert wait_for_node(ros_node, '/localizer'), proc.log()
     poses = []
     ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
@@ -168,3 +170,43 @@ def test_three_beacons_from_parameters(node_processes, ros_node):
                           pose.pose.pose.position.y - expected[1]) < 1e-6
         assert abs(wrap_angle(quaternion_to_yaw(pose.pose.pose.orientation) - expected[2])) < 1e-6
     assert sorted(p.header.stamp.sec for p in poses) == [300, 301]
+
+
+def test_integrity_monitor_holds_back_jumps_and_counts_them(node_processes, ros_node):
+    """A 10 Hz drive with one impossible 1 m jump: the jump goes to agv/pose_rejected only."""
+    proc = node_processes.start('omni_localizer', 'localizer', params={
+        'sync_timeout': 0.5, 'publish_rejected': True})
+    assert wait_for_node(ros_node, '/localizer'), proc.log()
+    poses, rejected, diagnostics = [], [], []
+    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', poses.append,
+                                 RELIABLE_QOS)
+    ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose_rejected', rejected.append,
+                                 RELIABLE_QOS)
+    ros_node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, RELIABLE_QOS)
+    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n, RELIABLE_QOS)
+              for n in 'ab'}
+    assert spin_until(ros_node, lambda: all(p.get_subscription_count() > 0
+                                            for p in tracks.values()), 15.0), proc.log()
+    drive = np.array([[1.0 + 0.05 * i, 1.2, 0.3 + 0.02 * i] for i in range(8)])
+    drive[5] = [2.2, 2.0, 0.4]           # 1 m off in 0.1 s: more than max_speed allows
+    stamps = [Time(sec=300, nanosec=100_000_000 * i) for i in range(len(drive))]
+    for stamp, frame in zip(stamps, render_pixels(lens_model(), drive)):
+        for index, name in enumerate('ab'):
+            tracks[name].publish(_track(stamp, name, frame[index]))
+        spin_for(ros_node, 0.05)
+    # the first pose waits for the second to confirm it; the jump is rejected
+    assert spin_until(ros_node, lambda: len(poses) >= 6 and rejected, 10.0), proc.log()
+    spin_for(ros_node, 0.5)
+    published = [stamp_to_ns(p.header.stamp) for p in poses]
+    assert published == [stamp_to_ns(s) for i, s in enumerate(stamps) if i not in (0, 5)]
+    expected = [stamp_to_ns(s) for s in (stamps[0], stamps[5])]
+    assert [stamp_to_ns(p.header.stamp) for p in rejected] == expected
+
+    def counts():
+        for array in reversed(diagnostics):
+            for status in array.status:
+                if status.name == 'localizer':
+                    return {kv.key: kv.value for kv in status.values}
+        return {}
+    assert spin_until(ros_node, lambda: counts().get('rejected_motion') == '1', 5.0), counts()
+    assert counts().get('rejected_unconfirmed') == '1'

@@ -27,9 +27,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from omni_sim.lens_families import STRESS_LENS, lens_from_dict
 from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene, SceneError, default_scene_path, load_scene
-from omni_sim.trajectories import EXPERIMENTS, Trajectory, mirrored, yaw_to_quaternion
+from omni_sim.trajectories import (EXPERIMENTS, Trajectory, figure_eight, mirrored,
+                                   yaw_to_quaternion)
 from omni_common.plain_data import to_plain
 from omni_common.safe_files import SafeFileError, load_yaml_file
 from omni_common.stamps import ns_to_stamp
@@ -66,6 +68,7 @@ class BagPlan:
     frames: list                       # frame indices written (images + truth)
     dropped: list = field(default_factory=list)   # frame indices whose image is missing
     extra_truth: dict = field(default_factory=dict)
+    colour_noise: bool = False         # images are shuffled beacon-colour noise, no scene
 
 
 # ------------------------------------------------------------------------------ scene variants
@@ -197,16 +200,118 @@ def _trajectory_plans(base):
     }
 
 
+# ------------------------------------------------------------------------------ integrity bags
+# Pose-integrity stress bags (issue 11): rendered through a lens of another family than the
+# product's (omni_sim.lens_families.STRESS_LENS), so only a lens `calibrate` learns from
+# `calibration_integrity` can localize them. Speed classes drive a figure-eight at 10 Hz with
+# the scene's motion blur; (speed m/s, yaw rate rad/s, loops).
+SPEED_CLASSES = {'integrity_slow': (0.3, 0.6, 1), 'integrity_medium': (1.0, 2.0, 2),
+                 'integrity_fast': (2.0, 6.0, 3)}
+INTEGRITY_CLIP_FRAMES = 100
+
+
+def _integrity_scene(base, run):
+    data = _seeded_scene(base, run)
+    data['camera'] = dict(STRESS_LENS)
+    return data
+
+
+def _speed_trajectory(speed, yaw_rate, loops):
+    return Trajectory(figure_eight(loops=loops, turn_per_metre=yaw_rate / speed), speed=speed,
+                      max_yaw_rate=yaw_rate)
+
+
+def _plan_speed(name, base):
+    speed, yaw_rate, loops = SPEED_CLASSES[name]
+    trajectory = _speed_trajectory(speed, yaw_rate, loops)
+    return BagPlan(name, 'figure-eight at up to %g m/s and %g rad/s, 10 Hz, motion blur, double '
+                   'sphere lens' % (speed, yaw_rate), Scene(_integrity_scene(base, name)),
+                   trajectory, list(range(trajectory.frame_count)),
+                   extra_truth={'speed_class': {'speed': speed, 'yaw_rate': yaw_rate}})
+
+
+def _clip_trajectory():
+    return _speed_trajectory(1.0, 2.0, 1)
+
+
+def _plan_colour_noise(name, base):
+    trajectory = _clip_trajectory()
+    return BagPlan(name, 'shuffled beacon-red / beacon-blue noise, no scene: no pose may come out',
+                   Scene(_integrity_scene(base, name)), trajectory, list(range(30)),
+                   colour_noise=True)
+
+
+def _plan_poster_lights(name, base):
+    data = _integrity_scene(base, name)
+    ceiling = data['ceiling']
+    # a flat poster of beacon A's colour on the ceiling near the path, bright saturating lights
+    ceiling['posters'] = [{'rect': [0.35, 1.05, 0.85, 1.45],
+                           'colour': list(data['beacons'][0]['colour'])},
+                          {'rect': [1.10, 2.10, 1.45, 2.40],
+                           'colour': list(data['beacons'][1]['colour'])}]
+    ceiling['panel_colour'] = [255, 255, 255]
+    ceiling['light_panels'] = list(ceiling.get('light_panels') or []) + [
+        [-0.30, 0.40, 0.10, 1.00], [1.20, 0.60, 1.60, 1.20], [0.60, 2.40, 1.00, 3.00]]
+    data['sensor']['exposure_gain'] = [[0.0, 1.25]]
+    trajectory = _clip_trajectory()
+    return BagPlan(name, 'ceiling posters of the beacons\' colours and bright saturating light '
+                   'panels, 1 m/s figure-eight', Scene(data), trajectory,
+                   list(range(INTEGRITY_CLIP_FRAMES)),
+                   extra_truth={'posters': ceiling['posters']})
+
+
+def _plan_crossing(name, base):
+    trajectory = _clip_trajectory()
+    data = _integrity_scene(base, name)
+    data = _with_occluder(data, trajectory, 0, 2.5, 2.5, ramp=0.6, radius=0.1)
+    data = _with_occluder(data, trajectory, 1, 6.0, 6.0, ramp=0.6, radius=0.1)
+    return BagPlan(name, 'a disc crosses the line of sight of beacon A (about 2.5 s) and of B '
+                   '(about 6 s), 1 m/s figure-eight', Scene(data), trajectory,
+                   list(range(INTEGRITY_CLIP_FRAMES)),
+                   extra_truth={'crossings': [{'beacon': 'a', 't': 2.5},
+                                              {'beacon': 'b', 't': 6.0}]})
+
+
+def _plan_one_beacon(name, base):
+    # Looking up through 185 degrees every beacon above the lens is in view: beacon B leaves
+    # the view behind a canopy that follows its line of sight for the whole clip.
+    trajectory = _clip_trajectory()
+    end = (INTEGRITY_CLIP_FRAMES - 1) * trajectory.dt
+    data = _with_occluder(_integrity_scene(base, name), trajectory, 1, 0.0, end, ramp=0.3,
+                          radius=0.3)
+    return BagPlan(name, 'beacon B out of view for the whole clip (one beacon: no pose)',
+                   Scene(data), trajectory, list(range(INTEGRITY_CLIP_FRAMES)),
+                   extra_truth={'hidden_beacon': 'b'})
+
+
+def _integrity_plans(base):
+    plans = {name: (lambda name=name: _plan_speed(name, base)) for name in SPEED_CLASSES}
+    plans.update({
+        'integrity_noise': lambda: _plan_colour_noise('integrity_noise', base),
+        'integrity_poster_lights': lambda: _plan_poster_lights('integrity_poster_lights', base),
+        'integrity_crossing': lambda: _plan_crossing('integrity_crossing', base),
+        'integrity_one_beacon': lambda: _plan_one_beacon('integrity_one_beacon', base),
+    })
+    return plans
+
+
 COMMITTED = ('calibration', 'experiment1_waypoints', 'stress_occlusion_short')
 FULL = ('calibration_full', 'experiment1', 'experiment2', 'experiment1_mirrored',
         'experiment2_mirrored', 'stress_occlusion', 'stress_decoy', 'stress_fast_blur',
         'stress_lighting', 'stress_dropped_frames')
+# Rendered on demand only (not by --warm-cache): the integrity stress bags and their lens's
+# calibration images.
+INTEGRITY = tuple(SPEED_CLASSES) + ('integrity_noise', 'integrity_poster_lights',
+                                    'integrity_crossing', 'integrity_one_beacon',
+                                    'calibration_integrity')
 # Committed calibration keeps 6 checkerboard views: noisy 800x800 images cost ~1 MB each.
-CALIBRATION_VIEWS = {'calibration': 6, 'calibration_full': 20}
+CALIBRATION_VIEWS = {'calibration': 6, 'calibration_full': 20, 'calibration_integrity': 20}
+# Calibration bags through another lens than the scene's.
+CALIBRATION_LENSES = {'calibration_integrity': STRESS_LENS}
 
 
 def bag_names():
-    return COMMITTED + FULL
+    return COMMITTED + FULL + INTEGRITY
 
 
 # ------------------------------------------------------------------------------ messages
@@ -245,6 +350,25 @@ def _progress(total, desc, enabled):
 
 
 # ------------------------------------------------------------------------------ writers
+def _colour_noise(scene, field_mask, frame):
+    """
+    Seeded shuffled noise of the beacons' colours over the image circle.
+
+    Blocks of 1-16 px (16 at the coarsest, beacon-sized): what trackers must not take for a
+    beacon.
+    """
+    rng = np.random.default_rng([scene.seed, frame])
+    block = int(2 ** (frame % 5))
+    height, width = field_mask.shape
+    rows, cols = -(-height // block), -(-width // block)
+    colours = np.array([b.colour for b in scene.beacons])
+    choice = rng.integers(0, len(colours), size=(rows, cols))
+    image = np.repeat(np.repeat(colours[choice], block, axis=0), block, axis=1)[:height, :width]
+    image = image + rng.normal(0.0, scene.noise_sigma, image.shape)
+    image = np.clip(image + 0.5, 0, 255).astype(np.uint8)
+    return image * field_mask[..., None].astype(np.uint8)
+
+
 def write_trajectory_bag(path, plan, progress=True):
     """Render ``plan`` into a bag directory at ``path`` (must not exist)."""
     from omni_common.bag_io import BagWriter
@@ -272,11 +396,15 @@ def write_trajectory_bag(path, plan, progress=True):
             x, y, yaw = sample.x[i], sample.y[i], sample.yaw[i]
             pose = _pose_stamped(stamp, x, y, yaw)
             if frame not in dropped:
-                image = renderer.render(x, y, yaw, t, (sample.vx[i], sample.vy[i],
-                                                       sample.yaw_rate[i]))
+                if plan.colour_noise:
+                    image = _colour_noise(plan.scene, renderer.field, frame)
+                    beacons = np.tile([np.nan, np.nan, 0.0], (len(plan.scene.beacons), 1))
+                else:
+                    image = renderer.render(x, y, yaw, t, (sample.vx[i], sample.vy[i],
+                                                           sample.yaw_rate[i]))
+                    beacons = renderer.beacon_truth(x, y, yaw, t)
                 writer.write(IMAGE_TOPIC, ns, bgr_to_image(image, stamp, CAMERA_FRAME))
-                writer.write(BEACON_PIXELS_TOPIC, ns,
-                             _beacon_pixels(stamp, renderer.beacon_truth(x, y, yaw, t)))
+                writer.write(BEACON_PIXELS_TOPIC, ns, _beacon_pixels(stamp, beacons))
             writer.write(POSE_TOPIC, ns, pose)
             if frame in waypoint_of:
                 writer.write(WAYPOINT_TOPIC, ns, pose)
@@ -348,8 +476,11 @@ def generate_bag(name, path, scene_path=None, progress=True):
     """Render the named bag into ``path`` (which must not exist yet)."""
     base = load_scene(scene_path).to_dict()
     if name in CALIBRATION_VIEWS:
-        return write_calibration_bag(path, Scene(base).model, CALIBRATION_VIEWS[name], progress)
+        model = (lens_from_dict(CALIBRATION_LENSES[name]) if name in CALIBRATION_LENSES
+                 else Scene(base).model)
+        return write_calibration_bag(path, model, CALIBRATION_VIEWS[name], progress)
     plans = _trajectory_plans(base)
+    plans.update(_integrity_plans(base))
     if name not in plans:
         raise LibraryError('unknown bag %r; known: %s' % (name, ', '.join(bag_names())))
     return write_trajectory_bag(path, plans[name](), progress)

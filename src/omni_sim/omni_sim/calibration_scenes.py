@@ -46,8 +46,9 @@ _ray_cache = {}
 
 
 def _model_key(model):
-    return (model.f, model.cx, model.cy, tuple(model.k.tolist()), model.width, model.height,
-            model.max_incidence)
+    # any lens family (omni_sim.lens_families): its plain description identifies it
+    return tuple(sorted((key, tuple(value) if isinstance(value, list) else value)
+                        for key, value in model.to_dict().items()))
 
 
 def supersampled_rays(model, supersample=3):

@@ -22,14 +22,14 @@ from pathlib import Path
 
 from omni_common.bag_io import BagError
 from omni_sim import bag_library
-from omni_sim.bag_library import COMMITTED, FULL, LibraryError, bag_names
+from omni_sim.bag_library import COMMITTED, FULL, INTEGRITY, LibraryError, bag_names
 
 
 def _parser():
     parser = argparse.ArgumentParser(prog='generate_bags',
                                      description=__doc__.strip().split('\n')[0])
     choice = parser.add_mutually_exclusive_group()
-    choice.add_argument('--set', choices=['committed', 'full', 'all'],
+    choice.add_argument('--set', choices=['committed', 'full', 'integrity', 'all'],
                         help='which named set to render')
     choice.add_argument('--bags', help='comma-separated bag names (see --list)')
     choice.add_argument('--list', action='store_true', help='list the bags and exit')
@@ -61,13 +61,14 @@ def _names(args):
             raise LibraryError('unknown bag(s) %s; known: %s'
                                % (', '.join(unknown), ', '.join(bag_names())))
         return names
-    return {'committed': list(COMMITTED), 'full': list(FULL), 'all': list(COMMITTED + FULL),
+    return {'committed': list(COMMITTED), 'full': list(FULL), 'integrity': list(INTEGRITY),
+            'all': list(COMMITTED + FULL + INTEGRITY),
             None: list(COMMITTED)}[args.set]
 
 
 def _default_out(args):
     root = bag_library.bags_root()
-    return root / 'generated' if args.set in ('full', 'all') else root
+    return root / 'generated' if args.set in ('full', 'integrity', 'all') else root
 
 
 def _is_library_bag(path):

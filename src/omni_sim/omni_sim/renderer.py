@@ -219,28 +219,36 @@ class Renderer:
         frac -= np.float32(0.5)
         return np.abs(frac, out=frac)
 
+    def _draw_rectangle(self, image, map_x, map_y, on_ceiling, rect, colour, x, y, yaw):
+        """Paint the ceiling rectangle ``rect`` = (x0, y0, x1, y1) in ``colour`` (anti-aliased)."""
+        x0, y0, x1, y1 = rect
+        z = self.scene.ceiling_height
+        edge = np.linspace(0.0, 1.0, 12)
+        boundary = np.concatenate([
+            np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y0)], axis=-1),
+            np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y1)], axis=-1),
+            np.stack([np.full_like(edge, x0), y0 + (y1 - y0) * edge], axis=-1),
+            np.stack([np.full_like(edge, x1), y0 + (y1 - y0) * edge], axis=-1)])
+        window = self._window(np.column_stack([boundary, np.full(len(boundary), z)]), x, y, yaw)
+        if window is None:
+            return
+        mx, my = map_x[window], map_y[window]
+        # Box signed distance (max of the two slab distances; exact near straight edges).
+        distance = np.maximum(np.maximum(x0 - mx, mx - x1), np.maximum(y0 - my, my - y1))
+        coverage = np.clip(0.5 - distance / self._ceiling_foot[window], 0.0, 1.0)
+        coverage *= on_ceiling[window]
+        patch = image[(slice(None),) + window]
+        patch += coverage[None] * (colour[:, None, None] - patch)
+
     def _draw_ceiling_items(self, image, map_x, map_y, on_ceiling, x, y, yaw):
         scene = self.scene
         z = scene.ceiling_height
         panel_colour = scene.panel_colour.astype(np.float32)
-        for x0, y0, x1, y1 in scene.light_panels:
-            edge = np.linspace(0.0, 1.0, 12)
-            boundary = np.concatenate([
-                np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y0)], axis=-1),
-                np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y1)], axis=-1),
-                np.stack([np.full_like(edge, x0), y0 + (y1 - y0) * edge], axis=-1),
-                np.stack([np.full_like(edge, x1), y0 + (y1 - y0) * edge], axis=-1)])
-            window = self._window(np.column_stack([boundary, np.full(len(boundary), z)]),
-                                  x, y, yaw)
-            if window is None:
-                continue
-            mx, my = map_x[window], map_y[window]
-            # Box signed distance (max of the two slab distances; exact near straight edges).
-            distance = np.maximum(np.maximum(x0 - mx, mx - x1), np.maximum(y0 - my, my - y1))
-            coverage = np.clip(0.5 - distance / self._ceiling_foot[window], 0.0, 1.0)
-            coverage *= on_ceiling[window]
-            patch = image[(slice(None),) + window]
-            patch += coverage[None] * (panel_colour[:, None, None] - patch)
+        for rect in scene.light_panels:
+            self._draw_rectangle(image, map_x, map_y, on_ceiling, rect, panel_colour, x, y, yaw)
+        for rect, colour in scene.posters:
+            self._draw_rectangle(image, map_x, map_y, on_ceiling, rect,
+                                 colour.astype(np.float32), x, y, yaw)
 
         fixture_colour = scene.fixture_colour.astype(np.float32)
         for fixture in scene.fixtures:

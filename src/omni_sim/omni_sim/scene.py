@@ -1,7 +1,8 @@
 """
 The simulated room as data: loaded from a YAML scene file and validated with clear messages.
 
-A Scene holds the true lens (omni_calib FisheyeModel), the lens height, the room box, ceiling
+A Scene holds the true lens (omni_calib FisheyeModel, or another family from
+omni_sim.lens_families), the lens height, the room box, ceiling
 tiles / light panels / round fixtures, the beacons, decoys, moving occluders and the sensor
 effects. ``Scene.to_dict()`` gives back the plain mapping (safe to dump as YAML), and
 ``Scene.from_dict(modified)`` builds a variant (the stress scenes are made that way).
@@ -15,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import yaml
 
-from omni_calib.fisheye_model import FisheyeModel
 from omni_common.safe_files import SafeFileError, load_yaml_file
+from omni_sim.lens_families import lens_from_dict
 
 DEFAULT_SCENE_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'config',
                                   'paper_room.yaml')
@@ -122,7 +123,7 @@ _KNOWN_KEYS = {
     'room': {'x_range', 'y_range', 'ceiling_height', 'wall_colour', 'skirting_colour',
              'skirting_height', 'floor_colour'},
     'ceiling': {'tile_size', 'tile_offset', 'tile_colour', 'grout_colour', 'grout_width',
-                'panel_colour', 'light_panels', 'fixture_colour', 'fixtures'},
+                'panel_colour', 'light_panels', 'fixture_colour', 'fixtures', 'posters'},
     'sensor': {'noise_sigma', 'vignetting', 'exposure_time', 'motion_blur', 'blur_step_px',
                'max_blur_subframes', 'exposure_gain', 'seed'},
 }
@@ -149,7 +150,7 @@ class Scene:
                 _reject_unknown(data[section], section)
         self._data = copy.deepcopy(data)
         try:
-            self.model = FisheyeModel.from_dict(_mapping(data, 'camera', 'scene'))
+            self.model = lens_from_dict(_mapping(data, 'camera', 'scene'))
         except ValueError as exc:
             raise SceneError('scene.camera: %s' % exc) from None
         self.lens_height = _number(data, 'lens_height', 'scene', 0.0, 10.0)
@@ -182,6 +183,17 @@ class Scene:
                                  'x0 < x1 and y0 < y1' % i)
             panels.append(rect)
         self.light_panels = np.array(panels).reshape(-1, 4)
+        # posters: flat coloured rectangles on the ceiling, [(rect (4,), colour (3,)), ...]
+        self.posters = []
+        for i, poster in enumerate(_list(ceiling, 'posters', 'ceiling')):
+            where = 'ceiling.posters[%d]' % i
+            if not isinstance(poster, dict):
+                raise SceneError('%s must be a mapping' % where)
+            rect = _vector(poster, 'rect', where, 4)
+            if not (rect[0] < rect[2] and rect[1] < rect[3]):
+                raise SceneError('%s.rect must be [x0, y0, x1, y1] with x0 < x1 and y0 < y1'
+                                 % where)
+            self.posters.append((rect, _colour(poster, 'colour', where)))
         self.fixture_colour = _colour(ceiling, 'fixture_colour', 'ceiling')
         self.fixtures = []
         for i, fixture in enumerate(_list(ceiling, 'fixtures', 'ceiling')):

@@ -97,3 +97,20 @@ def yaw_to_quaternion(yaw):
     """(x, y, z, w) of a rotation by yaw about +Z."""
     half = 0.5 * float(yaw)
     return 0.0, 0.0, math.sin(half), math.cos(half)
+
+
+def figure_eight(centre=(0.83, 1.5), half_size=(1.3, 0.8), loops=1, points_per_loop=16,
+                 turn_per_metre=2.0):
+    """
+    Waypoints (x, y, heading_deg) on a figure-eight (x = sin t, y = sin 2t, scaled).
+
+    The heading turns by ``turn_per_metre`` rad per metre of path, always the same way: with a
+    Trajectory whose max_yaw_rate / speed equals that ratio, the robot reaches its top speed and
+    its top yaw rate on every leg together.
+    """
+    t = np.linspace(0.0, 2.0 * math.pi * loops, points_per_loop * loops + 1)
+    x = centre[0] + half_size[0] * np.sin(t)
+    y = centre[1] + half_size[1] * np.sin(2.0 * t)
+    legs = np.hypot(np.diff(x), np.diff(y))
+    heading = np.degrees(turn_per_metre * np.concatenate([[0.0], np.cumsum(legs)]))
+    return tuple((float(a), float(b), float(c)) for a, b, c in zip(x, y, heading))
