@@ -56,7 +56,8 @@ GROSS_ERROR_M = 0.10
 
 
 def integrity_figures(ground_truth, estimates, visible_fraction=VISIBLE_FRACTION):
-    """availability, NEES coverage and gross errors of the estimates against the bag's truth.
+    """
+    Availability, NEES coverage and gross errors of the estimates against the bag's truth.
 
     availability = posed frames among the frames whose beacons are all visible (at least
     ``visible_fraction`` of each disc in view), None when there is no such frame;
