@@ -14,7 +14,6 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 
 from omni_common.safe_files import SafeFileError, load_yaml_file
 from omni_sim.lens_families import lens_from_dict
