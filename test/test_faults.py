@@ -380,3 +380,55 @@ def test_tracker_and_detector_refuse_zero_stamps_and_wrong_sizes(node_processes,
         values
     assert 0 not in statuses and now - 1 not in statuses and now + 1 not in statuses
     assert '640x480 does not match the camera model 800x800' in detector.log()
+
+
+def test_tracker_starts_only_on_beacon_evidence_not_on_noise(node_processes, ros_node):
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from sensor_msgs.msg import Image
+    from omni_common.image_codec import bgr_to_image
+    from omni_common.qos import SENSOR_QOS
+    from omni_common.stamps import ns_to_stamp, stamp_to_ns
+    from omni_tracker.appearance import BeaconAppearance
+    from omni_tracker.detector import BeaconDetector
+    from omni_tracker.messages import detection_message
+    from omni_tracker.synthetic_scene import SequenceSpec, make_sequence
+    tracker = node_processes.start('omni_tracker', 'beacon_tracker')
+    states, values = {}, {}
+    ros_node.create_subscription(
+        DiagnosticArray, '/omni/beacon_a/status', lambda m: states.__setitem__(
+            stamp_to_ns(m.header.stamp), m.status[0].message), RELIABLE_QOS)
+    ros_node.create_subscription(
+        DiagnosticArray, '/diagnostics', lambda m: [
+            values.update({kv.key: kv.value for kv in s.values})
+            for s in m.status if s.name == 'beacon_tracker_a'], RELIABLE_QOS)
+    images = ros_node.create_publisher(Image, '/omni/image_raw', SENSOR_QOS)
+    detections = ros_node.create_publisher(PoseWithCovarianceStamped,
+                                           '/omni/beacon_a/detection', RELIABLE_QOS)
+    assert spin_until(ros_node, lambda: images.get_subscription_count() >= 1
+                      and detections.get_subscription_count() >= 1, 60), tracker.log()
+    now = ros_node.get_clock().now().nanoseconds
+    noise = np.random.default_rng(0).integers(0, 256, (800, 800, 3), np.uint8)
+    # what the colour-only detector makes of pure noise: a red "beacon" of about 1 px
+    claimed = BeaconDetector([BeaconAppearance('a', (40, 40, 220))]).detect(noise)['a']
+    beacon = next(iter(make_sequence(SequenceSpec(n_frames=1, seed=4))))
+    for stamp_ns, image, detection in ((now, noise, claimed), (now + 1, beacon.image, None)):
+        header = bgr_to_image(image, ns_to_stamp(stamp_ns), 'omni_camera_optical_frame')
+        sent = 0
+        while not spin_until(ros_node, lambda: stamp_ns in states, 0.5) and sent < 40:
+            images.publish(header)
+            sent += 1
+        assert stamp_ns in states, tracker.log()
+        if detection is None:
+            u, v, visible = beacon.truth['a']
+            detection = claimed.__class__(**dict(vars(claimed), u=u, v=v, radius=6.0))
+        detections.publish(detection_message(header.header, detection))
+        if image is noise:
+            assert spin_until(ros_node, lambda: int(values.get('refused_detections', 0)) >= 1,
+                              15), (states, values, tracker.log())
+            assert states[stamp_ns] == 'waiting' and 'detection refused' in tracker.log(), states
+        else:
+            spin_until(ros_node, lambda: states[stamp_ns] == 'tracking', 15)
+    assert claimed.radius < 2.0
+    assert states[now + 1] == 'tracking', (states, tracker.log())

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from omni_common.params import ParamSpec
+
 
 @dataclass(frozen=True)
 class BeaconAppearance:
@@ -135,3 +137,26 @@ def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5
     return CentreMeasurement(u=cu, v=cv, radius=float(np.sqrt(area / np.pi)), axes=axes,
                              angle_deg=angle, strength=peak, area=area,
                              covariance=np.array([[var_u, 0.0], [0.0, var_v]]))
+
+
+# Declared by the detector (smallest radius searched) and the trackers (no start on less).
+MIN_RADIUS_PARAMETER = ParamSpec(
+    'min_radius', 2.0, 'smallest beacon image radius: the detector searches no smaller circles '
+    'and a tracker starts on no smaller colour blob (px)', 1.0, 100.0)
+
+
+def lacks_beacon_evidence(bgr_image, appearance, u, v, radius, min_radius):
+    """
+    Return why there is no beacon at (u, v, radius) in the image, or '' when there is one.
+
+    The evidence is the beacon's colour blob measured there (measure_centre): it must exist
+    and be at least ``min_radius`` px in radius. Noise gives colour specks of about 1 px.
+    """
+    measured = measure_centre(bgr_image, appearance, u, v, search_radius=2.0 * radius + 4.0)
+    if measured is None:
+        return 'no %s-coloured blob at (%.1f, %.1f)' % (appearance.name, u, v)
+    if measured.radius < min_radius:
+        return ('the %s-coloured blob at (%.1f, %.1f) has radius %.2f px, less than min_radius '
+                '%.2f px' % (appearance.name, measured.u, measured.v, measured.radius,
+                             min_radius))
+    return ''

@@ -30,7 +30,7 @@ from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_calib.camera_params import (CAMERA_PARAMETERS, camera_model_from_parameters,
                                       image_size_mismatch)
-from omni_tracker.appearance import BeaconAppearance
+from omni_tracker.appearance import MIN_RADIUS_PARAMETER, BeaconAppearance
 from omni_tracker.beacon_geometry import BeaconMap, PairConsistency
 from omni_tracker.detector import BeaconDetector, DetectorConfig
 from omni_tracker.messages import detection_message, parse_status
@@ -43,7 +43,7 @@ PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
               "optional (u, v) px per beacon where each is expected at start (the paper sets the "
               "landmarks' original image positions); negative = unknown"),
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic (bgr8 preferred)'),
-    ParamSpec('min_radius', 2.0, 'smallest beacon image radius searched (px)', 1.0, 100.0),
+    MIN_RADIUS_PARAMETER,
     ParamSpec('max_radius', 30.0, 'largest beacon image radius searched (px)', 2.0, 400.0),
     ParamSpec('mask_threshold', 0.35,
               'colour membership above which a pixel is beacon-coloured', 0.05, 0.95),

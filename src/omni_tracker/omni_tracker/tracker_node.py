@@ -22,7 +22,8 @@ from omni_common.input_counts import InputCounts
 from omni_common.node_main import run_node
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
-from omni_tracker.appearance import BeaconAppearance
+from omni_tracker.appearance import (BeaconAppearance, MIN_RADIUS_PARAMETER,
+                                     lacks_beacon_evidence)
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker, TrackerConfig
 from omni_tracker.messages import (parse_detection, particles_message, status_message,
                                    track_message)
@@ -30,7 +31,7 @@ from omni_tracker.particle_filter import ParticleFilterConfig
 from omni_common.stamps import STAMP_PARAMETERS, AbsurdStamps, stamp_to_ns
 
 # the camera parameters give the image size frames must have
-PARAMS = STAMP_PARAMETERS + CAMERA_PARAMETERS + [
+PARAMS = STAMP_PARAMETERS + CAMERA_PARAMETERS + [MIN_RADIUS_PARAMETER] + [
     ParamSpec('beacon_name', 'a', 'beacon identity; topics are /omni/beacon_<name>/...'),
     ParamSpec('beacon_colour', [40.0, 40.0, 220.0], 'beacon colour, BGR 0..255', 0.0, 255.0),
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic'),
@@ -84,6 +85,7 @@ class BeaconTrackerNode(Node):
                                  % p.beacon_name)
         try:
             appearance = BeaconAppearance(p.beacon_name, tuple(p.beacon_colour))
+            self.appearance, self.min_radius = appearance, p.min_radius
             self.make_tracker = lambda seed: BeaconTracker(
                 appearance,
                 ParticleFilterConfig(n_particles=p.n_particles, sigma_position=p.sigma_position,
@@ -214,6 +216,13 @@ class BeaconTrackerNode(Node):
 
     def initialise_on(self, index, u, v, radius):
         stamp_ns, header, bgr = self.frames[index]
+        # a detection is a claim: start only where the frame shows the beacon's colour blob
+        weak = lacks_beacon_evidence(bgr, self.appearance, u, v, radius, self.min_radius)
+        if weak:
+            self.counts['refused_detections'] = self.counts.get('refused_detections', 0) + 1
+            self.diagnostics.bad_input('detection refused: %s' % weak)
+            self.diagnostics.update(refused_detections=self.counts['refused_detections'])
+            return
         try:
             out = self.tracker.initialise(bgr, stamp_ns * 1e-9, u, v, radius)
         except ValueError as exc:
