@@ -14,7 +14,7 @@ COLCON_FLAGS := --base-paths src --event-handlers console_cohesion- summary+
 PYTEST_FLAGS ?= -W ignore::DeprecationWarning --benchmark-max-time=0.2 --benchmark-min-rounds=3 \
   --benchmark-columns=min,median,mean,max,rounds --benchmark-sort=name
 
-.PHONY: test demo sim bags warm-bags build unit graph-tests env lock clean bench
+.PHONY: test demo sim bags warm-bags build unit graph-tests env lock clean bench bench-calib
 
 # Environment: rebuilt only when the lock file changes (the stamp carries the lock's hash).
 env: $(STAMP)
@@ -72,6 +72,11 @@ bags: build
 bench: build
 	$(RUN) python -m pytest src test -q -p no:cacheprovider -W ignore::DeprecationWarning \
 	  -k bench --benchmark-only --benchmark-columns=min,median,mean,max,rounds
+
+# Checkerboard calibration, ours vs cv2.fisheye.calibrate on the hard rendered sets (minutes).
+bench-calib: build
+	mkdir -p bench_results
+	$(RUN) install/omni_lab/lib/omni_lab/bench_calibration --json bench_results/calibration.json
 
 clean:
 	rm -rf build install log

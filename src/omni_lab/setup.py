@@ -28,6 +28,7 @@ setup(
             'parameter_docs = omni_lab.parameter_docs:main',
             'image_stream = omni_lab.image_stream:main',
             'throughput_bench = omni_lab.throughput:main',
+            'bench_calibration = omni_lab.calibration_bench:main',
         ],
     },
 )

@@ -236,6 +236,14 @@ def _plots(folder, grid_result, checker_result, model):
     return written
 
 
+def _checkerboard_figures(result):
+    """Checkerboard figures the calibration file records (all None without a checkerboard)."""
+    return {'checkerboard_rms_px': result.rms_px if result else None,
+            'checkerboard_holdout_rms_px': result.holdout_rms_px if result else None,
+            'model_selection': result.families if result else None,
+            'parameter_std': result.parameter_std if result else None}
+
+
 def run(args):
     from tqdm import tqdm
 
@@ -325,15 +333,27 @@ def run(args):
                                                 image_circle=image_circle, progress=progress)
         print('\n== checkerboard %dx%d, %.3f m squares: %d of %d views used' % (
             board[0], board[1], args.square, len(checker_result.used), len(checker_result.views)))
-        print('%-28s %-14s %8s %10s  %s' % ('view', 'status', 'corners', 'RMS px', 'note'))
+        print('%-28s %-10s %8s %10s %10s  %s' % ('view', 'status', 'corners', 'RMS px',
+                                                 'hold-out', 'note'))
         for row in checker_result.summary()['per_view']:
-            note = row['rejected'] or (row['status'] if row['status'] != 'detected' else '')
-            print('%-28s %-14s %8d %10.4f  %s' % (row['name'][-28:], row['status'][:14],
-                                                  row['corners'], row['rms_px'], note))
-        print('overall reprojection RMS: %.4f px' % checker_result.rms_px)
+            note = row['rejected'] if row['status'] == 'detected' else row['status']
+            print('%-28s %-10s %8d %10.4f %10.4f  %s' % (
+                row['name'][-28:], row['status'][:10], row['corners'], row['rms_px'],
+                row['holdout_rms_px'], note))
+        for name, figures in checker_result.families.items():
+            print('model %-28s RMS %.4f px, hold-out RMS %.4f px%s' % (
+                name, figures['rms_px'], figures['holdout_rms_px'],
+                '  <- chosen' if name == checker_result.model else ''))
+        print('overall reprojection RMS: %.4f px, hold-out RMS %.4f px (%s corners)'
+              % (checker_result.rms_px, checker_result.holdout_rms_px, checker_result.corners))
+        print('parameter standard deviations: %s' % ', '.join(
+            '%s %.3g' % item for item in checker_result.parameter_std.items()))
         summary['checkerboard'] = checker_result.summary()
-        summary['views'].extend({'name': r['name'], 'rms_px': r['rms_px'], 'corners': r['corners'],
-                                 'status': r['status'], 'rejected': r['rejected']}
+        summary['views'].extend({'name': r['name'], 'rms_px': r['rms_px'],
+                                 'holdout_rms_px': r['holdout_rms_px'], 'corners': r['corners'],
+                                 'status': r['status'],
+                                 'rejected': r['rejected'] or
+                                 (r['status'] if r['status'] != 'detected' else '')}
                                 for r in summary['checkerboard']['per_view'])
 
     if grid_result is not None:
@@ -344,6 +364,10 @@ def run(args):
         model, svr = checker_result.camera_model, None
         summary['rms_px'] = checker_result.rms_px
         summary['rms_source'] = 'checkerboard reprojection'
+    if checker_result is not None:
+        summary['holdout_rms_px'] = checker_result.holdout_rms_px
+        summary['dropped_views'] = checker_result.rejected
+    summary['model'] = model.to_dict()['model']
     summary['camera_model'] = model.to_dict()
     print('\n== radius->angle model: %r' % model)
 
@@ -351,9 +375,8 @@ def run(args):
     figures = to_plain({k: v for k, v in summary.items() if k not in ('views',)})
     save_calibration(args.out, model, svr=svr, lens_centre=summary.get('lens_centre'),
                      figures={'rms_px': figures['rms_px'], 'rms_source': figures['rms_source'],
-                              'grid': figures.get('grid'),
-                              'checkerboard_rms_px': checker_result.rms_px
-                              if checker_result else None},
+                              'grid': figures.get('grid'), 'model': summary['model'],
+                              **_checkerboard_figures(checker_result)},
                      overwrite=args.force)
     print('wrote %s' % args.out)
     if args.json:

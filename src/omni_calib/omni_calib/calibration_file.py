@@ -1,13 +1,15 @@
 """
 The calibration file: versioned, human-readable YAML plus a sibling .npz for the SVR arrays.
 
-Layout (``schema_version: 2``; version 1 files, whose SVR maps the whole distortion, still load)::
+Layout (``schema_version: 3``; versions 1 and 2, odd-polynomial only, still load)::
 
-    schema_version: 2
+    schema_version: 3
     kind: omni_calib/fisheye_calibration
     created: '2026-...'
     camera_model: {model: odd_polynomial_equidistant, f, cx, cy, k: [...], width, height,
                    max_incidence_deg}          # the radius->incidence model (FisheyeModel)
+              or {model: double_sphere, fx, fy, cx, cy, xi, alpha, width, height,
+                  max_incidence_deg}           # DoubleSphereModel (checkerboard calibration)
     lens_centre: {cx, cy, sigma_px: [sx, sy], n_lines, ...}     # optional, from the cylinder
     svr: {arrays: NAME.npz, f_ideal, ideal_centre: [x, y]}    # optional, SVR as plain arrays
     figures: {...}                                             # what the calibration measured
@@ -23,13 +25,15 @@ import os
 import numpy as np
 import yaml
 
+from omni_calib.double_sphere import MODEL_NAME as DOUBLE_SPHERE, DoubleSphereModel
 from omni_calib.fisheye_model import FisheyeModel
 from omni_common.plain_data import to_plain
 from omni_common.safe_files import SafeFileError, load_yaml_file, open_regular_file
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 # 2: the SVR may learn the residual of the radial model (svr arrays carry base_model).
-READABLE_SCHEMA_VERSIONS = (1, 2)
+# 3: camera_model.model may also be double_sphere (chosen by the checkerboard calibration).
+READABLE_SCHEMA_VERSIONS = (1, 2, 3)
 KIND = 'omni_calib/fisheye_calibration'
 MAX_FILE_BYTES = 4 * 1024 * 1024
 MAX_SUPPORT_VECTORS = 200000
@@ -92,29 +96,55 @@ def _number(mapping, key, where, low, high, integer=False):
     return int(value) if integer else float(value)
 
 
-def validate_camera_model(data, where='camera_model'):
-    """Build a FisheyeModel from a YAML mapping, with every field checked."""
-    if not isinstance(data, dict):
-        raise CalibrationFileError('%s must be a mapping' % where)
-    if data.get('model') != 'odd_polynomial_equidistant':
-        raise CalibrationFileError("%s.model must be 'odd_polynomial_equidistant', got %r"
-                                   % (where, data.get('model')))
-    width = _number(data, 'width', where, 16, 20000, integer=True)
-    height = _number(data, 'height', where, 16, 20000, integer=True)
+def _validate_odd_polynomial(data, where, width, height, max_incidence):
     f = _number(data, 'f', where, 1.0, 1e5)
     cx = _number(data, 'cx', where, 0.0, width)
     cy = _number(data, 'cy', where, 0.0, height)
-    max_incidence = _number(data, 'max_incidence_deg', where, 1.0, 179.0)
     k = data.get('k', [])
     if not isinstance(k, list) or len(k) > 8 or not all(
             isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
             and abs(c) < 10 for c in k):
-        raise CalibrationFileError(
-            '%s.k must be a list of at most 8 finite numbers below 10 in magnitude' % where)
+        raise CalibrationFileError('%s.k must be a list of at most 8 finite numbers below 10 in '
+                                   'magnitude' % where)
+    return FisheyeModel(f, cx, cy, k=k, width=width, height=height,
+                        max_incidence=math.radians(max_incidence))
+
+
+def _validate_double_sphere(data, where, width, height, max_incidence):
+    fx = _number(data, 'fx', where, 1.0, 1e5)
+    fy = _number(data, 'fy', where, 1.0, 1e5)
+    cx = _number(data, 'cx', where, 0.0, width)
+    cy = _number(data, 'cy', where, 0.0, height)
+    xi = _number(data, 'xi', where, -0.99, 2.99)
+    alpha = _number(data, 'alpha', where, 0.01, 0.99)
+    return DoubleSphereModel(fx, fy, cx, cy, xi, alpha, width=width, height=height,
+                             max_incidence=math.radians(max_incidence))
+
+
+CAMERA_MODELS = {'odd_polynomial_equidistant': _validate_odd_polynomial,
+                 DOUBLE_SPHERE: _validate_double_sphere}
+
+
+def validate_camera_model(data, where='camera_model'):
+    """
+    Build the camera model of a YAML mapping, every field checked.
+
+    ``model`` says which: FisheyeModel or DoubleSphereModel.
+    """
+    if not isinstance(data, dict):
+        raise CalibrationFileError('%s must be a mapping' % where)
+    validate = CAMERA_MODELS.get(data.get('model'))
+    if validate is None:
+        raise CalibrationFileError('%s.model must be one of %s, got %r' % (
+            where, ', '.join(repr(m) for m in CAMERA_MODELS), data.get('model')))
+    width = _number(data, 'width', where, 16, 20000, integer=True)
+    height = _number(data, 'height', where, 16, 20000, integer=True)
+    max_incidence = _number(data, 'max_incidence_deg', where, 1.0, 179.0)
     try:
-        return FisheyeModel(f, cx, cy, k=k, width=width, height=height,
-                            max_incidence=math.radians(max_incidence))
+        return validate(data, where, width, height, max_incidence)
     except ValueError as exc:
+        if isinstance(exc, CalibrationFileError):
+            raise
         raise CalibrationFileError('%s: %s' % (where, exc)) from None
 
 
@@ -202,5 +232,5 @@ def load_calibration(path, load_svr=True):
 
 
 def load_camera_model(path):
-    """Load the radius->incidence FisheyeModel (pixel_to_ray / ray_to_pixel) from a calibration."""
+    """Read the camera model (pixel_to_ray / ray_to_pixel) of a calibration file, any family."""
     return load_calibration(path, load_svr=False).camera_model

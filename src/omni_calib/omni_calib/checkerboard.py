@@ -1,86 +1,45 @@
 """
 Checkerboard calibration for lenses beyond 180 degrees (the usual field workflow), no ROS.
 
-Model: our FisheyeModel, r = f * omega * (1 + k1 w^2 + ... + k4 w^8) with omega = atan2(rho, z)
--- a generic radial polynomial in the incidence angle (Kannala-Brandt / OCamCalib style) that,
-unlike cv2.fisheye, stays valid past 90 degrees because omega comes from atan2, not atan(r).
+Corners come from ``board_corners`` (grid, index check, consistent order, saddle refinement,
+quality per corner). Then:
 
-Steps
-1. Corners: ``cv2.findChessboardCornersSB`` for the whole board; failing that,
-   ``cv2.findChessboardCornersSBWithMeta`` with CALIB_CB_LARGER on a small sub-pattern, so boards
-   cut by the image circle still give their visible inner-corner grid (any visible
-   sub-grid of a checkerboard is itself a planar grid of known spacing; its offset on the board
-   does not matter for calibration). Views where no board is found are recorded and skipped.
-2. Initial lens: equidistant, filling the image circle. Initial board poses: corners unprojected
-   to rays, turned so their mean ray is the z axis, then planar PnP (IPPE) on those pinhole
-   coordinates.
-3. Joint non-linear least squares over lens + all board poses (robust loss first), reject views
-   whose RMS is far above the rest or whose pose failed, refit with a plain quadratic loss.
+1. Initialisation without a focal guess: the principal point from the image circle (the image
+   centre when there is none); the focal length by a 1-D search over equidistant lenses: the
+   right one unprojects every board onto rays that a plane explains (a homography of the board
+   fits the rays turned to the view's mean direction, so points past 90 degrees are fine).
+   Board poses by planar PnP (IPPE) on those turned rays.
+2. Joint fit of lens + all board poses with a robust per-corner loss (pseudo-Huber, scipy's
+   ``soft_l1``, scale from the residuals' MAD), for every lens family of ``lens_families``; the
+   odd polynomial first, the
+   double sphere started from it.
+3. Leave-views-out cross-validation (K folds over the views): the lens is fitted without the
+   fold, each held-out board's pose alone is fitted with that lens, and its corners' residuals
+   are the hold-out error. Views whose hold-out RMS is an outlier among the views (above the
+   median plus 5 robust sigmas of the views, and above 3 times the median), and whose RMS when
+   included is one too, are dropped with the reason, and the fit is redone. The family
+   with the lowest hold-out RMS is the calibration; the file records which (``model``).
+4. Parameter standard deviations from the Gauss-Newton covariance of the final fit.
 """
+import math
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
+from threadpoolctl import threadpool_limits
 
-from omni_calib.fisheye_model import MAX_INCIDENCE_RAD, FisheyeModel
+from omni_calib.board_corners import BoardView, detect_board  # noqa: F401 (re-exported)
+from omni_calib.fisheye_model import MAX_INCIDENCE_RAD
 from omni_calib.lens_centre import CalibrationInputError, estimate_image_circle, to_gray
-from omni_calib.model_fit import project_radial
+from omni_calib.lens_families import FAMILIES, OddPolynomialFamily
 
-DETECT_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_LARGER
-
-
-@dataclass
-class BoardView:
-    name: str
-    image_points: np.ndarray = None   # (n, 2) px
-    object_points: np.ndarray = None  # (n, 3) m on the board plane
-    grid: tuple = None                # detected inner-corner grid (rows, cols)
-    status: str = 'not detected'
-
-
-def detect_board(image, board, square, name='', min_pattern=(4, 3)):
-    """Detect the visible inner-corner grid of a (cols, rows) board (a BoardView, or why not)."""
-    view = BoardView(name)
-    try:
-        gray = to_gray(image)
-    except CalibrationInputError as exc:
-        view.status = str(exc)
-        return view
-    if gray.size == 0 or min(gray.shape[:2]) < 16:
-        view.status = 'unreadable or empty image'
-        return view
-    try:
-        # The whole board first (most reliable labelling); the visible sub-grid only if that fails.
-        ok, corners = cv2.findChessboardCornersSB(gray, tuple(board),
-                                                  flags=DETECT_FLAGS & ~cv2.CALIB_CB_LARGER)
-        if ok and corners is not None:
-            rows, cols = board[1], board[0]
-        else:
-            ok, corners, meta = cv2.findChessboardCornersSBWithMeta(
-                gray, tuple(min_pattern), flags=DETECT_FLAGS)
-            if not ok or corners is None or meta is None:
-                view.status = 'board not found'
-                return view
-            rows, cols = meta.shape[:2]
-    except cv2.error as exc:
-        view.status = 'corner detector failed: %s' % str(exc).strip().splitlines()[-1][:80]
-        return view
-    if rows * cols != len(corners):
-        view.status = 'inconsistent detection'
-        return view
-    # The visible grid can be transposed relative to the board; it must fit on the board.
-    if max(rows, cols) > max(board) or min(rows, cols) > min(board):
-        view.status = 'detected a %dx%d grid, larger than the %dx%d board' % (
-            cols, rows, board[0], board[1])
-        return view
-    r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing='ij')
-    view.object_points = np.stack(
-        [c.ravel() * square, r.ravel() * square, np.zeros(rows * cols)], -1)
-    view.image_points = corners.reshape(-1, 2).astype(float)
-    view.grid = (int(rows), int(cols))
-    view.status = 'detected'
-    return view
+HOLDOUT_FOLDS = 5
+OUTLIER_SIGMAS = 5.0        # view rejection: hold-out RMS above median + this many robust sigmas
+OUTLIER_RATIO = 3.0         # ... and above this multiple of the median hold-out RMS
+ROBUST_SCALE_SIGMAS = 2.0   # robust-loss scale in robust sigmas of the corner residuals
+MIN_ROBUST_SCALE = 0.05     # px: below this the loss is all but L1 and converges slowly
+MODEL_MARGIN = 0.01         # another family must beat the odd polynomial by 1% hold-out RMS
 
 
 def rodrigues_batch(rvecs):
@@ -96,8 +55,7 @@ def rodrigues_batch(rvecs):
     s = np.sin(theta)[:, None, None]
     c = (1 - np.cos(theta))[:, None, None]
     rotation = np.eye(3)[None] + s * skew + c * (skew @ skew)
-    small = theta <= 1e-12
-    rotation[small] = np.eye(3)
+    rotation[theta <= 1e-12] = np.eye(3)
     return rotation
 
 
@@ -111,84 +69,315 @@ def _rotation_to_z(direction):
     return np.stack([x, y, z])
 
 
-def initial_pose(model, view):
-    """Board pose (rvec, tvec) from corners unprojected with ``model``; None when it fails."""
-    rays = model.pixel_to_ray(view.image_points)
+def _turned(rays):
+    """Rays turned so their mean is +z, and the turn; None if they span a half space."""
     turn = _rotation_to_z(rays.mean(axis=0))
     turned = rays @ turn.T
     if np.any(turned[:, 2] <= 0.05):
+        return None, turn
+    return turned[:, :2] / turned[:, 2:3], turn
+
+
+def initial_pose(model, view):
+    """Board pose (rvec, tvec) from corners unprojected with ``model``; None when it fails."""
+    rays = model.pixel_to_ray(view.image_points)
+    if not np.all(np.isfinite(rays)):
         return None
-    normalised = (turned[:, :2] / turned[:, 2:3]).reshape(-1, 1, 2)
-    ok, rvec, tvec = cv2.solvePnP(view.object_points.reshape(-1, 1, 3), normalised, np.eye(3),
-                                  None,
+    normalised, turn = _turned(rays)
+    if normalised is None:
+        return None
+    ok, rvec, tvec = cv2.solvePnP(view.object_points.reshape(-1, 1, 3),
+                                  normalised.reshape(-1, 1, 2), np.eye(3), None,
                                   flags=cv2.SOLVEPNP_IPPE)
     if not ok:
         return None
-    rotation, _ = cv2.Rodrigues(rvec)
-    rotation = turn.T @ rotation
+    rotation = turn.T @ cv2.Rodrigues(rvec)[0]
     translation = turn.T @ tvec.ravel()
     if translation @ rays.mean(axis=0) <= 0:
         return None
     return cv2.Rodrigues(rotation)[0].ravel(), translation
 
 
+def _planarity_error(model, views):
+    """Median over views of the RMS misfit (rad) of a board homography to the turned rays."""
+    errors = []
+    for view in views:
+        rays = model.pixel_to_ray(view.image_points)
+        if not np.all(np.isfinite(rays)):
+            return np.inf
+        normalised, _ = _turned(rays)
+        if normalised is None:
+            errors.append(1.0)
+            continue
+        homography, _ = cv2.findHomography(view.object_points[:, :2], normalised, 0)
+        if homography is None:
+            errors.append(1.0)
+            continue
+        predicted = cv2.perspectiveTransform(view.object_points[:, None, :2], homography)
+        errors.append(np.sqrt(np.mean((predicted[:, 0] - normalised) ** 2)))
+    return float(np.median(errors))
+
+
+def initial_focal_length(views, cx, cy, width, height):
+    """
+    Equidistant focal length (px/rad) from the boards alone: no guess needed.
+
+    Searched from a half-diagonal field of 0.4 rad to 3.1 rad, then refined around the best.
+    """
+    family = OddPolynomialFamily(0)
+    half_diagonal = 0.5 * math.hypot(width, height)
+    candidates = np.geomspace(half_diagonal / 3.1, half_diagonal / 0.4, 36)
+
+    def score(f):
+        try:
+            model = family.model([f, cx, cy], width, height, MAX_INCIDENCE_RAD)
+        except ValueError:
+            return np.inf
+        return _planarity_error(model, views)
+    scores = np.array([score(f) for f in candidates])
+    best = int(np.argmin(scores))
+    fine = np.geomspace(candidates[max(best - 1, 0)], candidates[min(best + 1, 35)], 15)
+    fine_scores = np.array([score(f) for f in fine])
+    return float(fine[int(np.argmin(fine_scores))])
+
+
+def _stack(views):
+    counts = [len(v.image_points) for v in views]
+    owner = np.repeat(np.arange(len(views)), counts)
+    return owner, np.concatenate([v.object_points for v in views]), \
+        np.concatenate([v.image_points for v in views])
+
+
+def _project_views(family, lens, pose_block, owner, objects):
+    rotations = rodrigues_batch(pose_block[:, :3])
+    cam = np.einsum('nij,nj->ni', rotations[owner], objects) + pose_block[owner, 3:]
+    return family.project(lens, cam)
+
+
+def _robust_scale(residuals):
+    """Robust-loss scale (px) from the MAD of the residual components."""
+    sigma = 1.4826 * np.median(np.abs(residuals - np.median(residuals)))
+    return max(ROBUST_SCALE_SIGMAS * sigma, MIN_ROBUST_SCALE)
+
+
+@dataclass
+class BundleFit:
+    """Lens and board poses of one joint fit, with per-corner errors."""
+
+    lens: np.ndarray
+    poses: np.ndarray        # (V, 6) rvec, tvec
+    errors: np.ndarray       # (n,) px, per corner
+    per_view: np.ndarray     # (V,) RMS px
+    lens_std: np.ndarray = None
+
+    @property
+    def rms(self):
+        """RMS reprojection error over all corners, px."""
+        return float(np.sqrt(np.mean(self.errors ** 2)))
+
+
+def bundle(family, views, lens, poses, loss='soft_l1', f_scale=None, lens_std=False):
+    """Jointly fit ``family`` lens parameters and (V, 6) poses to the views' corners."""
+    owner, objects, observed = _stack(views)
+    n_lens = len(lens)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 6)
+
+    def residual(params):
+        return (_project_views(family, params[:n_lens], params[n_lens:].reshape(-1, 6), owner,
+                               objects) - observed).ravel()
+
+    x0 = np.concatenate([lens, poses.ravel()])
+    if f_scale is None:
+        f_scale = _robust_scale(residual(x0))
+    # Each residual depends on the lens and on its own view's pose only: the Jacobian is built
+    # by differences on the lens columns and on six pose columns shared by all views at once,
+    # and kept dense (a hundred columns) for the exact trust-region solver.
+    pose_columns = n_lens + 6 * np.repeat(owner, 2)[:, None] + np.arange(6)[None, :]
+    rows = np.arange(2 * len(observed))
+
+    def jacobian(params):
+        base = residual(params)
+        jac = np.zeros((len(base), len(params)))
+        steps = 1.5e-8 * np.maximum(1.0, np.abs(params))
+        for j in range(n_lens):
+            shifted = params.copy()
+            shifted[j] += steps[j]
+            jac[:, j] = (residual(shifted) - base) / steps[j]
+        for j in range(6):
+            shifted = params.copy()
+            shifted[n_lens + j::6] += steps[n_lens + j::6]
+            jac[rows, pose_columns[:, j]] = (residual(shifted) - base) / steps[pose_columns[:, j]]
+        return jac
+    lower = np.full(len(x0), -np.inf)
+    upper = np.full(len(x0), np.inf)
+    if hasattr(family, 'lower'):
+        lower[:n_lens], upper[:n_lens] = family.lower, family.upper
+        x0[:n_lens] = np.clip(x0[:n_lens], lower[:n_lens] + 1e-6, upper[:n_lens] - 1e-6)
+    result = least_squares(residual, x0, jac=jacobian, loss=loss, f_scale=f_scale,
+                           x_scale='jac', method='trf', tr_solver='exact',
+                           bounds=(lower, upper), max_nfev=200)
+    errors = np.linalg.norm(result.fun.reshape(-1, 2), axis=1)
+    per_view = np.sqrt(np.bincount(owner, errors ** 2, len(views)) / np.bincount(owner))
+    fit = BundleFit(result.x[:n_lens], result.x[n_lens:].reshape(-1, 6), errors, per_view)
+    if lens_std:
+        jac = result.jac
+        dof = max(len(result.fun) - len(x0), 1)
+        variance = float(np.sum(result.fun ** 2)) / dof
+        try:
+            covariance = np.linalg.pinv(jac.T @ jac) * variance
+            fit.lens_std = np.sqrt(np.maximum(np.diag(covariance)[:n_lens], 0.0))
+        except np.linalg.LinAlgError:
+            fit.lens_std = np.full(n_lens, np.nan)
+    return fit
+
+
+def fit_pose(family, lens, view, pose, f_scale):
+    """One board's pose with the lens held fixed. Returns (pose (6,), per-corner errors)."""
+    owner = np.zeros(len(view.image_points), dtype=int)
+
+    def residual(p):
+        return (_project_views(family, lens, p.reshape(1, 6), owner, view.object_points)
+                - view.image_points).ravel()
+    result = least_squares(residual, np.asarray(pose, float), loss='soft_l1', f_scale=f_scale,
+                           x_scale='jac', method='trf', max_nfev=200)
+    return result.x, np.linalg.norm(result.fun.reshape(-1, 2), axis=1)
+
+
+def _pose_from_model(family, lens, view, width, height):
+    try:
+        model = family.model(lens, width, height, math.pi * 0.75)
+    except ValueError:
+        return None
+    pose = initial_pose(model, view)
+    return None if pose is None else np.concatenate(pose)
+
+
+def cross_validate(family, views, fit, folds=HOLDOUT_FOLDS):
+    """
+    Compute per-view hold-out RMS (px) and all held-out corner errors.
+
+    Fold k holds out the views k, k + K, k + 2K, ... (deterministic, the same for every family).
+    """
+    n = len(views)
+    groups = [np.arange(i, n, min(folds, n)) for i in range(min(folds, n))]
+    per_view = np.full(n, np.nan)
+    errors = [None] * n
+    f_scale = _robust_scale(fit.errors)
+    for held in groups:
+        train = np.setdiff1d(np.arange(n), held)
+        trained = bundle(family, [views[i] for i in train], fit.lens, fit.poses[train],
+                         f_scale=f_scale)
+        for i in held:
+            _, corner_errors = fit_pose(family, trained.lens, views[i], fit.poses[i], f_scale)
+            per_view[i] = np.sqrt(np.mean(corner_errors ** 2))
+            errors[i] = corner_errors
+    return per_view, errors
+
+
+def _outlier_limit(per_view):
+    median = float(np.median(per_view))
+    sigma = 1.4826 * float(np.median(np.abs(per_view - median)))
+    return max(median + OUTLIER_SIGMAS * sigma, OUTLIER_RATIO * median)
+
+
+@dataclass
+class FamilyResult:
+    """One lens family fitted to the kept views, with its hold-out figures."""
+
+    family: object
+    fit: BundleFit
+    holdout_per_view: np.ndarray
+    holdout_rms: float
+
+
 @dataclass
 class CheckerboardCalibration:
-    camera_model: FisheyeModel
+    """The chosen lens, the views and every figure the calibration measured."""
+
+    camera_model: object
     views: list                        # all BoardViews, in input order
     used: list                         # indices of views in the final fit
     per_view_rms: dict                 # view name -> RMS px (final fit; NaN if rejected)
     rms_px: float
-    rejected: dict = field(default_factory=dict)   # view name -> reason
+    rejected: dict = field(default_factory=dict)   # view name -> reason (every dropped view)
     poses: dict = field(default_factory=dict)      # view name -> (rvec, tvec)
+    model: str = ''
+    holdout_rms_px: float = float('nan')
+    per_view_holdout_rms: dict = field(default_factory=dict)
+    families: dict = field(default_factory=dict)   # family name -> figures
+    parameter_std: dict = field(default_factory=dict)
+    corners: str = ''                               # which corner set: 'saddle' or 'detector'
 
     def summary(self):
-        return {'rms_px': self.rms_px, 'n_views': len(self.views), 'n_used': len(self.used),
-                'per_view': [{'name': v.name, 'status': v.status,
-                              'corners': 0 if v.image_points is None else int(len(v.image_points)),
-                              'rms_px': self.per_view_rms.get(v.name, float('nan')),
-                              'rejected': self.rejected.get(v.name, '')} for v in self.views],
+        """Return the figures as plain data (JSON / YAML)."""
+        per_view = []
+        for v in self.views:
+            per_view.append({
+                'name': v.name, 'status': v.status,
+                'corners': 0 if v.image_points is None else int(len(v.image_points)),
+                'partial': bool(v.partial),
+                'rms_px': self.per_view_rms.get(v.name, float('nan')),
+                'holdout_rms_px': self.per_view_holdout_rms.get(v.name, float('nan')),
+                'median_corner_quality': float(np.median(v.quality))
+                if v.quality is not None else float('nan'),
+                'rejected': self.rejected.get(v.name, '')})
+        return {'rms_px': self.rms_px, 'holdout_rms_px': self.holdout_rms_px,
+                'model': self.model, 'corners': self.corners,
+                'n_views': len(self.views), 'n_used': len(self.used),
+                'dropped_views': dict(self.rejected), 'models': self.families,
+                'parameter_std': self.parameter_std, 'per_view': per_view,
                 'camera_model': self.camera_model.to_dict()}
 
 
-def _bundle(views, lens, poses, n_k, loss):
-    counts = [len(v.image_points) for v in views]
-    owner = np.repeat(np.arange(len(views)), counts)
-    objects = np.concatenate([v.object_points for v in views])
-    observed = np.concatenate([v.image_points for v in views])
-    n_lens = 3 + n_k
+def _max_incidence(family, lens, views, used, fit):
+    """Largest incidence the lens model must cover: past every fitted corner, at least 92.5 deg."""
+    owner, objects, _ = _stack([views[i] for i in used])
+    rotations = rodrigues_batch(fit.poses[:, :3])
+    cam = np.einsum('nij,nj->ni', rotations[owner], objects) + fit.poses[owner, 3:]
+    seen = float(np.max(np.arctan2(np.hypot(cam[:, 0], cam[:, 1]), cam[:, 2])))
+    return max(MAX_INCIDENCE_RAD, min(seen + math.radians(1.0), math.radians(170.0)))
 
-    def residual(params):
-        rotations = rodrigues_batch(params[n_lens:].reshape(-1, 6)[:, :3])
-        translations = params[n_lens:].reshape(-1, 6)[:, 3:]
-        cam = np.einsum('nij,nj->ni', rotations[owner], objects) + translations[owner]
-        return (project_radial(params[:n_lens], cam) - observed).ravel()
 
-    x0 = np.concatenate([lens, np.concatenate([np.concatenate(p) for p in poses])])
-    # Each residual depends on the lens and on its own view's pose only.
-    sparsity = np.zeros((2 * len(observed), len(x0)), dtype=np.uint8)
-    sparsity[:, :n_lens] = 1
-    rows = np.arange(2 * len(observed))
-    for j in range(6):
-        sparsity[rows, n_lens + 6 * np.repeat(owner, 2) + j] = 1
-    result = least_squares(residual, x0, loss=loss, f_scale=0.5, jac_sparsity=sparsity,
-                           x_scale='jac',
-                           method='trf', max_nfev=200)
-    errors = np.linalg.norm(result.fun.reshape(-1, 2), axis=1)
-    per_view = np.sqrt(np.bincount(owner, errors ** 2) / np.bincount(owner))
-    poses = [(p[:3], p[3:]) for p in result.x[n_lens:].reshape(-1, 6)]
-    return result.x[:n_lens], poses, per_view, errors
+def _build_model(family, lens, width, height, limit):
+    """Build the family's model, max_incidence lowered until the mapping is one to one."""
+    while True:
+        try:
+            return family.model(lens, width, height, limit)
+        except ValueError:
+            if limit <= math.radians(60.0):
+                raise
+            limit -= math.radians(1.0)
+
+
+def _fit_family(family, views, used, start_lens, start_poses, folds):
+    kept = [views[i] for i in used]
+    fit = bundle(family, kept, start_lens, start_poses, lens_std=True)
+    holdout, _ = cross_validate(family, kept, fit, folds)
+    return FamilyResult(family, fit, holdout, float(np.sqrt(np.mean(holdout ** 2))))
 
 
 def calibrate_checkerboard(images, board, square, names=None, n_k=4, image_circle=None,
-                           max_view_rms_px=1.0, progress=None):
-    """Calibrate from a sequence of images of a (cols, rows) inner-corner board, square metres."""
+                           progress=None, families=('odd_polynomial_equidistant',
+                                                    'double_sphere'), folds=HOLDOUT_FOLDS):
+    """
+    Calibrate from a sequence of images of a (cols, rows) inner-corner board, square metres.
+
+    ``image_circle`` (cx, cy, radius) from elsewhere is used for the principal point start only;
+    ``families`` are the lens families to fit and choose between by hold-out RMS over ``folds``
+    folds of the views.
+    """
+    # The matrices are small: BLAS threads only contend with each other (10x slower on 2 cores).
+    with threadpool_limits(1):
+        return _calibrate(images, board, square, names, n_k, image_circle, progress, families,
+                          folds)
+
+
+def _calibrate(images, board, square, names, n_k, image_circle, progress, families, folds):
     images = list(images)
     names = list(names) if names is not None else ['view_%03d' % i for i in range(len(images))]
-    views = []
-    iterator = progress(list(zip(images, names))) if progress else zip(images, names)
-    circles = []
+    views, circles = [], []
     height = width = None
+    iterator = progress(list(zip(images, names))) if progress else zip(images, names)
     for image, name in iterator:
         view = detect_board(image, board, square, name)
         views.append(view)
@@ -199,40 +388,112 @@ def calibrate_checkerboard(images, board, square, names=None, n_k=4, image_circl
                     circles.append(estimate_image_circle(image))
                 except CalibrationInputError:
                     pass
+    rejected = {v.name: v.status for v in views if v.status != 'detected'}
     detected = [i for i, v in enumerate(views) if v.status == 'detected']
     if len(detected) < 3:
         raise CalibrationInputError('the board was found in %d of %d images; need at least 3'
                                     % (len(detected), len(views)))
-    if image_circle is None:
-        image_circle = np.median(np.array(circles), axis=0)
-    cx, cy, radius = image_circle
-    lens = np.zeros(3 + n_k)
-    lens[:3] = [radius / MAX_INCIDENCE_RAD, cx, cy]
-    rejected = {}
-    guess = FisheyeModel(lens[0], cx, cy, width=width, height=height)
+    if image_circle is not None:
+        centre = image_circle[:2]
+    elif circles:
+        centre = np.median(np.array(circles), axis=0)[:2]
+    else:
+        centre = None
+    return calibrate_views(views, width, height, centre, n_k, families, folds, rejected)
+
+
+def calibrate_views(views, width, height, centre=None, n_k=4,
+                    families=('odd_polynomial_equidistant', 'double_sphere'),
+                    folds=HOLDOUT_FOLDS, rejected=None):
+    """
+    Calibrate from BoardViews whose corners are found (status 'detected').
+
+    ``centre``: principal-point start (default: the image centre); ``rejected``: reasons for
+    views already dropped (kept in the result).
+    """
+    rejected = dict(rejected or {})
+    detected = [i for i, v in enumerate(views) if v.status == 'detected']
+    cx, cy = centre if centre is not None else ((width - 1) / 2.0, (height - 1) / 2.0)
+    f0 = initial_focal_length([views[i] for i in detected], cx, cy, width, height)
+    polynomial = OddPolynomialFamily(n_k)
+    guess = OddPolynomialFamily(0).model([f0, cx, cy], width, height, math.pi * 0.75)
     used, poses = [], []
     for i in detected:
         pose = initial_pose(guess, views[i])
         if pose is None:
-            rejected[views[i].name] = 'initial pose failed'
+            rejected[views[i].name] = 'initial pose failed (board spans a half space?)'
         else:
             used.append(i)
-            poses.append(pose)
-    # Robust pass, drop views that do not fit, then a plain least-squares pass.
-    lens, poses, per_view, _ = _bundle([views[i] for i in used], lens, poses, n_k, 'soft_l1')
-    limit = max(max_view_rms_px, 4.0 * np.median(per_view))
-    keep = per_view <= limit
-    for i, ok, value in zip(used, keep, per_view):
-        if not ok:
-            rejected[views[i].name] = 'view RMS %.2f px above %.2f px' % (value, limit)
-    used = [i for i, ok in zip(used, keep) if ok]
-    poses = [p for p, ok in zip(poses, keep) if ok]
+            poses.append(np.concatenate(pose))
     if len(used) < 3:
-        raise CalibrationInputError('only %d views fit consistently; need at least 3' % len(used))
-    lens, poses, per_view, errors = _bundle([views[i] for i in used], lens, poses, n_k, 'linear')
-    model = FisheyeModel(lens[0], lens[1], lens[2], k=lens[3:], width=width, height=height)
-    per_view_rms = {views[i].name: float(r) for i, r in zip(used, per_view)}
-    return CheckerboardCalibration(model, views, used, per_view_rms,
-                                   float(np.sqrt(np.mean(errors ** 2))),
-                                   rejected, {views[i].name: (p[0].tolist(), p[1].tolist())
-                                              for i, p in zip(used, poses)})
+        raise CalibrationInputError('only %d views give a board pose; need at least 3' % len(used))
+    # Equidistant first (3 lens parameters), then the full polynomial from there.
+    coarse = bundle(OddPolynomialFamily(0), [views[i] for i in used], np.array([f0, cx, cy]),
+                    poses)
+    lens = np.concatenate([coarse.lens, np.zeros(n_k)])
+    fits = {}
+    choices = ('detector', 'saddle') if all(views[i].saddle_points is not None for i in used) \
+        else ('given',)
+    for corners in choices:
+        for i in used:
+            views[i].use_corners(corners)
+        fits[corners] = bundle(polynomial, [views[i] for i in used], lens, coarse.poses)
+    corners = min(fits, key=lambda name: fits[name].rms)
+    for i in used:
+        views[i].use_corners(corners)
+    fit = fits[corners]
+    # Views rejected by their hold-out error, then the survivors refitted (twice at most). A
+    # view alone on a part of the field has a high hold-out error and fits well when included:
+    # it is kept; a view that is an outlier both held out and included is inconsistent data.
+    for _ in range(2):
+        holdout, _ = cross_validate(polynomial, [views[i] for i in used], fit, folds)
+        holdout_limit = _outlier_limit(holdout)
+        fit_limit = _outlier_limit(fit.per_view)
+        bad = (holdout > holdout_limit) & (fit.per_view > fit_limit)
+        if not np.any(bad) or len(used) - np.sum(bad) < 3:
+            break
+        for i, value, included in zip(np.array(used)[bad], holdout[bad], fit.per_view[bad]):
+            rejected[views[i].name] = (
+                'hold-out RMS %.3f px above %.3f px and RMS when included %.3f px above %.3f px '
+                '(median + %g robust sigmas of the views, at least %g x the median)'
+                % (value, holdout_limit, included, fit_limit, OUTLIER_SIGMAS, OUTLIER_RATIO))
+        used = [i for i, b in zip(used, bad) if not b]
+        fit = bundle(polynomial, [views[i] for i in used], fit.lens, fit.poses[~bad])
+    results = {}
+    for name in families:
+        family = polynomial if name == polynomial.name else FAMILIES[name]
+        if family is polynomial:
+            start = fit.lens
+        else:
+            start_model = _build_model(polynomial, fit.lens, width, height,
+                                       _max_incidence(polynomial, fit.lens, views, used, fit))
+            start = family.params_from_model(start_model)
+        try:
+            results[name] = _fit_family(family, views, used, start, fit.poses, folds)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+    ranked = sorted(results, key=lambda n: results[n].holdout_rms *
+                    (1.0 if n == polynomial.name else 1.0 + MODEL_MARGIN))
+    chosen = None
+    for name in ranked:
+        result = results[name]
+        limit = _max_incidence(result.family, result.fit.lens, views, used, result.fit)
+        try:
+            chosen = result, _build_model(result.family, result.fit.lens, width, height, limit)
+            break
+        except ValueError:
+            continue
+    if chosen is None:
+        raise CalibrationInputError('no lens model maps the fitted field one to one')
+    result, model = chosen
+    names_used = [views[i].name for i in used]
+    return CheckerboardCalibration(
+        model, views, used, dict(zip(names_used, map(float, result.fit.per_view))),
+        result.fit.rms, rejected,
+        {n: (p[:3].tolist(), p[3:].tolist()) for n, p in zip(names_used, result.fit.poses)},
+        model=result.family.name, holdout_rms_px=result.holdout_rms,
+        per_view_holdout_rms=dict(zip(names_used, map(float, result.holdout_per_view))),
+        families={n: {'rms_px': r.fit.rms, 'holdout_rms_px': r.holdout_rms}
+                  for n, r in results.items()},
+        parameter_std=dict(zip(result.family.parameter_names, map(float, result.fit.lens_std))),
+        corners=corners)

@@ -69,12 +69,18 @@ def camera_info_fields(model):
     ``equidistant`` is ROS's (and OpenCV's) Kannala-Brandt model theta_d = theta (1 + k1 theta^2
     + ... + k4 theta^8), the same polynomial as ours, so D = our k1..k4 (padded with zeros). It is
     an approximation in two ways: ROS consumers compute theta from a pinhole ray, so they cannot
-    use incidence >= 90 degrees, and coefficients past k4 are dropped.
+    use incidence >= 90 degrees, and coefficients past k4 are dropped. A double-sphere lens has
+    no ROS distortion model: ``double_sphere`` with D = [xi, alpha] (Usenko et al. 2018).
     """
-    k = list(model.k[:4]) + [0.0] * max(0, 4 - len(model.k))
-    f, cx, cy = model.f, model.cx, model.cy
-    return {'width': model.width, 'height': model.height, 'distortion_model': 'equidistant',
-            'd': [float(c) for c in k],
-            'k': [f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+    if getattr(model, 'model_name', '') == 'double_sphere':
+        fx, fy, distortion_model, d = model.fx, model.fy, 'double_sphere', [model.xi, model.alpha]
+    else:
+        fx = fy = model.f
+        distortion_model = 'equidistant'
+        d = list(model.k[:4]) + [0.0] * max(0, 4 - len(model.k))
+    cx, cy = model.cx, model.cy
+    return {'width': model.width, 'height': model.height, 'distortion_model': distortion_model,
+            'd': [float(c) for c in d],
+            'k': [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
             'r': [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            'p': [f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}
+            'p': [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}

@@ -2,9 +2,9 @@
 Beacon-map consistency of image candidates: which (A, B) pixel pair can be the two beacons.
 
 Colour alone cannot tell a beacon from a same-hue decoy. The geometry can: a candidate pixel gives
-a ray (omni_calib.fisheye_model.FisheyeModel), the ray's incidence angle omega and the beacon's
-known height above the lens give its horizontal range rho = (h - v) tan(omega) (paper §4.3, eq.
-10 with the NOTES.md correction), and two ranges with the azimuth difference dphi between the rays
+a ray (the camera model's pixel_to_ray, any family), the ray's incidence angle omega and the
+beacon's known height above the lens give its horizontal range rho = (h - v) tan(omega) (paper
+§4.3, eq. 10 with the NOTES.md correction), and two ranges with the azimuth difference dphi between the rays
 imply the horizontal distance between the two beacons,
 
     d^2 = rho_A^2 + rho_B^2 - 2 rho_A rho_B cos(dphi),
@@ -85,16 +85,24 @@ class PairConsistency:
         pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
         du, dv = pixels[:, 0] - self.model.cx, pixels[:, 1] - self.model.cy
         radius = np.hypot(du, dv)
-        omega = self.model.incidence_from_radius(radius)
-        # d omega / d r from the model's own polynomial: exact for any calibration.
-        domega_dr = 1.0 / (self.model.f * self.model._dtheta_d(omega))
+        # Incidence from the model's own unprojection (any model family), and d omega / d r by
+        # a central difference along the radial direction.
+        step = 0.25
+        direction = np.where((radius > 1e-9)[:, None],
+                             np.stack([du, dv], -1) / np.maximum(radius, 1e-9)[:, None],
+                             np.array([1.0, 0.0]))
+        probes = np.concatenate([pixels, pixels + step * direction, pixels - step * direction])
+        rays = self.model.pixel_to_ray(probes)
+        incidences = np.arccos(np.clip(rays[:, 2], -1.0, 1.0))
+        omega, outer, inner = incidences.reshape(3, -1)
+        domega_dr = np.abs(outer - inner) / (2 * step)
         height = self.map.height_above_lens(name)
         usable = np.isfinite(omega) & (omega < MAX_USABLE_INCIDENCE)
         safe = np.where(usable, omega, 0.0)
         rho = np.where(usable, height * np.tan(safe), np.nan)
         rho_sigma = height / np.cos(safe) ** 2 * domega_dr * self.pixel_sigma
         # The azimuth in the optical frame: a rotation of base_link's, so differences are kept.
-        azimuth = np.arctan2(dv, du)
+        azimuth = np.arctan2(rays[:len(pixels), 1], rays[:len(pixels), 0])
         return rho, rho_sigma, azimuth
 
     def normalised_errors(self, name_a, pixels_a, name_b, pixels_b):
