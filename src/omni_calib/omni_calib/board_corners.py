@@ -60,10 +60,11 @@ class BoardView:
 def _find_grid(gray, board, min_pattern):
     """(corners (rows*cols, 2), rows, cols, partial) or a status string."""
     try:
-        ok, corners = cv2.findChessboardCornersSB(gray, tuple(board),
-                                                  flags=DETECT_FLAGS & ~cv2.CALIB_CB_LARGER)
-        if ok and corners is not None:
-            return corners.reshape(-1, 2).astype(float), board[1], board[0], False
+        # The quick search first, the exhaustive one when it fails.
+        for flags in (cv2.CALIB_CB_ACCURACY, DETECT_FLAGS & ~cv2.CALIB_CB_LARGER):
+            ok, corners = cv2.findChessboardCornersSB(gray, tuple(board), flags=flags)
+            if ok and corners is not None:
+                return corners.reshape(-1, 2).astype(float), board[1], board[0], False
         ok, corners, meta = cv2.findChessboardCornersSBWithMeta(gray, tuple(min_pattern),
                                                                 flags=DETECT_FLAGS)
     except cv2.error as exc:

@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from threadpoolctl import threadpool_limits
 
 from omni_calib.board_corners import BoardView, detect_board  # noqa: F401 (re-exported)
 from omni_calib.fisheye_model import MAX_INCIDENCE_RAD
@@ -40,6 +39,7 @@ OUTLIER_RATIO = 3.0         # ... and above this multiple of the median hold-out
 ROBUST_SCALE_SIGMAS = 2.0   # robust-loss scale in robust sigmas of the corner residuals
 MIN_ROBUST_SCALE = 0.05     # px: below this the loss is all but L1 and converges slowly
 MODEL_MARGIN = 0.01         # another family must beat the odd polynomial by 1% hold-out RMS
+# (the nodes' fast scalar path and the ROS CameraInfo know the polynomial)
 
 
 def rodrigues_batch(rvecs):
@@ -189,46 +189,117 @@ def bundle(family, views, lens, poses, loss='soft_l1', f_scale=None, lens_std=Fa
     x0 = np.concatenate([lens, poses.ravel()])
     if f_scale is None:
         f_scale = _robust_scale(residual(x0))
-    # Each residual depends on the lens and on its own view's pose only: the Jacobian is built
-    # by differences on the lens columns and on six pose columns shared by all views at once,
-    # and kept dense (a hundred columns) for the exact trust-region solver.
-    pose_columns = n_lens + 6 * np.repeat(owner, 2)[:, None] + np.arange(6)[None, :]
-    rows = np.arange(2 * len(observed))
+    # Each residual depends on the lens and on its own view's pose only: the Jacobian is kept
+    # compact, (rows, n_lens) for the lens and (rows, 6) for the row's own pose, built by
+    # differences on the lens columns and on the six pose columns of all views at once.
+    row_view = np.repeat(owner, 2)
 
     def jacobian(params):
         base = residual(params)
-        jac = np.zeros((len(base), len(params)))
         steps = 1.5e-8 * np.maximum(1.0, np.abs(params))
+        lens_jac = np.empty((len(base), n_lens))
+        pose_jac = np.empty((len(base), 6))
         for j in range(n_lens):
             shifted = params.copy()
             shifted[j] += steps[j]
-            jac[:, j] = (residual(shifted) - base) / steps[j]
+            lens_jac[:, j] = (residual(shifted) - base) / steps[j]
         for j in range(6):
             shifted = params.copy()
             shifted[n_lens + j::6] += steps[n_lens + j::6]
-            jac[rows, pose_columns[:, j]] = (residual(shifted) - base) / steps[pose_columns[:, j]]
-        return jac
+            pose_jac[:, j] = (residual(shifted) - base) / steps[n_lens + j::6][row_view]
+        return lens_jac, pose_jac
     lower = np.full(len(x0), -np.inf)
     upper = np.full(len(x0), np.inf)
     if hasattr(family, 'lower'):
         lower[:n_lens], upper[:n_lens] = family.lower, family.upper
         x0[:n_lens] = np.clip(x0[:n_lens], lower[:n_lens] + 1e-6, upper[:n_lens] - 1e-6)
-    result = least_squares(residual, x0, jac=jacobian, loss=loss, f_scale=f_scale,
-                           x_scale='jac', method='trf', tr_solver='exact',
-                           bounds=(lower, upper), max_nfev=200)
-    errors = np.linalg.norm(result.fun.reshape(-1, 2), axis=1)
+    x, fun, normal = robust_levenberg_marquardt(residual, jacobian, row_view, x0, f_scale,
+                                                lower, upper, robust=loss != 'linear')
+    errors = np.linalg.norm(fun.reshape(-1, 2), axis=1)
     per_view = np.sqrt(np.bincount(owner, errors ** 2, len(views)) / np.bincount(owner))
-    fit = BundleFit(result.x[:n_lens], result.x[n_lens:].reshape(-1, 6), errors, per_view)
+    fit = BundleFit(x[:n_lens], x[n_lens:].reshape(-1, 6), errors, per_view)
     if lens_std:
-        jac = result.jac
-        dof = max(len(result.fun) - len(x0), 1)
-        variance = float(np.sum(result.fun ** 2)) / dof
-        try:
-            covariance = np.linalg.pinv(jac.T @ jac) * variance
-            fit.lens_std = np.sqrt(np.maximum(np.diag(covariance)[:n_lens], 0.0))
-        except np.linalg.LinAlgError:
-            fit.lens_std = np.full(n_lens, np.nan)
+        dof = max(len(fun) - len(x0), 1)
+        variance = float(np.sum(fun ** 2)) / dof
+        covariance = np.linalg.pinv(normal) * variance
+        fit.lens_std = np.sqrt(np.maximum(np.diag(covariance)[:n_lens], 0.0))
     return fit
+
+
+def _normal_equations(lens_jac, pose_jac, row_view, weights, fun):
+    """
+    Assemble J^T W J and J^T W f of the block-arrow problem (lens + one pose per view).
+
+    einsum and bincount, not BLAS: on a busy machine threaded BLAS on these small matrices
+    spends its time waiting for cores.
+    """
+    n_lens, n_views = lens_jac.shape[1], int(row_view.max()) + 1
+    size = n_lens + 6 * n_views
+    normal = np.zeros((size, size))
+    weighted_fun = weights * fun
+    normal[:n_lens, :n_lens] = np.einsum('ri,r,rj->ij', lens_jac, weights, lens_jac)
+    cross = np.einsum('ri,r,rj->rij', lens_jac, weights, pose_jac).reshape(len(fun), -1)
+    blocks = np.einsum('ri,r,rj->rij', pose_jac, weights, pose_jac).reshape(len(fun), -1)
+    gradient = np.zeros(size)
+    gradient[:n_lens] = np.einsum('ri,r->i', lens_jac, weighted_fun)
+    for v in range(n_views):
+        rows = row_view == v
+        columns = slice(n_lens + 6 * v, n_lens + 6 * v + 6)
+        normal[:n_lens, columns] = cross[rows].sum(axis=0).reshape(n_lens, 6)
+        normal[columns, :n_lens] = normal[:n_lens, columns].T
+        normal[columns, columns] = blocks[rows].sum(axis=0).reshape(6, 6)
+        gradient[columns] = np.einsum('ri,r->i', pose_jac[rows], weighted_fun[rows])
+    return normal, gradient
+
+
+def robust_levenberg_marquardt(residual, jacobian, row_view, x0, scale, lower, upper,
+                               robust=True, max_iterations=100):
+    """
+    Minimise sum rho(|e_i|^2 / scale^2) over corners by Levenberg-Marquardt.
+
+    rho is the pseudo-Huber loss 2 (sqrt(1 + s) - 1) (scipy's soft_l1) when ``robust``, else
+    s; each iteration reweights the corners by rho'(s) (iteratively reweighted least squares)
+    and solves the damped normal equations of about a hundred unknowns. Returns (x, residuals,
+    the weighted normal matrix J^T W J at the solution).
+    """
+    def corner_s(fun):
+        return np.sum(fun.reshape(-1, 2) ** 2, axis=1) / scale ** 2
+
+    def cost(fun):
+        s = corner_s(fun)
+        return float(np.sum(2.0 * (np.sqrt(1.0 + s) - 1.0) if robust else s))
+
+    x = np.clip(x0, lower, upper)
+    fun = residual(x)
+    current = cost(fun)
+    damping = 1e-3
+    normal = None
+    for _ in range(max_iterations):
+        weights = np.repeat(1.0 / np.sqrt(1.0 + corner_s(fun)) if robust
+                            else np.ones(len(fun) // 2), 2)
+        normal, gradient = _normal_equations(*jacobian(x), row_view, weights, fun)
+        diagonal = np.maximum(np.diag(normal), 1e-12)
+        improved = converged = False
+        for _ in range(12):
+            try:
+                step = -np.linalg.solve(normal + damping * np.diag(diagonal), gradient)
+            except np.linalg.LinAlgError:
+                damping *= 10.0
+                continue
+            candidate = np.clip(x + step, lower, upper)
+            trial = residual(candidate)
+            trial_cost = cost(trial) if np.all(np.isfinite(trial)) else np.inf
+            if trial_cost < current:
+                improved = True
+                converged = current - trial_cost <= 1e-10 * max(current, 1e-12) or \
+                    np.max(np.abs(candidate - x) / np.maximum(np.abs(x), 1e-3)) < 1e-9
+                x, fun, current = candidate, trial, trial_cost
+                damping = max(damping / 3.0, 1e-9)
+                break
+            damping *= 4.0
+        if not improved or converged:
+            break
+    return x, fun, normal
 
 
 def fit_pose(family, lens, view, pose, f_scale):
@@ -366,13 +437,6 @@ def calibrate_checkerboard(images, board, square, names=None, n_k=4, image_circl
     ``families`` are the lens families to fit and choose between by hold-out RMS over ``folds``
     folds of the views.
     """
-    # The matrices are small: BLAS threads only contend with each other (10x slower on 2 cores).
-    with threadpool_limits(1):
-        return _calibrate(images, board, square, names, n_k, image_circle, progress, families,
-                          folds)
-
-
-def _calibrate(images, board, square, names, n_k, image_circle, progress, families, folds):
     images = list(images)
     names = list(names) if names is not None else ['view_%03d' % i for i in range(len(images))]
     views, circles = [], []
@@ -459,21 +523,27 @@ def calibrate_views(views, width, height, centre=None, n_k=4,
                 % (value, holdout_limit, included, fit_limit, OUTLIER_SIGMAS, OUTLIER_RATIO))
         used = [i for i, b in zip(used, bad) if not b]
         fit = bundle(polynomial, [views[i] for i in used], fit.lens, fit.poses[~bad])
-    results = {}
+    # Candidates: the odd polynomial with 4, 3 and 2 coefficients (fewer extrapolate better
+    # when the views cover little of the rim) and the other families; hold-out RMS decides.
+    candidates = []
     for name in families:
-        family = polynomial if name == polynomial.name else FAMILIES[name]
-        if family is polynomial:
-            start = fit.lens
+        if name == polynomial.name:
+            for count in range(n_k, max(n_k - 3, 1), -1):
+                label = name if count == n_k else '%s (k1..k%d)' % (name, count)
+                candidates.append((label, OddPolynomialFamily(count), fit.lens[:3 + count]))
         else:
             start_model = _build_model(polynomial, fit.lens, width, height,
                                        _max_incidence(polynomial, fit.lens, views, used, fit))
-            start = family.params_from_model(start_model)
+            candidates.append((name, FAMILIES[name],
+                               FAMILIES[name].params_from_model(start_model)))
+    results = {}
+    for label, family, start in candidates:
         try:
-            results[name] = _fit_family(family, views, used, start, fit.poses, folds)
+            results[label] = _fit_family(family, views, used, start, fit.poses, folds)
         except (ValueError, np.linalg.LinAlgError):
             continue
     ranked = sorted(results, key=lambda n: results[n].holdout_rms *
-                    (1.0 if n == polynomial.name else 1.0 + MODEL_MARGIN))
+                    (1.0 if results[n].family.name == polynomial.name else 1.0 + MODEL_MARGIN))
     chosen = None
     for name in ranked:
         result = results[name]

@@ -42,7 +42,7 @@ def test_round_trip(saved):
     rays = model.pixel_to_ray(points)
     np.testing.assert_allclose(model.ray_to_pixel(rays), points, atol=1e-9)
     text = open(saved).read()
-    assert 'schema_version: 2' in text and 'camera_model' in text   # human-readable
+    assert 'schema_version: 3' in text and 'camera_model' in text   # human-readable
 
 
 def test_residual_form_round_trip(tmp_path):
@@ -83,7 +83,7 @@ def rewrite(path, mutate):
 
 
 @pytest.mark.parametrize('mutate, message', [
-    (lambda d: d.update(schema_version=7), 'schema_version must be one of 1, 2'),
+    (lambda d: d.update(schema_version=7), 'schema_version must be one of 1, 2, 3'),
     (lambda d: d.pop('camera_model'), 'missing section camera_model'),
     (lambda d: d['camera_model'].pop('f'), "missing field 'f'"),
     (lambda d: d['camera_model'].update(f='wide'), 'camera_model.f must be a number'),

@@ -9,6 +9,8 @@ than the ones we fit) both calibrations see the same images; per method:
 - ``rms_px``: reprojection RMS over the views it used (in-sample);
 - ``holdout_rms_px``: leave-views-out (5 folds, view k in fold k mod 5, for both): lens
   from the other views, the held-out board's pose alone fitted, RMS of its corners;
+- ``holdout_common_rms_px``: the same, over the views both methods used (OpenCV cannot take
+  partial boards or views past 90 degrees, and such views have the largest hold-out errors);
 - ``corner_truth_rms_px``: the fitted board corners (lens + pose) against the true corners;
 - ``ray_truth_rms_px``: the fitted lens against the true lens: true rays up to 85 degrees
   incidence projected by both (both methods' domain; ours also past 90);
@@ -16,10 +18,13 @@ than the ones we fit) both calibrations see the same images; per method:
 
 OpenCV gets its usual pipeline at its best: corners from findChessboardCorners + cornerSubPix
 (windows 3, 5, 7, 11 px) or findChessboardCornersSB, several focal guesses (and its default
-initialisation), views it calls ill-conditioned dropped; the candidate with the lowest in-sample
-RMS is reported (what a user would pick).
+initialisation), views it calls ill-conditioned dropped (and, when it names none, the view
+reaching farthest from the image centre, until it calibrates), with and without its condition
+check; of the candidates that converged (RMS < 1 px) the one keeping the most views, then with
+the lowest in-sample RMS, is reported (what a user would pick).
 """
 import argparse
+import itertools
 import json
 import math
 import sys
@@ -33,6 +38,7 @@ FOLDS = 5
 SUBPIX_WINDOWS = (3, 5, 7, 11)
 FOCAL_FRACTIONS = (None, 0.2, 0.3, 0.45)     # focal guess as a fraction of the image width
 TRUTH_INCIDENCE_DEG = 85.0
+MAX_CONVERGED_RMS_PX = 1.0
 
 
 def _match_truth(points, truth_pixels, tolerance=3.0):
@@ -64,11 +70,11 @@ def opencv_corners(gray, board, window):
     return refined.reshape(1, -1, 2).astype(np.float64)
 
 
-def _fisheye_calibrate(objects, points, size, focal):
-    """cv2.fisheye.calibrate, dropping the views it calls ill-conditioned. (rms, K, D, keep)."""
+def _fisheye_calibrate(objects, points, size, focal, check=True):
+    """Run cv2.fisheye.calibrate, dropping views it cannot take: (rms, K, D, keep, rvecs, t)."""
     keep = list(range(len(objects)))
     flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW | \
-        cv2.fisheye.CALIB_CHECK_COND
+        (cv2.fisheye.CALIB_CHECK_COND if check else 0)
     while len(keep) >= 3:
         camera = np.eye(3)
         if focal is not None:
@@ -83,18 +89,30 @@ def _fisheye_calibrate(objects, points, size, focal):
         except cv2.error as exc:
             text = str(exc)
             marker = 'input array '
-            if marker not in text:
-                return None
-            bad = int(text.split(marker)[1].split()[0].rstrip('.'))
-            keep.pop(bad)
+            named = text.split(marker)[1].split()[0].rstrip('.:') if marker in text else ''
+            if named.isdigit() and int(named) < len(keep):
+                keep.pop(int(named))
+            else:
+                # No view named (e.g. points past 90 degrees it cannot undistort for the initial
+                # pose): drop the view reaching farthest from the image centre, as a user would.
+                reach = [np.max(np.hypot(points[i][..., 0] - size[0] / 2,
+                                         points[i][..., 1] - size[1] / 2)) for i in keep]
+                keep.pop(int(np.argmax(reach)))
     return None
 
 
-def _fisheye_pose_errors(camera, distortion, objects, points):
-    """Pose of one board with the lens fixed (PnP, then least squares); corner errors px."""
-    ok, rvec, tvec = cv2.fisheye.solvePnP(objects, points, camera, distortion)
+def _fisheye_pose_errors(camera, distortion, objects, points, start):
+    """
+    Fit one board's pose with the lens fixed (PnP, then least squares); corner errors px.
+
+    ``start`` (rvec, tvec) is used when OpenCV's PnP fails on the view.
+    """
+    try:
+        ok, rvec, tvec = cv2.fisheye.solvePnP(objects, points, camera, distortion)
+    except cv2.error:
+        ok = False
     if not ok:
-        return None
+        rvec, tvec = (np.asarray(v, float) for v in start)
 
     def residual(pose):
         projected, _ = cv2.fisheye.projectPoints(objects, pose[:3], pose[3:], camera, distortion)
@@ -120,36 +138,41 @@ def opencv_run(images, board, square, truths, lens, folds):
         indices = [i for i, _ in found]
         points = [c for _, c in found]
         objects = [grid] * len(points)
-        for fraction in FOCAL_FRACTIONS:
+        for fraction, check in itertools.product(FOCAL_FRACTIONS, (True, False)):
             focal = None if fraction is None else fraction * size[0]
-            calibrated = _fisheye_calibrate(objects, points, size, focal)
+            calibrated = _fisheye_calibrate(objects, points, size, focal, check)
             if calibrated is None:
                 continue
             rms, camera, distortion, keep, rvecs, tvecs = calibrated
-            if best is None or rms < best['rms_px']:
+            # A fit above 1 px RMS has diverged; of the others the most views first (a fit of
+            # three views is not a better calibration), then the lowest RMS.
+            if not rms < MAX_CONVERGED_RMS_PX:
+                continue
+            if best is None or (-len(keep), rms) < (-len(best['views']), best['rms_px']):
                 best = dict(rms_px=float(rms), camera=camera, distortion=distortion,
                             views=[indices[k] for k in keep],
                             points=[points[k] for k in keep], rvecs=rvecs, tvecs=tvecs,
-                            window=window, focal_guess=focal)
+                            window=window, focal_guess=focal, check=check)
     if best is None:
         return {'method': 'cv2.fisheye', 'failed': True}
     elapsed = time.perf_counter() - started
     views, points = best['views'], best['points']
     # Hold-out folds as ours: fold k holds out the used views k, k + 5, ...
-    holdout = []
+    holdout, holdout_per_view = [], {}
     for fold in range(folds):
         held = [k for k in range(len(views)) if k % folds == fold]
         train = [k for k in range(len(views)) if k % folds != fold]
         if not held or len(train) < 3:
             continue
         calibrated = _fisheye_calibrate([grid] * len(train), [points[k] for k in train], size,
-                                        best['focal_guess'])
+                                        best['focal_guess'], best['check'])
         if calibrated is None:
             continue
         for k in held:
-            errors = _fisheye_pose_errors(calibrated[1], calibrated[2], grid, points[k])
-            if errors is not None:
-                holdout.append(errors)
+            errors = _fisheye_pose_errors(calibrated[1], calibrated[2], grid, points[k],
+                                          (best['rvecs'][k], best['tvecs'][k]))
+            holdout.append(errors)
+            holdout_per_view[views[k]] = errors
     corner_truth, detected_truth = [], []
     for k, i in enumerate(views):
         truth = np.array(truths[i]['corners_px'])
@@ -170,7 +193,7 @@ def opencv_run(images, board, square, truths, lens, folds):
             'detected_truth_rms_px': _rms(detected_truth), 'seconds': elapsed,
             'corners': 'cornerSubPix %s' % best['window'] if best['window'] != 'sb'
             else 'findChessboardCornersSB',
-            'focal_guess': best['focal_guess']}
+            'focal_guess': best['focal_guess'], 'holdout_per_view': holdout_per_view}
 
 
 def _truth_rays(max_deg):
@@ -201,7 +224,11 @@ def ours_run(images, board, square, truths, lens, folds):
         detected_truth.append(np.linalg.norm(view.image_points[ok] - truth[match[ok]], axis=1))
     rays = _truth_rays(TRUTH_INCIDENCE_DEG)
     ray_errors = np.linalg.norm(model.ray_to_pixel(rays) - lens.ray_to_pixel(rays), axis=1)
+    holdout_per_view = {i: np.full(len(result.views[i].image_points),
+                                   result.per_view_holdout_rms[result.views[i].name])
+                        for i in result.used}
     return {'method': 'ours', 'views_used': len(result.used), 'rms_px': result.rms_px,
+            'holdout_per_view': holdout_per_view,
             'holdout_rms_px': result.holdout_rms_px,
             'corner_truth_rms_px': _rms(corner_truth), 'ray_truth_rms_px': _rms([ray_errors]),
             'detected_truth_rms_px': _rms(detected_truth), 'seconds': elapsed,
@@ -214,13 +241,25 @@ def bench_set(name, n_views=None, folds=FOLDS):
     from omni_sim.lens_lab.hard_checkerboards import HARD_SETS, render_set
     images, truths, lens = render_set(name, n_views=n_views)
     board, square = HARD_SETS[name]['board'], HARD_SETS[name]['square']
-    return {'set': name, 'views': len(images), 'size': [lens.width, lens.height],
-            'ours': ours_run(images, board, square, truths, lens, folds),
-            'opencv': opencv_run(images, board, square, truths, lens, folds)}
+    return compare(name, images, board, square, truths, lens, folds)
 
 
-COLUMNS = ('views_used', 'rms_px', 'holdout_rms_px', 'corner_truth_rms_px', 'ray_truth_rms_px',
-           'detected_truth_rms_px', 'seconds')
+def compare(name, images, board, square, truths, lens, folds=FOLDS):
+    """Both methods on the same images, with the hold-out RMS on the views both used."""
+    entry = {'set': name, 'views': len(images), 'size': [lens.width, lens.height],
+             'ours': ours_run(images, board, square, truths, lens, folds),
+             'opencv': opencv_run(images, board, square, truths, lens, folds)}
+    common = set(entry['ours']['holdout_per_view']) & \
+        set(entry['opencv'].get('holdout_per_view', {}))
+    for key in ('ours', 'opencv'):
+        per_view = entry[key].pop('holdout_per_view', {})
+        entry[key]['holdout_common_rms_px'] = _rms([per_view[i] for i in sorted(common)])
+    entry['common_views'] = len(common)
+    return entry
+
+
+COLUMNS = ('views_used', 'rms_px', 'holdout_rms_px', 'holdout_common_rms_px',
+           'corner_truth_rms_px', 'ray_truth_rms_px', 'detected_truth_rms_px', 'seconds')
 
 
 def format_table(results):

@@ -74,6 +74,13 @@ def test_checkerboard_folder_run(image_files, tmp_path):
     assert sum(1 for v in data['views'] if v['rms_px'] is not None) >= 6   # per-view figures
     assert 'overall reprojection RMS' in result.stdout
     assert load_calibration(str(out)).svr is None
+    # The JSON names the chosen model, its hold-out RMS and a reason for every dropped view.
+    assert data['model'] in ('odd_polynomial_equidistant', 'double_sphere')
+    assert data['model'] == load_calibration(str(out)).camera_model.to_dict()['model']
+    assert 0 < data['holdout_rms_px'] <= 0.2
+    assert 'broken.png' in data['dropped_views']
+    assert all(data['dropped_views'].get(v['name']) for v in data['views']
+               if v['status'] != 'detected' or v['rms_px'] is None)
 
 
 @pytest.mark.parametrize('args, message', [
