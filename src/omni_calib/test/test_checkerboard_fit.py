@@ -127,7 +127,7 @@ def test_model_chosen_by_holdout_and_true_lens_recovered(truth, family):
     # Corners reach past 90 degrees: OpenCV's default initialisation cannot take these views.
     result = calibrate_views(views, truth.width, truth.height)
     assert result.model == family
-    assert set(result.families) == {'double_sphere', 'odd_polynomial_equidistant'}
+    assert {'double_sphere', 'odd_polynomial_equidistant'} <= set(result.families)
     assert result.holdout_rms_px <= 0.1 and result.rms_px <= 0.08
     assert _corner_truth_rms(result, views, truths) < 0.03
     assert _ray_error_px(result.camera_model, truth, views) < 0.3

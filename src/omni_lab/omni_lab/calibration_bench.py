@@ -121,7 +121,8 @@ def _fisheye_pose_errors(camera, distortion, objects, points, start):
     return np.linalg.norm(fit.fun.reshape(-1, 2), axis=1)
 
 
-def opencv_run(images, board, square, truths, lens, folds):
+def opencv_run(images, board, square, truths, lens, folds, windows=SUBPIX_WINDOWS + ('sb',),
+               focal_fractions=FOCAL_FRACTIONS):
     """Best OpenCV candidate on these images, with its figures (dict)."""
     cols, rows = board
     grid = np.zeros((1, rows * cols, 3))
@@ -130,7 +131,7 @@ def opencv_run(images, board, square, truths, lens, folds):
     size = (grays[0].shape[1], grays[0].shape[0])
     best = None
     started = time.perf_counter()
-    for window in SUBPIX_WINDOWS + ('sb',):
+    for window in windows:
         found = [(i, opencv_corners(g, board, window)) for i, g in enumerate(grays)]
         found = [(i, c) for i, c in found if c is not None]
         if len(found) < 3:
@@ -138,7 +139,7 @@ def opencv_run(images, board, square, truths, lens, folds):
         indices = [i for i, _ in found]
         points = [c for _, c in found]
         objects = [grid] * len(points)
-        for fraction, check in itertools.product(FOCAL_FRACTIONS, (True, False)):
+        for fraction, check in itertools.product(focal_fractions, (True, False)):
             focal = None if fraction is None else fraction * size[0]
             calibrated = _fisheye_calibrate(objects, points, size, focal, check)
             if calibrated is None:
@@ -244,11 +245,11 @@ def bench_set(name, n_views=None, folds=FOLDS):
     return compare(name, images, board, square, truths, lens, folds)
 
 
-def compare(name, images, board, square, truths, lens, folds=FOLDS):
+def compare(name, images, board, square, truths, lens, folds=FOLDS, **opencv_options):
     """Both methods on the same images, with the hold-out RMS on the views both used."""
     entry = {'set': name, 'views': len(images), 'size': [lens.width, lens.height],
              'ours': ours_run(images, board, square, truths, lens, folds),
-             'opencv': opencv_run(images, board, square, truths, lens, folds)}
+             'opencv': opencv_run(images, board, square, truths, lens, folds, **opencv_options)}
     common = set(entry['ours']['holdout_per_view']) & \
         set(entry['opencv'].get('holdout_per_view', {}))
     for key in ('ours', 'opencv'):

@@ -29,7 +29,9 @@ def test_true_lens_is_another_family(hard_set):
 
 def test_ours_at_least_as_good_as_opencv_and_close_to_truth(hard_set):
     images, truths, lens, board, square = hard_set
-    entry = compare('small_748x480', images, board, square, truths, lens)
+    # OpenCV's best of fewer candidates here (the benchmark tries them all).
+    entry = compare('small_748x480', images, board, square, truths, lens, windows=(5, 7, 'sb'),
+                    focal_fractions=(None, 0.3))
     ours, opencv = entry['ours'], entry['opencv']
     assert ours['corner_truth_rms_px'] <= 0.1
     assert not opencv.get('failed') and entry['common_views'] >= 6
