@@ -4,8 +4,8 @@ Beacon-map consistency of image candidates: which (A, B) pixel pair can be the t
 Colour alone cannot tell a beacon from a same-hue decoy. The geometry can: a candidate pixel gives
 a ray (the camera model's pixel_to_ray, any family), the ray's incidence angle omega and the
 beacon's known height above the lens give its horizontal range rho = (h - v) tan(omega) (paper
-§4.3, eq. 10 with the NOTES.md correction), and two ranges with the azimuth difference dphi between the rays
-imply the horizontal distance between the two beacons,
+§4.3, eq. 10 with the NOTES.md correction), and two ranges with the azimuth difference dphi
+between the rays imply the horizontal distance between the two beacons,
 
     d^2 = rho_A^2 + rho_B^2 - 2 rho_A rho_B cos(dphi),
 
@@ -91,11 +91,13 @@ class PairConsistency:
         direction = np.where((radius > 1e-9)[:, None],
                              np.stack([du, dv], -1) / np.maximum(radius, 1e-9)[:, None],
                              np.array([1.0, 0.0]))
-        probes = np.concatenate([pixels, pixels + step * direction, pixels - step * direction])
+        inward = np.minimum(step, radius)          # one-sided at the principal point
+        probes = np.concatenate([pixels, pixels + step * direction,
+                                 pixels - inward[:, None] * direction])
         rays = self.model.pixel_to_ray(probes)
         incidences = np.arccos(np.clip(rays[:, 2], -1.0, 1.0))
         omega, outer, inner = incidences.reshape(3, -1)
-        domega_dr = np.abs(outer - inner) / (2 * step)
+        domega_dr = np.abs(outer - inner) / (step + inward)
         height = self.map.height_above_lens(name)
         usable = np.isfinite(omega) & (omega < MAX_USABLE_INCIDENCE)
         safe = np.where(usable, omega, 0.0)
