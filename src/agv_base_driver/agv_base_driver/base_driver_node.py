@@ -16,39 +16,24 @@ from sensor_msgs.msg import BatteryState, JointState, Range
 from std_msgs.msg import Bool
 
 from agv_base_driver import protocol as p
-from agv_base_driver.driver_core import DISCONNECTED, HANDSHAKE, SILENT, DriverConfig, DriverCore
+from agv_base_driver.driver_core import (DISCONNECTED, DRIVER_PARAMETERS, HANDSHAKE, SILENT,
+                                         DriverConfig, DriverCore)
+from agv_base_driver.robot_parameters import (RANGE_SENSOR_PARAMETERS, SERVO_PARAMETERS,
+                                              WHEEL_GEOMETRY_PARAMETERS)
 from agv_base_driver.serial_link import SerialLink
+from omni_common.angles import set_yaw
 from omni_common.diagnostics import ERROR, OK, STALE, WARN, DiagnosticsReporter
 from omni_common.node_main import run_node
-from omni_common.params import ParamSpec, ParameterError, declare_parameters
+from omni_common.params import ParamSpec, ParameterError, config_from, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 
 SPECS = [
     ParamSpec('port', '/dev/ttyACM0',
               'serial device of the motor controller (a stable symlink is best)'),
     ParamSpec('baudrate', 115200, 'serial baud rate', 1200, 4000000),
-    ParamSpec('wheel_radius', 0.075, 'wheel radius (m)', 0.01, 1.0),
-    ParamSpec('track_width', 0.40, 'distance between the wheel contact points (m)', 0.05, 5.0),
-    ParamSpec('ticks_per_rev', 4096,
-              'encoder ticks per wheel revolution (after quadrature)', 1, 10 ** 7),
-    ParamSpec('max_linear_velocity', 1.0, 'forward/backward speed limit (m/s)', 0.0, 10.0),
-    ParamSpec('max_angular_velocity', 2.0, 'turn rate limit (rad/s)', 0.0, 20.0),
-    ParamSpec('max_linear_acceleration', 1.0,
-              'linear acceleration limit (m/s^2); 0 = no ramp', 0.0, 50.0),
-    ParamSpec('max_angular_acceleration', 3.0,
-              'angular acceleration limit (rad/s^2); 0 = no ramp', 0.0, 100.0),
-    ParamSpec('max_wheel_speed', 20.0,
-              'wheel speed limit, both wheels scaled to keep the curvature (rad/s)', 0.1, 1000.0),
-    ParamSpec('command_rate', 20.0,
-              'rate wheel commands are sent to the controller (Hz)', 5.0, 500.0),
-    ParamSpec('cmd_vel_timeout', 0.5,
-              'send zero velocity when cmd_vel is older than this (s); 0 disables the watchdog',
-              0.0, 60.0),
+] + WHEEL_GEOMETRY_PARAMETERS + DRIVER_PARAMETERS + SERVO_PARAMETERS + [
     ParamSpec('use_stamped_cmd_vel', False,
               'subscribe geometry_msgs/TwistStamped instead of Twist'),
-    ParamSpec('heartbeat_rate', 5.0, 'heartbeat frames per second', 0.5, 100.0),
-    ParamSpec('link_timeout', 0.5,
-              'no valid frame for this long = link lost, diagnostics ERROR (s)', 0.05, 10.0),
     ParamSpec('silent_reopen_timeout', 3.0,
               'reopen the port after the controller was silent this long (s)', 0.1, 60.0),
     ParamSpec('reconnect_initial_backoff', 0.1,
@@ -57,18 +42,7 @@ SPECS = [
     ParamSpec('poll_rate', 100.0, 'serial read rate (Hz)', 10.0, 1000.0),
     ParamSpec('odom_frame_id', 'odom', 'frame of the odometry pose'),
     ParamSpec('base_frame_id', 'base_link', 'child frame of the odometry'),
-    ParamSpec('wheel_variance_per_meter', 1e-4,
-              'wheel travel variance per metre rolled (m^2/m), drives the odom covariance',
-              0.0, 1.0),
-    ParamSpec('wheel_speed_variance', 1e-4,
-              'wheel speed measurement variance ((rad/s)^2)', 0.0, 100.0),
-    ParamSpec('auto_enable', True, 'enable the drive after each handshake'),
-    ParamSpec('servo_count', 2, 'servo channels the controller has', 0, 16),
-    ParamSpec('servo_min_angle', -0.5 * math.pi, 'servo lower limit (rad)', -math.pi, math.pi),
-    ParamSpec('servo_max_angle', 0.5 * math.pi, 'servo upper limit (rad)', -math.pi, math.pi),
-    ParamSpec('range_min', 0.02, 'ultrasonic minimum range (m)', 0.0, 10.0),
-    ParamSpec('range_max', 4.0, 'ultrasonic maximum range (m)', 0.05, 60.0),
-    ParamSpec('range_field_of_view', 0.5, 'ultrasonic cone full angle (rad)', 0.01, 3.14),
+] + RANGE_SENSOR_PARAMETERS + [
     ParamSpec('bumper_distance', 0.01,
               'bumper switch travel, a fixed-distance Range (m)', 0.0, 1.0),
     ParamSpec('battery_warn_voltage', 22.5,
@@ -95,18 +69,7 @@ class BaseDriverNode(Node):
         if prm.range_min >= prm.range_max:
             raise ParameterError('range_min must be below range_max')
         self.prm = prm
-        self.core = DriverCore(DriverConfig(
-            wheel_radius=prm.wheel_radius, track_width=prm.track_width,
-            ticks_per_rev=prm.ticks_per_rev, max_linear_velocity=prm.max_linear_velocity,
-            max_angular_velocity=prm.max_angular_velocity,
-            max_linear_acceleration=prm.max_linear_acceleration,
-            max_angular_acceleration=prm.max_angular_acceleration,
-            max_wheel_speed=prm.max_wheel_speed, command_period=1.0 / prm.command_rate,
-            cmd_vel_timeout=prm.cmd_vel_timeout, heartbeat_period=1.0 / prm.heartbeat_rate,
-            link_timeout=prm.link_timeout, wheel_variance_per_meter=prm.wheel_variance_per_meter,
-            wheel_speed_variance=prm.wheel_speed_variance, auto_enable=prm.auto_enable,
-            servo_count=prm.servo_count, servo_min_angle=prm.servo_min_angle,
-            servo_max_angle=prm.servo_max_angle))
+        self.core = DriverCore(config_from(DriverConfig, prm))
         self.link = SerialLink(prm.port, prm.baudrate, prm.reconnect_initial_backoff,
                                prm.reconnect_max_backoff)
         self.diagnostics = DiagnosticsReporter(self, 'base_driver', hardware_id=prm.port,
@@ -236,8 +199,7 @@ class BaseDriverNode(Node):
         msg.child_frame_id = self.prm.base_frame_id
         msg.pose.pose.position.x = float(odom_state.x)
         msg.pose.pose.position.y = float(odom_state.y)
-        msg.pose.pose.orientation.z = math.sin(0.5 * odom_state.yaw)
-        msg.pose.pose.orientation.w = math.cos(0.5 * odom_state.yaw)
+        set_yaw(msg.pose.pose.orientation, odom_state.yaw)
         msg.pose.covariance = odom_state.pose_covariance_6x6().ravel().tolist()
         msg.twist.twist.linear.x = float(odom_state.v)
         msg.twist.twist.angular.z = float(odom_state.w)

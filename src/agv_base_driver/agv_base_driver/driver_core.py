@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 from agv_base_driver import protocol as p
 from agv_base_driver.kinematics import CommandShaper, DiffDriveGeometry, WheelOdometry, tick_delta
+from agv_base_driver.robot_parameters import SERVO_PARAMETERS, WHEEL_GEOMETRY_PARAMETERS
+from omni_common.params import ParamSpec, defaults_from
 
 DISCONNECTED = 'disconnected'  # port not open
 HANDSHAKE = 'handshake'  # port open, waiting for the controller's Version
@@ -16,37 +18,68 @@ CONNECTED = 'connected'
 SILENT = 'silent'  # handshake done once, but no valid frame for link_timeout
 
 
+# The base_driver node declares these (with the robot_parameters tables); DriverConfig takes its
+# defaults from them.
+DRIVER_PARAMETERS = [
+    ParamSpec('max_linear_velocity', 1.0, 'forward/backward speed limit (m/s)', 0.0, 10.0),
+    ParamSpec('max_angular_velocity', 2.0, 'turn rate limit (rad/s)', 0.0, 20.0),
+    ParamSpec('max_linear_acceleration', 1.0,
+              'linear acceleration limit (m/s^2); 0 = no ramp', 0.0, 50.0),
+    ParamSpec('max_angular_acceleration', 3.0,
+              'angular acceleration limit (rad/s^2); 0 = no ramp', 0.0, 100.0),
+    ParamSpec('max_wheel_speed', 20.0,
+              'wheel speed limit, both wheels scaled to keep the curvature (rad/s)', 0.1, 1000.0),
+    ParamSpec('command_rate', 20.0, 'rate wheel commands are sent to the controller (Hz)',
+              5.0, 500.0),
+    ParamSpec('cmd_vel_timeout', 0.5, 'send zero velocity when cmd_vel is older than this (s); '
+              '0 disables the watchdog', 0.0, 60.0),
+    ParamSpec('heartbeat_rate', 5.0, 'heartbeat frames per second', 0.5, 100.0),
+    ParamSpec('link_timeout', 0.5,
+              'no valid frame for this long = link lost, diagnostics ERROR (s)', 0.05, 10.0),
+    ParamSpec('wheel_variance_per_meter', 1e-4, 'wheel travel variance per metre rolled (m^2/m), '
+              'drives the odom covariance', 0.0, 1.0),
+    ParamSpec('wheel_speed_variance', 1e-4, 'wheel speed measurement variance ((rad/s)^2)',
+              0.0, 100.0),
+    ParamSpec('auto_enable', True, 'enable the drive after each handshake'),
+    ParamSpec('servo_min_angle', -0.5 * math.pi, 'servo lower limit (rad)', -math.pi, math.pi),
+    ParamSpec('servo_max_angle', 0.5 * math.pi, 'servo upper limit (rad)', -math.pi, math.pi),
+]
+
+
 @dataclass
+@defaults_from(WHEEL_GEOMETRY_PARAMETERS + DRIVER_PARAMETERS + SERVO_PARAMETERS)
 class DriverConfig:
-    wheel_radius: float = 0.075
-    track_width: float = 0.40
-    ticks_per_rev: int = 4096
-    max_linear_velocity: float = 1.0
-    max_angular_velocity: float = 2.0
-    max_linear_acceleration: float = 1.0
-    max_angular_acceleration: float = 3.0
-    max_wheel_speed: float = 20.0
-    command_period: float = 0.05
-    cmd_vel_timeout: float = 0.5  # 0 disables the watchdog
-    heartbeat_period: float = 0.2
-    link_timeout: float = 0.5
+    wheel_radius: float
+    track_width: float
+    ticks_per_rev: int
+    max_linear_velocity: float
+    max_angular_velocity: float
+    max_linear_acceleration: float
+    max_angular_acceleration: float
+    max_wheel_speed: float
+    command_rate: float           # Hz
+    cmd_vel_timeout: float        # 0 disables the watchdog
+    heartbeat_rate: float         # Hz
+    link_timeout: float
     handshake_retry: float = 0.3
-    wheel_variance_per_meter: float = 1e-4
-    wheel_speed_variance: float = 1e-4
-    auto_enable: bool = True
-    servo_count: int = 2
-    servo_min_angle: float = -0.5 * math.pi
-    servo_max_angle: float = 0.5 * math.pi
+    wheel_variance_per_meter: float
+    wheel_speed_variance: float
+    auto_enable: bool
+    servo_count: int
+    servo_min_angle: float
+    servo_max_angle: float
 
     @property
     def geometry(self):
         return DiffDriveGeometry(self.wheel_radius, self.track_width, self.ticks_per_rev)
 
+    @property
+    def command_period(self):
+        return 1.0 / self.command_rate
 
-@dataclass
-class OdometryUpdate:
-    time: float  # host clock (s) the frame arrived
-    encoders: p.Encoders
+    @property
+    def heartbeat_period(self):
+        return 1.0 / self.heartbeat_rate
 
 
 class DriverCore:
@@ -183,11 +216,6 @@ class DriverCore:
     def set_estop(self, active):
         if active != self.estop_requested:
             self.estop_requested = active
-            self._pending.append(self._drive_state_message())
-
-    def set_enabled(self, enabled):
-        if enabled != self.enabled_requested:
-            self.enabled_requested = enabled
             self._pending.append(self._drive_state_message())
 
     def set_servo(self, servo_id, angle):

@@ -18,7 +18,11 @@ import random
 import numpy as np
 
 from agv_base_driver import protocol as p
-from agv_base_driver.kinematics import TWO_PI, DiffDriveGeometry, integrate_arc, wrap_angle
+from agv_base_driver.kinematics import DiffDriveGeometry, integrate_arc
+from omni_common.angles import TWO_PI, wrap_angle
+from agv_base_driver.robot_parameters import (RANGE_SENSOR_PARAMETERS, SERVO_PARAMETERS,
+                                              WHEEL_GEOMETRY_PARAMETERS)
+from omni_common.params import ParamSpec, defaults_from
 
 FIRMWARE_NAME = b'agv-fw-sim'
 FIRMWARE_VERSION = (1, 2, 0)
@@ -28,50 +32,104 @@ DEFAULT_SENSOR_MOUNTS = ((0.25, 0.0, 0.0), (0.0, 0.2, 0.5 * math.pi),
                          (0.0, -0.2, -0.5 * math.pi), (-0.25, 0.0, math.pi))
 
 
+# The firmware_sim node declares these (with the robot_parameters tables); FirmwareConfig takes
+# its defaults from them.
+FIRMWARE_PARAMETERS = [
+    ParamSpec('seed', 0, 'seed of every random process (noise, faults)', 0, 2 ** 31 - 1),
+    ParamSpec('encoder_rate', 50.0, 'Encoders frame rate (Hz)', 1.0, 500.0),
+    ParamSpec('status_rate', 5.0, 'Status frame rate (Hz)', 0.5, 100.0),
+    ParamSpec('ranges_rate', 10.0, 'Ranges frame rate (Hz)', 0.5, 100.0),
+    ParamSpec('motor_time_constant', 0.03, 'wheel speed loop time constant (s)', 0.001, 2.0),
+    ParamSpec('max_wheel_acceleration', 200.0, 'wheel angular acceleration limit (rad/s^2)',
+              0.1, 1e5),
+    ParamSpec('max_wheel_speed', 30.0, 'firmware clamp on wheel set-points (rad/s)', 0.1, 1000.0),
+    ParamSpec('cmd_timeout', 0.2, 'motors stop when no wheel command arrived for this long (s)',
+              0.01, 10.0),
+    ParamSpec('battery_full_voltage', 25.2, 'battery open-circuit voltage when full (V)',
+              1.0, 100.0),
+    ParamSpec('battery_empty_voltage', 21.0, 'battery open-circuit voltage when empty (V)',
+              0.5, 100.0),
+    ParamSpec('battery_capacity_ah', 20.0, 'battery capacity (Ah)', 0.01, 1000.0),
+    ParamSpec('battery_initial_charge', 0.9, 'state of charge at start (0..1)', 0.0, 1.0),
+    ParamSpec('battery_internal_resistance', 0.05, 'battery internal resistance (ohm)',
+              0.0, 10.0),
+    ParamSpec('idle_current', 0.8, 'electronics current draw (A)', 0.0, 100.0),
+    ParamSpec('current_per_rad_s', 0.15, 'motor current per rad/s of wheel speed (A)',
+              0.0, 100.0),
+    ParamSpec('battery_low_voltage', 22.5, 'battery_low fault below this voltage (V)', 0.0, 100.0),
+    ParamSpec('battery_critical_voltage', 21.8, 'battery_critical fault below this voltage (V)',
+              0.0, 100.0),
+    ParamSpec('room', [-2.0, 4.0, -1.5, 5.0], 'walls the ultrasonic sensors see: x_min, x_max, '
+              'y_min, y_max in map (m)', -1000.0, 1000.0),
+    ParamSpec('range_noise', 0.003, 'ultrasonic noise, 1 sigma (m)', 0.0, 1.0),
+    ParamSpec('bumper_width', 0.40, 'length of the front/rear bumper bars, centred on the '
+              'front/rear sensors (m)', 0.0, 5.0),
+    ParamSpec('initial_pose', [0.0, 0.0, 0.0], 'true start pose x (m), y (m), yaw (rad) in map',
+              -1000.0, 1000.0),
+    # A ROS parameter cannot default to an empty list, so one radius-0 disc means "no obstacle".
+    ParamSpec('obstacles', [0.0, 0.0, 0.0], 'obstacle discs in map seen by the ultrasonics and '
+              'bumpers: x, y, radius per disc (m; radius 0 = empty slot); live',
+              -1000.0, 1000.0, read_only=False),
+]
+
+
 @dataclass
+@defaults_from(FIRMWARE_PARAMETERS + WHEEL_GEOMETRY_PARAMETERS + RANGE_SENSOR_PARAMETERS
+               + SERVO_PARAMETERS)
 class FirmwareConfig:
-    wheel_radius: float = 0.075
-    track_width: float = 0.40
-    ticks_per_rev: int = 4096
-    motor_time_constant: float = 0.03  # s, speed loop response
-    max_wheel_acceleration: float = 200.0  # rad/s^2, current limit
-    max_wheel_speed: float = 30.0  # rad/s
+    wheel_radius: float
+    track_width: float
+    ticks_per_rev: int
+    motor_time_constant: float  # speed loop response
+    max_wheel_acceleration: float  # current limit
+    max_wheel_speed: float
     stop_deadband: float = 0.05  # rad/s: asked to stop and slower than this -> brake to zero
-    cmd_timeout: float = 0.2  # s without WheelVelocity -> motors stop
+    cmd_timeout: float  # without WheelVelocity -> motors stop
     stall_detect_time: float = 0.25  # s commanded but not turning -> stall fault
-    battery_full_voltage: float = 25.2
-    battery_empty_voltage: float = 21.0
-    battery_capacity_ah: float = 20.0
-    battery_initial_charge: float = 0.9  # state of charge 0..1
-    battery_internal_resistance: float = 0.05  # ohm
-    idle_current: float = 0.8  # A
-    current_per_rad_s: float = 0.15  # A per rad/s of wheel speed
-    battery_low_voltage: float = 22.5
-    battery_critical_voltage: float = 21.8
-    room: tuple = (-2.0, 4.0, -1.5, 5.0)  # x_min, x_max, y_min, y_max of the walls in map (m)
+    battery_full_voltage: float
+    battery_empty_voltage: float
+    battery_capacity_ah: float
+    battery_initial_charge: float
+    battery_internal_resistance: float
+    idle_current: float
+    current_per_rad_s: float
+    battery_low_voltage: float
+    battery_critical_voltage: float
+    room: tuple  # x_min, x_max, y_min, y_max of the walls in map (m)
     sensor_mounts: tuple = DEFAULT_SENSOR_MOUNTS
-    range_min: float = 0.02
-    range_max: float = 4.0
-    range_noise: float = 0.003  # m, 1 sigma
-    range_field_of_view: float = 0.5  # rad, full cone angle in which an obstacle echoes
+    range_min: float
+    range_max: float
+    range_noise: float
+    range_field_of_view: float  # full cone angle in which an obstacle echoes
     bumper_travel: float = 0.01  # m: bumper closes when its sensor is this close to a wall
-    bumper_width: float = 0.40  # m, front/rear bumper bars, centred on the front/rear sensors
-    # Obstacle discs (x, y, radius rows, in the same
-    # frame as the true pose); radius 0 = empty slot.
-    # They echo and press bumpers but are not solid: the model never stops the wheels itself.
-    obstacles: tuple = ()
-    servo_count: int = 2
+    bumper_width: float
+    # Obstacle discs (x, y, radius rows or flat, in the same frame as the true pose); radius 0 =
+    # empty slot. They echo and press bumpers but are not solid: the model never stops the wheels.
+    obstacles: tuple
+    servo_count: int
     servo_limit: float = 0.5 * math.pi  # rad
     servo_rate: float = 3.0  # rad/s slew
-    encoder_period: float = 0.02  # s between Encoders frames
-    status_period: float = 0.2
-    ranges_period: float = 0.1
-    initial_pose: tuple = (0.0, 0.0, 0.0)
-    seed: int = 0
+    encoder_rate: float  # Hz
+    status_rate: float
+    ranges_rate: float
+    initial_pose: tuple
+    seed: int
 
     @property
     def geometry(self):
         return DiffDriveGeometry(self.wheel_radius, self.track_width, self.ticks_per_rev)
+
+    @property
+    def encoder_period(self):
+        return 1.0 / self.encoder_rate
+
+    @property
+    def status_period(self):
+        return 1.0 / self.status_rate
+
+    @property
+    def ranges_period(self):
+        return 1.0 / self.ranges_rate
 
 
 def ranges_to_walls(x, y, yaw, mounts, room):

@@ -12,7 +12,6 @@ places discs the ultrasonic sensors and bumpers see; ~/clear_obstacles (std_srvs
 removes them all.
 """
 import argparse
-import math
 import sys
 import time
 
@@ -24,12 +23,15 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from agv_base_driver.firmware_model import (FirmwareConfig, FirmwareEndpoint, LinkFaults,
-                                            obstacle_array)
+from agv_base_driver.firmware_model import (FIRMWARE_PARAMETERS, FirmwareConfig,
+                                            FirmwareEndpoint, LinkFaults, obstacle_array)
 from agv_base_driver.kinematics import wheel_speeds_to_twist
 from agv_base_driver.pty_port import LinkPathError, PtyPort
+from agv_base_driver.robot_parameters import (RANGE_SENSOR_PARAMETERS, SERVO_PARAMETERS,
+                                              WHEEL_GEOMETRY_PARAMETERS)
+from omni_common.angles import set_yaw
 from omni_common.node_main import run_node
-from omni_common.params import ParamSpec, ParameterError, declare_parameters
+from omni_common.params import ParamSpec, ParameterError, attribute_name, config_from, declare_parameters
 from omni_common.qos import RELIABLE_QOS
 
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
@@ -37,52 +39,10 @@ WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 SPECS = [
     ParamSpec('link_path', '',
               'symlink created to the pty slave (the driver\'s port); empty: none'),
-    ParamSpec('seed', 0, 'seed of every random process (noise, faults)', 0, 2 ** 31 - 1),
     ParamSpec('loop_rate', 200.0, 'firmware main loop rate (Hz)', 20.0, 2000.0),
     ParamSpec('truth_rate', 50.0, 'rate of the ground-truth topics (Hz)', 1.0, 500.0),
-    ParamSpec('encoder_rate', 50.0, 'Encoders frame rate (Hz)', 1.0, 500.0),
-    ParamSpec('status_rate', 5.0, 'Status frame rate (Hz)', 0.5, 100.0),
-    ParamSpec('ranges_rate', 10.0, 'Ranges frame rate (Hz)', 0.5, 100.0),
-    ParamSpec('wheel_radius', 0.075, 'wheel radius (m)', 0.01, 1.0),
-    ParamSpec('track_width', 0.40, 'distance between the wheel contact points (m)', 0.05, 5.0),
-    ParamSpec('ticks_per_rev', 4096,
-              'encoder ticks per wheel revolution (after quadrature)', 1, 10 ** 7),
-    ParamSpec('motor_time_constant', 0.03, 'wheel speed loop time constant (s)', 0.001, 2.0),
-    ParamSpec('max_wheel_acceleration', 200.0,
-              'wheel angular acceleration limit (rad/s^2)', 0.1, 1e5),
-    ParamSpec('max_wheel_speed', 30.0, 'firmware clamp on wheel set-points (rad/s)', 0.1, 1000.0),
-    ParamSpec('cmd_timeout', 0.2,
-              'motors stop when no wheel command arrived for this long (s)', 0.01, 10.0),
-    ParamSpec('battery_full_voltage', 25.2,
-              'battery open-circuit voltage when full (V)', 1.0, 100.0),
-    ParamSpec('battery_empty_voltage', 21.0,
-              'battery open-circuit voltage when empty (V)', 0.5, 100.0),
-    ParamSpec('battery_capacity_ah', 20.0, 'battery capacity (Ah)', 0.01, 1000.0),
-    ParamSpec('battery_initial_charge', 0.9, 'state of charge at start (0..1)', 0.0, 1.0),
-    ParamSpec('battery_internal_resistance', 0.05, 'battery internal resistance (ohm)', 0.0, 10.0),
-    ParamSpec('idle_current', 0.8, 'electronics current draw (A)', 0.0, 100.0),
-    ParamSpec('current_per_rad_s', 0.15, 'motor current per rad/s of wheel speed (A)', 0.0, 100.0),
-    ParamSpec('battery_low_voltage', 22.5, 'battery_low fault below this voltage (V)', 0.0, 100.0),
-    ParamSpec('battery_critical_voltage', 21.8,
-              'battery_critical fault below this voltage (V)', 0.0, 100.0),
-    ParamSpec('room', [-2.0, 4.0, -1.5, 5.0],
-              'walls the ultrasonic sensors see: x_min, x_max, y_min, y_max in map (m)',
-              -1000.0, 1000.0),
-    ParamSpec('range_min', 0.02, 'ultrasonic minimum range (m)', 0.0, 10.0),
-    ParamSpec('range_max', 4.0, 'ultrasonic maximum range (m)', 0.05, 60.0),
-    ParamSpec('range_noise', 0.003, 'ultrasonic noise, 1 sigma (m)', 0.0, 1.0),
-    ParamSpec('range_field_of_view', 0.5,
-              'ultrasonic cone full angle in which obstacles echo (rad)', 0.01, 3.14),
-    ParamSpec('bumper_width', 0.40,
-              'length of the front/rear bumper bars, centred on the front/rear sensors (m)',
-              0.0, 5.0),
-    # A ROS parameter cannot default to an empty list, so one radius-0 disc means "no obstacle".
-    ParamSpec('obstacles', [0.0, 0.0, 0.0],
-              'obstacle discs in map seen by the ultrasonics and bumpers: x, y, radius per disc '
-              '(m; radius 0 = empty slot); live', -1000.0, 1000.0, read_only=False),
-    ParamSpec('servo_count', 2, 'number of servo channels', 0, 16),
-    ParamSpec('initial_pose', [0.0, 0.0, 0.0],
-              'true start pose x (m), y (m), yaw (rad) in map', -1000.0, 1000.0),
+] + (FIRMWARE_PARAMETERS + WHEEL_GEOMETRY_PARAMETERS + RANGE_SENSOR_PARAMETERS
+     + SERVO_PARAMETERS) + [
     # Live fault injection (change with a parameter client at run time).
     ParamSpec('fault.garbage_rate', 0.0, 'random garbage bursts per second on the wire',
               0.0, 1000.0, read_only=False),
@@ -113,27 +73,11 @@ class FirmwareSimNode(Node):
             raise ParameterError("parameter 'initial_pose' must be [x, y, yaw]")
         if prm.battery_empty_voltage >= prm.battery_full_voltage:
             raise ParameterError("battery_empty_voltage must be below battery_full_voltage")
-        config = FirmwareConfig(
-            wheel_radius=prm.wheel_radius, track_width=prm.track_width,
-            ticks_per_rev=prm.ticks_per_rev, motor_time_constant=prm.motor_time_constant,
-            max_wheel_acceleration=prm.max_wheel_acceleration, max_wheel_speed=prm.max_wheel_speed,
-            cmd_timeout=prm.cmd_timeout, battery_full_voltage=prm.battery_full_voltage,
-            battery_empty_voltage=prm.battery_empty_voltage,
-            battery_capacity_ah=prm.battery_capacity_ah,
-            battery_initial_charge=prm.battery_initial_charge,
-            battery_internal_resistance=prm.battery_internal_resistance,
-            idle_current=prm.idle_current, current_per_rad_s=prm.current_per_rad_s,
-            battery_low_voltage=prm.battery_low_voltage,
-            battery_critical_voltage=prm.battery_critical_voltage, room=tuple(prm.room),
-            range_min=prm.range_min, range_max=prm.range_max, range_noise=prm.range_noise,
-            range_field_of_view=prm.range_field_of_view, bumper_width=prm.bumper_width,
-            obstacles=tuple(self._checked_obstacles(prm.obstacles)),
-            servo_count=prm.servo_count, encoder_period=1.0 / prm.encoder_rate,
-            status_period=1.0 / prm.status_rate, ranges_period=1.0 / prm.ranges_rate,
-            initial_pose=tuple(prm.initial_pose), seed=prm.seed)
+        config = config_from(FirmwareConfig, prm,
+                             obstacles=tuple(self._checked_obstacles(prm.obstacles)))
         self.faults = LinkFaults()
         self.endpoint = FirmwareEndpoint(config, self.faults)
-        self._apply_faults({s.name: getattr(prm, s.name.replace('.', '_')) for s in SPECS
+        self._apply_faults({s.name: getattr(prm, attribute_name(s)) for s in SPECS
                             if not s.read_only})
         link_path = link_override if link_override is not None else prm.link_path
         try:
@@ -256,8 +200,7 @@ class FirmwareSimNode(Node):
         odom.header.frame_id = 'map'
         odom.child_frame_id = 'base_link'
         odom.pose.pose.position.x, odom.pose.pose.position.y = float(st.x), float(st.y)
-        odom.pose.pose.orientation.z = math.sin(0.5 * st.yaw)
-        odom.pose.pose.orientation.w = math.cos(0.5 * st.yaw)
+        set_yaw(odom.pose.pose.orientation, st.yaw)
         v, w = wheel_speeds_to_twist(st.speed[0], st.speed[1], model.geometry)
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = float(v), float(w)
         self.odom_pub.publish(odom)

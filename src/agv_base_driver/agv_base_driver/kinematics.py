@@ -10,14 +10,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-TWO_PI = 2.0 * math.pi
+from omni_common.angles import TWO_PI, wrap_angle
 
 
 @dataclass(frozen=True)
 class DiffDriveGeometry:
     wheel_radius: float
     track_width: float
-    ticks_per_rev: int = 4096
+    ticks_per_rev: int
 
     @property
     def meters_per_tick(self):
@@ -106,10 +106,6 @@ def integrate_arc(x, y, yaw, ds, dyaw):
             yaw + dyaw)
 
 
-def wrap_angle(a):
-    return (a + math.pi) % TWO_PI - math.pi
-
-
 class WheelOdometry:
     """
     Integrates wheel travel into a pose with covariance.
@@ -119,7 +115,7 @@ class WheelOdometry:
     covariance grows with distance driven and faster when turning.
     """
 
-    def __init__(self, geometry, wheel_variance_per_meter=1e-4, speed_variance=1e-4):
+    def __init__(self, geometry, wheel_variance_per_meter, speed_variance):
         self.geometry = geometry
         self.k = wheel_variance_per_meter
         self.speed_variance = speed_variance

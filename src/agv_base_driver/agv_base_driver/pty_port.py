@@ -21,7 +21,6 @@ class PtyPort:
         self.master = None
         self._slave = None
         self.slave_path = ''
-        self.dropped_tx_bytes = 0
         if link_path and os.path.lexists(link_path) and not os.path.islink(link_path):
             # Never replace a real file or device somebody put there.
             raise LinkPathError('%s exists and is not a symlink; refusing to replace it'
@@ -75,14 +74,12 @@ class PtyPort:
         if not self.plugged or not data:
             return
         try:
-            written = os.write(self.master, data)
+            os.write(self.master, data)
         except BlockingIOError:
-            written = 0  # nobody is reading: a real UART would overrun too
+            pass  # nobody is reading: a real UART would overrun (drop the bytes) too
         except OSError as exc:
             if exc.errno != errno.EIO:
                 raise
-            written = 0
-        self.dropped_tx_bytes += len(data) - written
 
     def close(self):
         self.unplug()

@@ -30,8 +30,6 @@ class SerialLink:
         self.open_failures = 0
         self.disconnects = 0
         self.tx_overflows = 0
-        self.bytes_in = 0
-        self.bytes_out = 0
 
     def _open_pyserial(self):
         port = serial.Serial(self.port, self.baudrate, timeout=0, write_timeout=WRITE_TIMEOUT,
@@ -71,21 +69,19 @@ class SerialLink:
         except (serial.SerialException, OSError) as exc:
             self._fail('read failed: %s' % _reason(exc))
             return b''
-        self.bytes_in += len(data)
         return data
 
     def write(self, data):
         if self._serial is None or not data:
             return False
         try:
-            written = self._serial.write(data)
+            self._serial.write(data)
         except serial.SerialTimeoutException:
             self.tx_overflows += 1  # the far end is not draining; drop, the decoder resyncs
             return False
         except (serial.SerialException, OSError) as exc:
             self._fail('write failed: %s' % _reason(exc))
             return False
-        self.bytes_out += written or 0
         return True
 
     def close(self, reason='closed'):

@@ -76,7 +76,7 @@ def test_odometry_survives_garbage_crc_errors_and_drops():
 
 
 def test_watchdog_zeroes_wheels_within_timeout_plus_one_period():
-    config = DriverConfig(cmd_vel_timeout=0.5, command_period=0.05)
+    config = DriverConfig(cmd_vel_timeout=0.5, command_rate=20.0)
     loop = Loop(driver_config=config)
     loop.run(2.0, cmd=(0.5, 0.0))
     t_last = loop.t
@@ -87,7 +87,7 @@ def test_watchdog_zeroes_wheels_within_timeout_plus_one_period():
 
 
 def test_watchdog_step_sends_zero_between_command_ticks():
-    loop = Loop(driver_config=DriverConfig(cmd_vel_timeout=0.5, command_period=0.05))
+    loop = Loop(driver_config=DriverConfig(cmd_vel_timeout=0.5, command_rate=20.0))
     loop.run(1.0, cmd=(0.5, 0.0))
     t_last = loop.t
     assert loop.core.watchdog_step(t_last + 0.49) == b''

@@ -52,7 +52,7 @@ def test_tick_delta_wraps_int32():
 
 
 def test_odometry_circle_matches_closed_form():
-    odom = WheelOdometry(GEOMETRY)
+    odom = WheelOdometry(GEOMETRY, wheel_variance_per_meter=1e-4, speed_variance=1e-4)
     v, w, dt, steps = 0.4, 0.5, 0.02, 500
     left, right = twist_to_wheel_speeds(v, w, GEOMETRY)
     for _ in range(steps):
@@ -67,7 +67,7 @@ def test_odometry_circle_matches_closed_form():
 
 
 def test_odometry_covariance_grows_and_is_symmetric_positive():
-    odom = WheelOdometry(GEOMETRY, wheel_variance_per_meter=1e-3)
+    odom = WheelOdometry(GEOMETRY, wheel_variance_per_meter=1e-3, speed_variance=1e-4)
     previous = 0.0
     for _ in range(100):
         odom.update_distances(0.01, 0.012)
@@ -82,7 +82,7 @@ def test_odometry_covariance_grows_and_is_symmetric_positive():
 
 def test_straight_line_covariance_lateral_grows_faster_than_along_track():
     # Yaw uncertainty turns into lateral error: the classic banana-shaped odometry ellipse.
-    odom = WheelOdometry(GEOMETRY, wheel_variance_per_meter=1e-3)
+    odom = WheelOdometry(GEOMETRY, wheel_variance_per_meter=1e-3, speed_variance=1e-4)
     for _ in range(200):
         odom.update_distances(0.01, 0.01)
     assert odom.covariance[1, 1] > odom.covariance[0, 0]

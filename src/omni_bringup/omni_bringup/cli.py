@@ -4,10 +4,6 @@ import sys
 import rclpy
 
 
-class ToolError(Exception):
-    """Reported as one line on stderr with a non-zero exit; never a traceback."""
-
-
 def split_ros_args(argv):
     """Return argv without '--ros-args ...' (which goes to rclpy.init)."""
     argv = list(argv)

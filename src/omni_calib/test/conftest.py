@@ -9,32 +9,14 @@ import os
 import pytest
 import yaml
 
+from omni_testing.bags import committed_bag
+
 pytest_plugins = ['omni_testing.pytest_plugin']
-
-BAG_RELATIVE = os.path.join('bags', 'calibration')
-
-
-def find_calibration_bag():
-    """bags/calibration of this workspace, searched upward from this file and from the cwd."""
-    for start in (os.path.dirname(os.path.realpath(__file__)), os.getcwd()):
-        path = start
-        while True:
-            candidate = os.path.join(path, BAG_RELATIVE)
-            if os.path.isfile(os.path.join(candidate, 'metadata.yaml')) and \
-                    os.path.isfile(os.path.join(candidate, 'truth.yaml')):
-                return candidate
-            parent = os.path.dirname(path)
-            if parent == path:
-                break
-            path = parent
-    return None
 
 
 @pytest.fixture(scope='session')
 def calibration_bag():
-    path = find_calibration_bag()
-    if path is None:
-        pytest.skip('bags/calibration is not in this checkout')
+    path = committed_bag('calibration')
     with open(os.path.join(path, 'truth.yaml')) as stream:
         truth = yaml.safe_load(stream)
     return path, truth

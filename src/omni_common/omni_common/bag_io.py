@@ -7,7 +7,6 @@ zstd-compressed and carry CRCs (rosbags writes CRC 0). Message payloads are plai
 either given raw, or serialised from rclpy message objects.
 """
 import importlib
-import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -336,14 +335,6 @@ class BagReader:
     def start_time_ns(self):
         return self._reader.start_time
 
-    @property
-    def end_time_ns(self):
-        return self._reader.end_time
-
-    @property
-    def duration_ns(self):
-        return self._reader.duration
-
     def close(self):
         self._reader.close()
 
@@ -383,10 +374,3 @@ class BagReader:
 def _one_line(exc):
     text = ' '.join(str(exc).split())
     return text or type(exc).__name__
-
-
-def bag_size_bytes(path):
-    path = Path(path)
-    if path.is_dir():
-        return sum(f.stat().st_size for f in path.iterdir())
-    return os.path.getsize(path)

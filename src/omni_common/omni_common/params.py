@@ -4,12 +4,16 @@ Declare node parameters from a table of specs: each with a description and a ran
 Ranges go on the ParameterDescriptor, so ``ros2 param describe`` shows them and rclpy rejects
 out-of-range updates; values from ``--params-file`` are checked here at start-up, including list
 elements and NaN, and reported as one clear ParameterError instead of a traceback.
+
+A parameter has one default, its ParamSpec. The ROS-free cores keep the specs of their config
+next to it (``@defaults_from(SPECS)`` gives the config dataclass those defaults) and the node
+declares the same specs and builds the config with ``config_from``; so the specs and the
+dataclasses in this module import no ROS package (only ``declare_parameters`` and ``run_node``
+need rclpy).
 """
 import math
 from dataclasses import dataclass
 from types import SimpleNamespace
-
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 
 class ParameterError(ValueError):
@@ -27,6 +31,8 @@ class ParamSpec:
     # Read-only by default: a parameter the node only reads at start must not pretend to be live.
 
     def descriptor(self):
+        """Build the ParameterDescriptor: description with the range, read-only flag."""
+        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
         descriptor = ParameterDescriptor(name=self.name, description=self._full_description(),
                                          read_only=self.read_only)
         scalar = self.default if not isinstance(self.default, (list, tuple)) else None
@@ -64,6 +70,56 @@ class ParamSpec:
                                      % (self.name, element, self.max, self.description))
 
 
+def attribute_name(spec):
+    """Return the spec's name as a value-namespace attribute ('fault.delay' -> 'fault_delay')."""
+    return spec.name.replace('.', '_')
+
+
+def default_values(specs):
+    """Return the declared defaults as the namespace ``declare_parameters`` would."""
+    return SimpleNamespace(**{attribute_name(spec): spec.default for spec in specs})
+
+
+def _field_value(value):
+    # ROS hands lists; config dataclasses hold tuples (immutable, allowed as field defaults).
+    return tuple(value) if isinstance(value, list) else value
+
+
+def defaults_from(specs):
+    """
+    Give the config dataclass the specs' defaults (class decorator, below ``@dataclass``).
+
+    Every spec must name a field, and such a field must not write a default of its own: the spec
+    is the only one. The specs are kept as ``PARAMETER_SPECS`` for ``config_from``.
+    """
+    def decorate(cls):
+        fields = cls.__dict__.get('__annotations__', {})
+        for spec in specs:
+            name = attribute_name(spec)
+            if name not in fields:
+                raise TypeError('%s has no field for parameter %r' % (cls.__name__, spec.name))
+            if name in cls.__dict__:
+                raise TypeError('%s.%s has a default of its own; its parameter declares it'
+                                % (cls.__name__, name))
+            setattr(cls, name, _field_value(spec.default))
+        cls.PARAMETER_SPECS = tuple(specs)
+        return cls
+    return decorate
+
+
+def config_from(config_class, values, **others):
+    """
+    Build ``config_class`` with every declared-parameter field taken from the value namespace.
+
+    ``values`` is what ``declare_parameters`` (or ``default_values``) returned; ``others`` sets
+    fields that are not parameters or need converting first.
+    """
+    kwargs = {name: _field_value(getattr(values, name))
+              for name in map(attribute_name, config_class.PARAMETER_SPECS) if name not in others}
+    kwargs.update(others)
+    return config_class(**kwargs)
+
+
 def _coerce_integer_overrides(node, spec):
     # YAML `lens_height: 1` is an integer; a float parameter should still accept it.
     overrides = getattr(node, '_parameter_overrides', None)
@@ -96,7 +152,7 @@ def declare_parameters(node, specs):
             raise ParameterError("parameter '%s' has the wrong type (default %r): %s"
                                  % (spec.name, spec.default, _one_line(exc))) from None
         spec.check(value)
-        values[spec.name.replace('.', '_')] = value
+        values[attribute_name(spec)] = value
     return SimpleNamespace(**values)
 
 

@@ -100,11 +100,12 @@ def localizer_values(graph, calibration=None):
 
 
 def beacon_colours(graph, names):
+    from omni_common.params import default_values
     from omni_tracker.detector_node import PARAMS as DETECTOR_PARAMS
-    defaults = {spec.name: spec.default for spec in DETECTOR_PARAMS}
+    defaults = default_values(DETECTOR_PARAMS)
     detector = node_params(graph, 'beacon_detector')
-    colours = list(detector.get('beacon_colours', defaults['beacon_colours']))
-    detector_names = list(detector.get('beacon_names', defaults['beacon_names']))
+    colours = list(detector.get('beacon_colours', defaults.beacon_colours))
+    detector_names = list(detector.get('beacon_names', defaults.beacon_names))
     if len(colours) != 3 * len(detector_names):
         raise EvalError('beacon_detector.beacon_colours needs three values per beacon')
     table = {n: tuple(colours[3 * i:3 * i + 3]) for i, n in enumerate(detector_names)}
@@ -240,7 +241,7 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     from omni_common.qos import RELIABLE_QOS
     from omni_common.replayer import ReplayOptions, Replayer
     from omni_common.stamps import stamp_to_ns
-    from omni_localizer.localizer_messages import quaternion_to_yaw
+    from omni_common.angles import quaternion_to_yaw
     from omni_testing.processes import NodeProcesses
 
     names, _ = beacon_map_from_parameters(values)

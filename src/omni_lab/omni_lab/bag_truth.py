@@ -11,13 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from omni_common.bag_io import BagError, BagReader
+from omni_common.ground_truth import (BEACON_PIXELS_TOPIC, IMAGE_TOPIC, POSE_TOPIC,
+                                      WAYPOINT_TOPIC, beacon_pixels, planar_pose)
 from omni_common.stamps import stamp_to_ns
-from omni_localizer.localizer_messages import quaternion_to_yaw
-
-IMAGE_TOPIC = '/omni/image_raw'
-TRUTH_TOPIC = '/ground_truth/pose'
-WAYPOINT_TOPIC = '/ground_truth/waypoint'
-BEACON_PIXELS_TOPIC = '/ground_truth/beacon_pixels'
 
 
 @dataclass
@@ -44,47 +40,43 @@ def cdr_header_stamp_ns(data):
     return sec * 1_000_000_000 + nanosec
 
 
-def _pose_row(pose):
-    return pose.position.x, pose.position.y, quaternion_to_yaw(pose.orientation)
-
-
 def read_ground_truth(path, image_topic=IMAGE_TOPIC):
     """Read frame stamps, ground-truth poses, waypoints and beacon pixels; BagError if unusable."""
     with BagReader(path) as reader:
         if image_topic not in reader.topics:
             raise BagError('%s has no %s topic (topics: %s)'
                            % (path, image_topic, ', '.join(sorted(reader.topics)) or 'none'))
-        if TRUTH_TOPIC not in reader.topics:
-            raise BagError('%s has no %s topic: nothing to evaluate against' % (path, TRUTH_TOPIC))
+        if POSE_TOPIC not in reader.topics:
+            raise BagError('%s has no %s topic: nothing to evaluate against' % (path, POSE_TOPIC))
         frames = []
         for _, _, data, _ in reader.messages([image_topic]):
             try:
                 frames.append(cdr_header_stamp_ns(data))
             except ValueError as exc:
                 raise BagError('%s: corrupt image message: %s' % (path, exc)) from None
-        wanted = [t for t in (TRUTH_TOPIC, WAYPOINT_TOPIC, BEACON_PIXELS_TOPIC)
+        wanted = [t for t in (POSE_TOPIC, WAYPOINT_TOPIC, BEACON_PIXELS_TOPIC)
                   if t in reader.topics]
-        rows = {TRUTH_TOPIC: ([], []), WAYPOINT_TOPIC: ([], []), BEACON_PIXELS_TOPIC: ([], [])}
+        rows = {POSE_TOPIC: ([], []), WAYPOINT_TOPIC: ([], []), BEACON_PIXELS_TOPIC: ([], [])}
         for topic, _, msg in reader.decoded(wanted):
             stamps, values = rows[topic]
             stamps.append(stamp_to_ns(msg.header.stamp))
             if topic == BEACON_PIXELS_TOPIC:
-                values.append([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
+                values.append(beacon_pixels(msg))
             else:
-                values.append(_pose_row(msg.pose))
+                values.append(planar_pose(msg.pose))
 
     def arrays(topic, width):
         stamps, values = rows[topic]
         return (np.asarray(stamps, dtype=np.int64),
                 np.asarray(values, dtype=float).reshape((len(stamps),) + width))
 
-    truth_stamps, truth = arrays(TRUTH_TOPIC, (3,))
+    truth_stamps, truth = arrays(POSE_TOPIC, (3,))
     waypoint_stamps, waypoints = arrays(WAYPOINT_TOPIC, (3,))
     pixel_rows = rows[BEACON_PIXELS_TOPIC][1]
     beacons = len(pixel_rows[0]) if pixel_rows else 0
     if any(len(row) != beacons for row in pixel_rows):
         raise BagError('%s: %s messages disagree on the number of beacons'
                        % (path, BEACON_PIXELS_TOPIC))
-    pixel_stamps, beacon_pixels = arrays(BEACON_PIXELS_TOPIC, (beacons, 3))
+    pixel_stamps, pixels = arrays(BEACON_PIXELS_TOPIC, (beacons, 3))
     return BagGroundTruth(np.asarray(frames, dtype=np.int64), truth_stamps, truth, waypoint_stamps,
-                          waypoints, pixel_stamps, beacon_pixels)
+                          waypoints, pixel_stamps, pixels)

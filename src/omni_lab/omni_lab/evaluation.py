@@ -10,6 +10,8 @@ import tempfile
 
 import numpy as np
 
+from omni_common.angles import wrap_angle
+
 # The paper's Tables 1 and 2: (x m, y m, heading deg) actual and localized, 8 poses each.
 PAPER_TABLES = {
     1: {'actual': [(1.31, 1.35, 45), (2.00, 1.88, 68), (2.46, 2.67, 74), (2.34, 2.93, 144),
@@ -23,10 +25,6 @@ PAPER_TABLES = {
                       (0.50, 1.90, 180), (0.00, 1.70, 191), (-0.35, 0.50, 210),
                       (-0.75, 1.20, 220)]},
 }
-
-
-def wrap_degrees(angle):
-    return (np.asarray(angle, dtype=float) + 180.0) % 360.0 - 180.0
 
 
 def match_by_stamp(estimate_stamps, truth_stamps, tolerance_ns=0):
@@ -55,7 +53,7 @@ def pose_errors(estimate, truth):
     estimate = np.asarray(estimate, dtype=float).reshape(-1, 3)
     truth = np.asarray(truth, dtype=float).reshape(-1, 3)
     position = np.hypot(estimate[:, 0] - truth[:, 0], estimate[:, 1] - truth[:, 1])
-    heading = np.abs(wrap_degrees(np.degrees(estimate[:, 2] - truth[:, 2])))
+    heading = np.abs(wrap_angle(np.degrees(estimate[:, 2] - truth[:, 2]), half_turn=180.0))
     return position, heading
 
 
@@ -261,4 +259,4 @@ def _unwrap_near(estimate_deg, t_est, t_truth, truth_unwrapped_deg):
     if truth_unwrapped_deg is None or len(truth_unwrapped_deg) == 0 or len(estimate_deg) == 0:
         return estimate_deg
     reference = np.interp(t_est, t_truth, truth_unwrapped_deg)
-    return reference + wrap_degrees(estimate_deg - reference)
+    return reference + wrap_angle(estimate_deg - reference, half_turn=180.0)

@@ -1,21 +1,14 @@
 """bag_eval on the simulator's committed bags: geometry-only, offline and the live graph."""
 import json
-import os
 import subprocess
 
 import pytest
 import yaml
 
 from omni_lab import bag_eval
+from omni_testing.bags import committed_bag
 
-BAGS = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags'))
-
-
-def bag(name):
-    path = os.path.join(BAGS, name)
-    if not os.path.isdir(path):
-        pytest.skip('bag %s not present' % path)
-    return path
+bag = committed_bag
 
 
 def test_geometry_only_on_the_waypoint_bag_is_exact(tmp_path, capsys):

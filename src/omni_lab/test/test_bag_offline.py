@@ -10,7 +10,7 @@ from sensor_msgs.msg import Image
 from omni_common.bag_io import BagError, BagWriter
 from omni_lab import evaluation, offline_eval
 from omni_lab.bag_truth import cdr_header_stamp_ns, read_ground_truth
-from omni_localizer.localizer_messages import yaw_to_quaternion
+from omni_common.angles import yaw_to_quaternion
 from omni_localizer.pose_solver import PoseSolver
 from synthetic import LENS_HEIGHT, PAPER_BEACONS, lens_model, render_pixels
 

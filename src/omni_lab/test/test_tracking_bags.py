@@ -7,7 +7,6 @@ pipeline is driven offline (omni_tracker.pipeline: what the nodes do, without DD
 figures are deterministic. Each bag is tracked once per session (module-scoped cache).
 """
 import math
-import os
 
 import numpy as np
 import pytest
@@ -16,16 +15,10 @@ from omni_common.ground_truth import bag_frames
 from omni_lab.tracking_evaluation import evaluate_bag
 from omni_tracker.beacon_geometry import paper_consistency
 from omni_lab.compare_trackers import APPEARANCES
+from omni_testing.bags import committed_bag
 from omni_tracker.detector import BeaconDetector
 
-BAGS = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags'))
-
-
-def committed(name):
-    path = os.path.join(BAGS, name)
-    if not os.path.isdir(path):
-        pytest.skip('bag %s not present' % path)
-    return path
+committed = committed_bag
 
 
 def generated(name):

@@ -13,16 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from omni_calib.fisheye_model import optical_to_base
+from omni_common.angles import wrap_angle
 
 # Central-difference step in px: far above Newton's 1e-15 inversion error, far below any noise.
 _PIXEL_STEP = 1e-3
 _OFFSETS = np.array([[0.0, 0.0], [_PIXEL_STEP, 0.0], [-_PIXEL_STEP, 0.0],
                      [0.0, _PIXEL_STEP], [0.0, -_PIXEL_STEP]])
-
-
-def wrap_angle(angle):
-    """Wrap to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 @dataclass
@@ -236,10 +232,6 @@ def _angles(ray):
     return math.atan2(math.hypot(x, y), z), math.atan2(y, x)
 
 
-def _wrap(angle):
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def _sandwich(j, c):
     """J C J^T for 2x2 row-major 4-tuples."""
     j00, j01, j10, j11 = j
@@ -311,8 +303,8 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
             continue
         centre, probes, angles = result
         jac = ((angles[1][0] - angles[2][0]) / span, (angles[3][0] - angles[4][0]) / span,
-               _wrap(angles[1][1] - angles[2][1]) / span,
-               _wrap(angles[3][1] - angles[4][1]) / span)
+               wrap_angle(angles[1][1] - angles[2][1]) / span,
+               wrap_angle(angles[3][1] - angles[4][1]) / span)
         angle_cov = _sandwich(jac, cov)
         if not all(isfinite(c) for c in angle_cov):
             omegas.append(math.nan), alphas.append(math.nan), covs.append(_NAN4), oks.append(False)

@@ -1,8 +1,7 @@
 """Standard-message conversions of the localizer: tracks in, poses out (no rclpy node here)."""
-import math
-
 import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from omni_common.angles import set_yaw
 from omni_common.stamps import stamp_to_ns
 
 
@@ -64,15 +63,6 @@ def status_confidence(array, status_name):
     return None
 
 
-def yaw_to_quaternion(yaw):
-    """(x, y, z, w) of a rotation by ``yaw`` about +z."""
-    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
-
-
-def quaternion_to_yaw(q):
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
 def pose_message(result, stamp, frame_id):
     """Convert a PoseResult (ok) to a PoseWithCovarianceStamped on the floor (z = 0)."""
     msg = PoseWithCovarianceStamped()
@@ -81,8 +71,7 @@ def pose_message(result, stamp, frame_id):
     msg.pose.pose.position.x = float(result.x)
     msg.pose.pose.position.y = float(result.y)
     msg.pose.pose.position.z = 0.0
-    q = msg.pose.pose.orientation
-    q.x, q.y, q.z, q.w = yaw_to_quaternion(result.yaw)
+    set_yaw(msg.pose.pose.orientation, result.yaw)
     covariance = np.zeros((6, 6))
     covariance[np.ix_(_XY_YAW, _XY_YAW)] = result.cov
     covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE

@@ -21,7 +21,7 @@ from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parame
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, frame_status_message
 from omni_common.node_main import run_node
-from omni_common.params import ParameterError, ParamSpec, declare_parameters
+from omni_common.params import ParameterError, ParamSpec, config_from, declare_parameters
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_localizer.beacon_observations import ScalarLens, observe_frame
 from omni_localizer.integrity import REASONS as INTEGRITY_REASONS
@@ -29,7 +29,8 @@ from omni_localizer.integrity import IntegrityConfig, IntegrityMonitor
 from omni_localizer.localizer_messages import (TrackError, path_pose,
                                                pose_message, status_confidence, status_state,
                                                track_measurement)
-from omni_localizer.pose_solver import REASON_KEYS, REASONS, PoseSolver, SolverConfig
+from omni_localizer.pose_solver import (REASON_KEYS, REASONS, SOLVER_PARAMETERS, PoseSolver,
+                                        SolverConfig)
 from omni_localizer.track_sync import TrackSynchronizer
 from omni_common.stamps import (NS_PER_S, STAMP_PARAMETERS, AbsurdStamps, ns_to_stamp,
                                 stamp_to_ns)
@@ -46,21 +47,7 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
     ParamSpec('default_pixel_sigma', 1.0,
               'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
-    ParamSpec('min_incidence_deg', 2.0,
-              'beacons closer to the zenith than this are used through their tangent only, deg',
-              0.0, 30.0),
-    ParamSpec('max_incidence_deg', 80.0, 'beacons closer to the horizon lose their range, deg',
-              10.0, 89.9),
-    ParamSpec('range_gap_tolerance', 0.05,
-              'how far two range circles may miss each other (plus 4 sigma) before rejection, m',
-              0.0, 10.0),
-    ParamSpec('consistency_p_value', 1e-6,
-              'chi-square false-rejection probability of the residual test; 0 disables it',
-              0.0, 0.5),
-    ParamSpec('max_position_std', 0.25, 'poses with a larger position std are not published, m',
-              0.001, 100.0),
-    ParamSpec('max_yaw_std_deg', 5.0, 'poses with a larger heading std are not published, deg',
-              0.01, 180.0),
+] + SOLVER_PARAMETERS + [
     ParamSpec('sync_timeout', 0.3,
               'wait this long for all beacons of a frame before solving with what arrived, s',
               0.0, 10.0),
@@ -93,13 +80,7 @@ def build_solver(values):
     """Build the PoseSolver from the parameter namespace (shared with the offline evaluation)."""
     _, positions = beacon_map_from_parameters(values)
     try:
-        config = SolverConfig(min_incidence=math.radians(values.min_incidence_deg),
-                              max_incidence=math.radians(values.max_incidence_deg),
-                              range_gap_tolerance=values.range_gap_tolerance,
-                              consistency_p_value=values.consistency_p_value,
-                              max_position_std=values.max_position_std,
-                              max_yaw_std=math.radians(values.max_yaw_std_deg))
-        return PoseSolver(positions, values.lens_height, config)
+        return PoseSolver(positions, values.lens_height, config_from(SolverConfig, values))
     except ValueError as exc:
         raise ParameterError('localizer parameters: %s' % exc) from None
 

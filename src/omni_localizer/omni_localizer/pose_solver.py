@@ -29,9 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2 as chi2_distribution
 
+from omni_common.angles import wrap_angle
+from omni_common.params import ParamSpec, defaults_from
 from omni_localizer.beacon_observations import (BeaconObservations, FrameObservations,
-                                                observe_frame,
-                                                observe_pixels, wrap_angle)
+                                                observe_frame, observe_pixels)
 
 OK = 0
 TOO_FEW_BEACONS = 1
@@ -65,19 +66,52 @@ _NO_INFORMATION = (0.0, 0.0, 0.0, 0.0)
 _REGULARISER3 = _REGULARISATION * np.eye(3)
 
 
-@dataclass(frozen=True)
-class SolverConfig:
-    """Gates and iteration limits; angles in radians, lengths in metres."""
+# The localizer node declares these; SolverConfig takes its defaults from them.
+SOLVER_PARAMETERS = [
+    ParamSpec('min_incidence_deg', 2.0,
+              'beacons closer to the zenith than this are used through their tangent only, deg',
+              0.0, 30.0),
+    ParamSpec('max_incidence_deg', 80.0, 'beacons closer to the horizon lose their range, deg',
+              10.0, 89.9),
+    ParamSpec('range_gap_tolerance', 0.05,
+              'how far two range circles may miss each other (plus 4 sigma) before rejection, m',
+              0.0, 10.0),
+    ParamSpec('consistency_p_value', 1e-6,
+              'chi-square false-rejection probability of the residual test; 0 disables it',
+              0.0, 0.5),
+    ParamSpec('max_position_std', 0.25, 'poses with a larger position std are not published, m',
+              0.001, 100.0),
+    ParamSpec('max_yaw_std_deg', 5.0, 'poses with a larger heading std are not published, deg',
+              0.01, 180.0),
+]
 
-    min_incidence: float = math.radians(1.0)     # closer to the zenith the azimuth is meaningless
-    max_incidence: float = math.radians(80.0)    # closer to the horizon the range is meaningless
-    range_gap_tolerance: float = 0.05            # ranges may miss each other by this much ...
-    range_gap_sigmas: float = 4.0                # ... plus this many standard deviations
-    consistency_p_value: float = 1e-6            # chi-square false-rejection rate; 0 disables
-    max_position_std: float = 0.25
-    max_yaw_std: float = math.radians(5.0)
+
+@dataclass(frozen=True)
+@defaults_from(SOLVER_PARAMETERS)
+class SolverConfig:
+    """Gates and iteration limits; angles in degrees (radians as properties), lengths in metres."""
+
+    min_incidence_deg: float       # closer to the zenith the azimuth is meaningless
+    max_incidence_deg: float       # closer to the horizon the range is meaningless
+    range_gap_tolerance: float     # ranges may miss each other by this much ...
+    range_gap_sigmas: float = 4.0  # ... plus this many standard deviations
+    consistency_p_value: float
+    max_position_std: float
+    max_yaw_std_deg: float
     max_iterations: int = 10
-    convergence_step: float = 1e-9               # m and rad
+    convergence_step: float = 1e-9  # m and rad
+
+    @property
+    def min_incidence(self):
+        return math.radians(self.min_incidence_deg)
+
+    @property
+    def max_incidence(self):
+        return math.radians(self.max_incidence_deg)
+
+    @property
+    def max_yaw_std(self):
+        return math.radians(self.max_yaw_std_deg)
 
     def __post_init__(self):
         if not 0.0 <= self.min_incidence < self.max_incidence < math.pi / 2:
@@ -400,7 +434,7 @@ class PoseSolver:
         sin_sum = cos_sum = 0.0
         for i in range(n):
             weight = (1.0 if bearing_ok[i] else 0.0) + (1e-3 if zenith[i] else 0.0)
-            heading = _wrap(math.atan2(beacons[i][1] - y, beacons[i][0] - x) - alpha[i])
+            heading = wrap_angle(math.atan2(beacons[i][1] - y, beacons[i][0] - x) - alpha[i])
             sin_sum += weight * math.sin(heading)
             cos_sum += weight * math.cos(heading)
         yaw = math.atan2(sin_sum, cos_sum)
@@ -423,7 +457,7 @@ class PoseSolver:
             step_norm = _nan_max((abs(d0), abs(d1), abs(d2)))
             if not pending or step_norm < convergence_step:
                 break
-        state[2] = _wrap(state[2])
+        state[2] = wrap_angle(state[2])
         pose_cov = inverse
         chi2 = residual_terms - (g0 * d0 + g1 * d1 + g2 * d2)
         chi2 = chi2 if not chi2 < 0.0 else 0.0
@@ -476,7 +510,7 @@ class PoseSolver:
                 range2 = _nan_max_pair(dx * dx + dy * dy, _TINY_RANGE2)
                 horizontal = _sqrt(range2)
                 r0 = omega[i] - math.atan2(horizontal, height)
-                r1 = _wrap(alpha[i] - math.atan2(dy, dx) + yaw)
+                r1 = wrap_angle(alpha[i] - math.atan2(dy, dx) + yaw)
                 domega = height / (range2 + height * height) / horizontal
                 a0, a1, a2 = -domega * dx, -domega * dy, 0.0
                 b0, b1, b2 = dy / range2, -dx / range2, -1.0
@@ -636,12 +670,7 @@ def _two_range_intersection(p_i, p_j, rho_i, rho_j, alpha_i, alpha_j, sigma_i, s
     return point[:, 0], point[:, 1], gap, np.hypot(sigma_i, sigma_j)
 
 
-# ----------------------------------------------------------------
-# plain-float helpers (solve_frame)
-def _wrap(angle):
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
+# ---------------------------------------------------------------- plain-float helpers (solve_frame)
 def _sqrt(value):
     """Take the square root as numpy does: NaN (not an exception) below zero."""
     return math.sqrt(value) if value >= 0.0 else math.nan

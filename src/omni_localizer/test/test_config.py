@@ -7,14 +7,13 @@ import yaml
 from omni_calib.camera_params import camera_model_from_parameters as build_camera_model
 from omni_common.beacon_map import beacon_map_from_parameters as beacon_positions
 from omni_localizer.localizer_node import PARAMETERS, build_solver
-from omni_common.params import ParameterError
+from omni_common.params import ParameterError, default_values
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'localizer.yaml')
 
 
 def _defaults():
-    from types import SimpleNamespace
-    return SimpleNamespace(**{spec.name: spec.default for spec in PARAMETERS})
+    return default_values(PARAMETERS)
 
 
 def test_default_yaml_matches_declared_defaults():

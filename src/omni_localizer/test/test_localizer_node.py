@@ -9,9 +9,8 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
-from omni_localizer.beacon_observations import wrap_angle
+from omni_common.angles import quaternion_to_yaw, wrap_angle
 from omni_common.stamps import stamp_to_ns
-from omni_localizer.localizer_messages import quaternion_to_yaw
 from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 from synthetic import lens_model, render_pixels
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from omni_localizer import pose_solver as ps
-from omni_localizer.beacon_observations import observe_pixels, wrap_angle
+from omni_common.angles import wrap_angle
+from omni_localizer.beacon_observations import observe_pixels
 from synthetic import LENS_HEIGHT, PAPER_BEACONS, isotropic_cov, lens_model, render_pixels
 
 # The paper's Table 1 and 2 actual poses (x m, y m, heading deg).
@@ -192,13 +193,13 @@ def test_beacon_at_the_zenith_loses_only_its_bearing():
 
 def test_beacon_near_the_horizon_loses_its_range():
     # far away, both beacons low on the horizon: ranges unusable -> rejected, not a wild pose
-    cfg = ps.SolverConfig(max_incidence=math.radians(60))
+    cfg = ps.SolverConfig(max_incidence_deg=60.0)
     result = solve_exact(np.array([[-6.0, 0.5, 0.0]]), config=cfg)
     assert np.all(result.horizon[0]) and result.reason[0] == ps.TOO_FEW_BEACONS
     # one beacon past the limit: only bearings of both plus one range -> underdetermined/uncertain
     # or solved, but never silently wrong
     result = solve_exact(np.array([[-2.0, 0.2, 0.0]]), config=ps.SolverConfig(
-        max_incidence=math.radians(55)))
+        max_incidence_deg=55.0))
     assert result.horizon[0].tolist() == [False, True]
     if result.ok[0]:
         assert abs(result.x[0] + 2.0) < 1e-6 and abs(result.y[0] - 0.2) < 1e-6
@@ -224,7 +225,7 @@ def test_bad_maps_and_configs_are_refused():
     with pytest.raises(ValueError, match='finite'):
         ps.PoseSolver([[0, 0, 2.4], [1, np.nan, 2.6]], 0.88)
     with pytest.raises(ValueError):
-        ps.SolverConfig(min_incidence=1.0, max_incidence=0.5)
+        ps.SolverConfig(min_incidence_deg=60.0, max_incidence_deg=30.0)
     solver = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT)
     with pytest.raises(ValueError, match='3 beacons'):
         model = lens_model()

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from omni_calib.fisheye_model import FisheyeModel
+from omni_common.angles import wrap_angle
 from omni_localizer import pose_solver as ps
 from omni_localizer.beacon_observations import (BeaconObservations, FrameObservations, ScalarLens,
                                                 observe_frame, observe_pixels)
@@ -74,7 +75,7 @@ def _assert_same(single, batch, index, tolerance=1e-9):
         assert math.isnan(single.x) and np.all(np.isnan(single.cov))
         return
     assert abs(single.x - reference.x) < tolerance and abs(single.y - reference.y) < tolerance
-    assert abs(ps._wrap(single.yaw - reference.yaw)) < tolerance
+    assert abs(wrap_angle(single.yaw - reference.yaw)) < tolerance
     scale = np.max(np.abs(reference.cov))
     np.testing.assert_allclose(single.cov, reference.cov, rtol=0, atol=tolerance * scale)
     assert abs(single.chi2 - reference.chi2) <= tolerance * max(1.0, reference.chi2)
@@ -84,7 +85,7 @@ def _assert_same(single, batch, index, tolerance=1e-9):
                          [(PAPER_BEACONS, 0), (PAPER_BEACONS, 1), (THREE_BEACONS, 2)])
 def test_scalar_path_matches_batch_on_random_valid_and_degenerate_frames(beacons, seed):
     model, pixels, cov, valid = _random_frames(beacons, 400, seed)
-    solver = ps.PoseSolver(beacons, LENS_HEIGHT, ps.SolverConfig(min_incidence=math.radians(2.0)))
+    solver = ps.PoseSolver(beacons, LENS_HEIGHT, ps.SolverConfig(min_incidence_deg=2.0))
     floor = 0.1
     lens = ScalarLens.for_model(model)
     observations = observe_pixels(model, pixels, cov, valid, floor)

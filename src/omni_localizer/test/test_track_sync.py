@@ -5,6 +5,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 
+from omni_common.angles import quaternion_to_yaw
 from omni_localizer import localizer_messages as lm
 from omni_localizer.pose_solver import PoseResult
 from omni_localizer.track_sync import TrackSynchronizer
@@ -105,7 +106,7 @@ def test_pose_message_layout():
     msg = lm.pose_message(result, stamp, 'map')
     assert msg.header.frame_id == 'map' and msg.header.stamp.sec == 7
     assert msg.pose.pose.position.x == 1.5 and msg.pose.pose.position.y == -2.0
-    assert abs(lm.quaternion_to_yaw(msg.pose.pose.orientation) - math.radians(170)) < 1e-12
+    assert abs(quaternion_to_yaw(msg.pose.pose.orientation) - math.radians(170)) < 1e-12
     full = np.array(msg.pose.covariance).reshape(6, 6)
     np.testing.assert_allclose(full[np.ix_([0, 1, 5], [0, 1, 5])], cov)
     assert full[2, 2] == full[3, 3] == full[4, 4] == lm.UNKNOWN_VARIANCE

@@ -20,7 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omni_navigation.se2 import between, compose, inverse, wrap_angle
+from omni_common.angles import wrap_angle
+from omni_common.params import ParamSpec, defaults_from
+from omni_navigation.se2 import between, compose, inverse
 
 ACCEPTED = 'accepted'
 INITIALISED = 'initialised'
@@ -30,20 +32,48 @@ TOO_OLD = 'too_old'
 INVALID = 'invalid'
 
 
+# The pose_fusion node declares these; EkfConfig takes its defaults from them.
+EKF_PARAMETERS = [
+    ParamSpec('translation_variance_per_m', 1e-4,
+              'odometry position variance per metre travelled (m^2/m)', 0.0, 1.0),
+    ParamSpec('rotation_variance_per_rad', 1e-4,
+              'odometry yaw variance per radian turned (rad^2/rad)', 0.0, 1.0),
+    ParamSpec('yaw_variance_per_m', 1e-4,
+              'odometry yaw variance per metre travelled (rad^2/m)', 0.0, 1.0),
+    ParamSpec('position_random_walk', 1e-5,
+              'position variance growth per second, even standing (m^2/s)', 0.0, 1.0),
+    ParamSpec('yaw_random_walk', 1e-5, 'yaw variance growth per second (rad^2/s)', 0.0, 1.0),
+    ParamSpec('measurement_variance_floor', 1e-5,
+              'variance added to every localizer pose (m^2, rad^2)', 0.0, 1.0),
+    ParamSpec('default_position_variance', 0.0025,
+              'localizer position variance when its covariance is unusable (m^2)', 1e-8, 10.0),
+    ParamSpec('default_yaw_variance', 0.0012,
+              'localizer yaw variance when its covariance is unusable (rad^2)', 1e-8, 10.0),
+    ParamSpec('gate_chi2', 16.27,
+              'Mahalanobis gate on the pose innovation (chi-square, 3 dof)', 0.1, 1e6),
+    ParamSpec('reinit_after_rejections', 10,
+              'consecutive gated poses after which the filter restarts from the pose', 1, 1000),
+    ParamSpec('history_seconds', 2.0, 'odometry history kept to apply late poses (s)', 0.1, 30.0),
+    ParamSpec('max_odom_step', 0.5,
+              'larger jumps between odometry messages are resets, not motion (m)', 0.01, 100.0),
+]
+
+
 @dataclass
+@defaults_from(EKF_PARAMETERS)
 class EkfConfig:
-    translation_variance_per_m: float = 1e-4   # m^2 per m travelled, along and across
-    rotation_variance_per_rad: float = 1e-4    # rad^2 per rad turned
-    yaw_variance_per_m: float = 1e-4           # rad^2 per m travelled (wheel-diameter mismatch)
-    position_random_walk: float = 1e-5         # m^2/s, unmodelled slip even when standing
-    yaw_random_walk: float = 1e-5              # rad^2/s
-    measurement_variance_floor: float = 1e-5   # m^2 / rad^2 added to every pose covariance
-    default_position_variance: float = 0.0025  # used when the pose has no usable covariance
-    default_yaw_variance: float = 0.0012
-    gate_chi2: float = 16.27                   # chi-square(3 dof) 0.999 quantile
-    reinit_after_rejections: int = 10
-    history_seconds: float = 2.0
-    max_odom_step: float = 0.5                 # m; a bigger jump between odom messages is a reset
+    translation_variance_per_m: float   # along and across
+    rotation_variance_per_rad: float
+    yaw_variance_per_m: float           # wheel-diameter mismatch
+    position_random_walk: float         # unmodelled slip
+    yaw_random_walk: float
+    measurement_variance_floor: float
+    default_position_variance: float
+    default_yaw_variance: float
+    gate_chi2: float                    # 16.27: the chi-square(3 dof) 0.999 quantile
+    reinit_after_rejections: int
+    history_seconds: float
+    max_odom_step: float
 
 
 @dataclass

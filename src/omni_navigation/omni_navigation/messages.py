@@ -5,8 +5,8 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Path
 
+from omni_common.angles import quaternion_to_yaw, set_yaw
 from omni_navigation.ekf import pose_covariance_3x3
-from omni_navigation.se2 import yaw_from_quaternion
 from omni_common.stamps import stamp_to_seconds
 
 
@@ -23,7 +23,7 @@ def planar_pose(pose):
     norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
     if abs(norm - 1.0) > 0.05:
         raise MessageError('orientation is not a unit quaternion (norm %.3f)' % norm)
-    return np.array([pose.position.x, pose.position.y, yaw_from_quaternion(q)])
+    return np.array([pose.position.x, pose.position.y, quaternion_to_yaw(q)])
 
 
 def pose_with_covariance(msg, expected_frame):
@@ -38,8 +38,7 @@ def pose_with_covariance(msg, expected_frame):
 
 def fill_pose(pose_msg, x, y, yaw):
     pose_msg.position.x, pose_msg.position.y, pose_msg.position.z = float(x), float(y), 0.0
-    pose_msg.orientation.x = pose_msg.orientation.y = 0.0
-    pose_msg.orientation.z, pose_msg.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    set_yaw(pose_msg.orientation, yaw)
     return pose_msg
 
 
@@ -59,7 +58,7 @@ def transform_message(stamp, parent, child, pose):
     msg.header.stamp, msg.header.frame_id, msg.child_frame_id = stamp, parent, child
     x, y, yaw = pose
     msg.transform.translation.x, msg.transform.translation.y = float(x), float(y)
-    msg.transform.rotation.z, msg.transform.rotation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    set_yaw(msg.transform.rotation, yaw)
     return msg
 
 
@@ -80,7 +79,7 @@ def path_points(msg, expected_frame='map'):
         if not (math.isfinite(p.x) and math.isfinite(p.y)):
             raise MessageError('path pose %d is not finite' % i)
         q = stamped.pose.orientation
-        yaw = yaw_from_quaternion(q) if any((q.x, q.y, q.z)) or q.w else math.nan
+        yaw = quaternion_to_yaw(q) if any((q.x, q.y, q.z)) or q.w else math.nan
         rows.append([p.x, p.y, yaw])
     return np.array(rows)
 

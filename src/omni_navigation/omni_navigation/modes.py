@@ -14,6 +14,8 @@ has been held ``stop_hold_time`` and the measured speed is below ``stopped_speed
 import math
 from dataclasses import dataclass
 
+from omni_common.params import ParamSpec, defaults_from
+
 IDLE = 'idle'
 REMOTE = 'remote'
 TEACH = 'teach'
@@ -27,12 +29,25 @@ SOURCE_TELEOP = 'teleop'
 SOURCE_FOLLOW = 'follow'
 
 
+# The navigator node declares these; ModeConfig takes its defaults from them.
+MODE_PARAMETERS = [
+    ParamSpec('teleop_timeout', 0.5, 'teleop older than this -> zero (watchdog, s)', 0.05, 10.0),
+    ParamSpec('stop_hold_time', 0.3,
+              'zero command held at least this long on a mode switch (s)', 0.0, 10.0),
+    ParamSpec('stopped_speed', 0.02,
+              'measured speed below which the robot counts as stopped (m/s, rad/s)', 0.0, 1.0),
+    ParamSpec('max_stop_wait', 3.0, 'longest wait for the robot to stop on a switch (s)',
+              0.0, 60.0),
+]
+
+
 @dataclass
+@defaults_from(MODE_PARAMETERS)
 class ModeConfig:
-    stop_hold_time: float = 0.3   # s of zero command after a switch, at least
-    stopped_speed: float = 0.02   # m/s (and rad/s): below this the robot counts as stopped
-    max_stop_wait: float = 3.0    # s: give up waiting for "stopped" (no odometry) and go on
-    teleop_timeout: float = 0.5   # s: teleop older than this -> zero (watchdog)
+    stop_hold_time: float
+    stopped_speed: float
+    max_stop_wait: float          # then go on anyway (e.g. no odometry)
+    teleop_timeout: float
 
 
 @dataclass

@@ -22,15 +22,15 @@ from std_srvs.srv import Trigger
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.node_main import run_node
-from omni_common.params import ParameterError, ParamSpec, declare_parameters
+from omni_common.params import ParameterError, ParamSpec, config_from, declare_parameters
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS, SENSOR_QOS
 from omni_navigation.messages import (MessageError, path_message, path_points,
                                       pose_with_covariance)
-from omni_navigation.modes import (AUTONOMOUS, IDLE, MODES, PLAYBACK, SOURCE_FOLLOW,
-                                   SOURCE_TELEOP, TEACH, ModeConfig, ModeMachine)
+from omni_navigation.modes import (AUTONOMOUS, IDLE, MODE_PARAMETERS, MODES, PLAYBACK,
+                                   SOURCE_FOLLOW, SOURCE_TELEOP, TEACH, ModeConfig, ModeMachine)
 from omni_navigation.path_files import (PathFileError, TeachRecorder, load_path, save_path,
                                         smooth_path)
-from omni_navigation.path_following import (CONTROLLERS, FollowerConfig, PathError,
+from omni_navigation.path_following import (FOLLOWER_PARAMETERS, FollowerConfig, PathError,
                                             PathFollower, Polyline, obstacle_speed_scale)
 
 PARAMETERS = [
@@ -61,37 +61,10 @@ PARAMETERS = [
     ParamSpec('control_rate', 20.0, 'command rate (Hz)', 1.0, 200.0),
     ParamSpec('pose_timeout', 0.5,
               'following stops when the pose is older than this (s)', 0.05, 10.0),
-    ParamSpec('controller', 'pid', 'path controller: %s' % ' or '.join(CONTROLLERS)),
-    ParamSpec('max_linear_speed', 0.3, 'forward speed limit while following (m/s)', 0.01, 5.0),
-    ParamSpec('min_linear_speed', 0.03,
-              'creep speed when braking for a corner or the goal (m/s)', 0.0, 1.0),
-    ParamSpec('max_angular_speed', 1.0, 'turn rate limit (rad/s)', 0.05, 10.0),
-    ParamSpec('linear_acceleration', 0.5, 'speed-up ramp and braking curve (m/s^2)', 0.01, 10.0),
-    ParamSpec('kp_heading', 2.0, 'heading error gain (rad/s per rad)', 0.0, 50.0),
-    ParamSpec('kp_cross', 3.0, 'cross-track error gain (rad/s per m)', 0.0, 100.0),
-    ParamSpec('ki_cross', 0.0, 'cross-track integral gain (rad/s per m s)', 0.0, 100.0),
-    ParamSpec('integral_limit', 0.1, 'cross-track integral clamp (m s)', 0.0, 10.0),
-    ParamSpec('max_cross_correction', 0.6, 'limit of the cross-track term (rad/s)', 0.0, 10.0),
-    ParamSpec('lookahead', 0.3, 'pure pursuit lookahead distance (m)', 0.02, 5.0),
-    ParamSpec('turn_in_place_angle', 0.6,
-              'heading error above which the robot turns on the spot (rad)', 0.05, 3.2),
-    ParamSpec('corner_angle', 0.3,
-              'path turns sharper than this are stop-and-turn corners (rad)', 0.0, 3.2),
-    ParamSpec('corner_tolerance', 0.02, 'a corner counts as reached this close (m)', 0.001, 1.0),
-    ParamSpec('goal_tolerance', 0.05, 'the goal counts as reached this close (m)', 0.005, 2.0),
-    ParamSpec('stop_distance', 0.3, 'obstacle nearer than this stops the robot (m)', 0.0, 10.0),
-    ParamSpec('slowdown_distance', 0.8,
-              'obstacle nearer than this slows the robot (m)', 0.0, 20.0),
+] + FOLLOWER_PARAMETERS + [
     ParamSpec('teleop_max_linear_speed', 0.5, 'teleop speed limit (m/s)', 0.0, 5.0),
     ParamSpec('teleop_max_angular_speed', 1.5, 'teleop turn rate limit (rad/s)', 0.0, 10.0),
-    ParamSpec('teleop_timeout', 0.5, 'teleop older than this -> zero (watchdog, s)', 0.05, 10.0),
-    ParamSpec('stop_hold_time', 0.3,
-              'zero command held at least this long on a mode switch (s)', 0.0, 10.0),
-    ParamSpec('stopped_speed', 0.02,
-              'measured speed below which the robot counts as stopped (m/s, rad/s)', 0.0, 1.0),
-    ParamSpec('max_stop_wait', 3.0,
-              'longest wait for the robot to stop on a switch (s)', 0.0, 60.0),
-]
+] + MODE_PARAMETERS
 
 
 class NavigatorNode(Node):
@@ -104,15 +77,7 @@ class NavigatorNode(Node):
         if prm.slowdown_distance < prm.stop_distance:
             raise ParameterError('slowdown_distance must not be below stop_distance')
         try:
-            self.follower = PathFollower(FollowerConfig(
-                controller=prm.controller, max_linear_speed=prm.max_linear_speed,
-                min_linear_speed=prm.min_linear_speed, max_angular_speed=prm.max_angular_speed,
-                linear_acceleration=prm.linear_acceleration, kp_heading=prm.kp_heading,
-                kp_cross=prm.kp_cross, ki_cross=prm.ki_cross, integral_limit=prm.integral_limit,
-                max_cross_correction=prm.max_cross_correction, lookahead=prm.lookahead,
-                turn_in_place_angle=prm.turn_in_place_angle, corner_angle=prm.corner_angle,
-                corner_tolerance=prm.corner_tolerance, goal_tolerance=prm.goal_tolerance,
-                stop_distance=prm.stop_distance, slowdown_distance=prm.slowdown_distance))
+            self.follower = PathFollower(config_from(FollowerConfig, prm))
         except PathError as exc:
             raise ParameterError("parameter 'controller': %s" % exc) from None
         self.given_path = None
@@ -129,9 +94,7 @@ class NavigatorNode(Node):
                 raise ParameterError("parameter 'taught_path_file': %s" % exc) from None
         self.recorder = TeachRecorder(prm.teach_spacing)
         self.diagnostics = DiagnosticsReporter(self, 'navigator')
-        self.machine = ModeMachine(ModeConfig(
-            stop_hold_time=prm.stop_hold_time, stopped_speed=prm.stopped_speed,
-            max_stop_wait=prm.max_stop_wait, teleop_timeout=prm.teleop_timeout), now=self._now())
+        self.machine = ModeMachine(config_from(ModeConfig, prm), now=self._now())
         self.pose = self.pose_time = None
         self.measured_speed = None
         self.measured_turn_rate = 0.0

@@ -19,11 +19,37 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omni_navigation.se2 import wrap_angle
+from omni_common.angles import wrap_angle
+from omni_common.params import ParamSpec, defaults_from
 
 PID = 'pid'
 PURE_PURSUIT = 'pure_pursuit'
 CONTROLLERS = (PID, PURE_PURSUIT)
+
+# The navigator node declares these; FollowerConfig takes its defaults from them.
+FOLLOWER_PARAMETERS = [
+    ParamSpec('controller', PID, 'path controller: %s' % ' or '.join(CONTROLLERS)),
+    ParamSpec('max_linear_speed', 0.3, 'forward speed limit while following (m/s)', 0.01, 5.0),
+    ParamSpec('min_linear_speed', 0.03,
+              'creep speed when braking for a corner or the goal (m/s)', 0.0, 1.0),
+    ParamSpec('max_angular_speed', 1.0, 'turn rate limit (rad/s)', 0.05, 10.0),
+    ParamSpec('linear_acceleration', 0.5, 'speed-up ramp and braking curve (m/s^2)', 0.01, 10.0),
+    ParamSpec('kp_heading', 2.0, 'heading error gain (rad/s per rad)', 0.0, 50.0),
+    ParamSpec('kp_cross', 3.0, 'cross-track error gain (rad/s per m)', 0.0, 100.0),
+    ParamSpec('ki_cross', 0.0, 'cross-track integral gain (rad/s per m s)', 0.0, 100.0),
+    ParamSpec('integral_limit', 0.1, 'cross-track integral clamp (m s)', 0.0, 10.0),
+    ParamSpec('max_cross_correction', 0.6, 'limit of the cross-track term (rad/s)', 0.0, 10.0),
+    ParamSpec('lookahead', 0.3, 'pure pursuit lookahead distance (m)', 0.02, 5.0),
+    ParamSpec('turn_in_place_angle', 0.6,
+              'heading error above which the robot turns on the spot (rad)', 0.05, 3.2),
+    ParamSpec('corner_angle', 0.3,
+              'path turns sharper than this are stop-and-turn corners (rad)', 0.0, 3.2),
+    ParamSpec('corner_tolerance', 0.02, 'a corner counts as reached this close (m)', 0.001, 1.0),
+    ParamSpec('goal_tolerance', 0.05, 'the goal counts as reached this close (m)', 0.005, 2.0),
+    ParamSpec('stop_distance', 0.3, 'obstacle nearer than this stops the robot (m)', 0.0, 10.0),
+    ParamSpec('slowdown_distance', 0.8, 'obstacle nearer than this slows the robot (m)',
+              0.0, 20.0),
+]
 
 
 class PathError(ValueError):
@@ -128,24 +154,25 @@ def obstacle_speed_scale(distance, stop_distance, slowdown_distance):
 
 
 @dataclass
+@defaults_from(FOLLOWER_PARAMETERS)
 class FollowerConfig:
-    controller: str = PID
-    max_linear_speed: float = 0.3        # m/s
-    min_linear_speed: float = 0.03       # m/s: creep speed so a corner or the goal is reached
-    max_angular_speed: float = 1.0       # rad/s
-    linear_acceleration: float = 0.5     # m/s^2 speed-up ramp and braking curve
-    kp_heading: float = 2.0              # rad/s per rad
-    kp_cross: float = 3.0                # rad/s per m
-    ki_cross: float = 0.0                # rad/s per m s
-    integral_limit: float = 0.1          # m s, anti-windup
-    max_cross_correction: float = 0.6    # rad/s: caps -kp_cross*e so a far start does not spin
-    lookahead: float = 0.3               # m, pure pursuit
-    turn_in_place_angle: float = 0.6     # rad: heading error above this -> rotate on the spot
-    corner_angle: float = 0.3            # rad: a turn sharper than this brakes to a stop first
-    corner_tolerance: float = 0.02       # m: a corner counts as reached this close
-    goal_tolerance: float = 0.05         # m
-    stop_distance: float = 0.3           # m: obstacle nearer than this -> stop
-    slowdown_distance: float = 0.8       # m: obstacle nearer than this -> slow down
+    controller: str
+    max_linear_speed: float
+    min_linear_speed: float              # so a corner or the goal is reached
+    max_angular_speed: float
+    linear_acceleration: float
+    kp_heading: float
+    kp_cross: float
+    ki_cross: float
+    integral_limit: float                # anti-windup
+    max_cross_correction: float          # caps -kp_cross*e so a far start does not spin
+    lookahead: float
+    turn_in_place_angle: float
+    corner_angle: float                  # a turn sharper than this brakes to a stop first
+    corner_tolerance: float
+    goal_tolerance: float
+    stop_distance: float
+    slowdown_distance: float
 
 
 @dataclass

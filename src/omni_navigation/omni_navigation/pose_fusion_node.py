@@ -15,9 +15,9 @@ from rclpy.node import Node
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.node_main import run_node
-from omni_common.params import ParamSpec, declare_parameters
+from omni_common.params import ParamSpec, config_from, declare_parameters
 from omni_common.qos import RELIABLE_QOS
-from omni_navigation.ekf import EkfConfig, PoseEkf
+from omni_navigation.ekf import EKF_PARAMETERS, EkfConfig, PoseEkf
 from omni_common.stamps import seconds_to_stamp, stamp_to_seconds
 from omni_navigation.messages import (MessageError, fused_pose_message, planar_pose,
                                       pose_with_covariance, transform_message)
@@ -31,28 +31,7 @@ PARAMETERS = [
     ParamSpec('correction_topic', '/agv/map_to_odom', 'map->odom correction (TransformStamped)'),
     ParamSpec('map_frame', 'map', 'global frame of the localizer pose'),
     ParamSpec('odom_frame', 'odom', 'frame of the odometry'),
-    ParamSpec('translation_variance_per_m', 1e-4,
-              'odometry position variance per metre travelled (m^2/m)', 0.0, 1.0),
-    ParamSpec('rotation_variance_per_rad', 1e-4,
-              'odometry yaw variance per radian turned (rad^2/rad)', 0.0, 1.0),
-    ParamSpec('yaw_variance_per_m', 1e-4,
-              'odometry yaw variance per metre travelled (rad^2/m)', 0.0, 1.0),
-    ParamSpec('position_random_walk', 1e-5,
-              'position variance growth per second, even standing (m^2/s)', 0.0, 1.0),
-    ParamSpec('yaw_random_walk', 1e-5, 'yaw variance growth per second (rad^2/s)', 0.0, 1.0),
-    ParamSpec('measurement_variance_floor', 1e-5,
-              'variance added to every localizer pose (m^2, rad^2)', 0.0, 1.0),
-    ParamSpec('default_position_variance', 0.0025,
-              'localizer position variance when its covariance is unusable (m^2)', 1e-8, 10.0),
-    ParamSpec('default_yaw_variance', 0.0012,
-              'localizer yaw variance when its covariance is unusable (rad^2)', 1e-8, 10.0),
-    ParamSpec('gate_chi2', 16.27,
-              'Mahalanobis gate on the pose innovation (chi-square, 3 dof)', 0.1, 1e6),
-    ParamSpec('reinit_after_rejections', 10,
-              'consecutive gated poses after which the filter restarts from the pose', 1, 1000),
-    ParamSpec('history_seconds', 2.0, 'odometry history kept to apply late poses (s)', 0.1, 30.0),
-    ParamSpec('max_odom_step', 0.5,
-              'larger jumps between odometry messages are resets, not motion (m)', 0.01, 100.0),
+] + EKF_PARAMETERS + [
     ParamSpec('camera_timeout', 1.0,
               'no accepted pose for this long -> diagnostics WARN (s)', 0.05, 60.0),
     ParamSpec('camera_only_publish_age', 0.5,
@@ -64,16 +43,7 @@ class PoseFusionNode(Node):
     def __init__(self):
         super().__init__('pose_fusion')
         self.prm = prm = declare_parameters(self, PARAMETERS)
-        self.ekf = PoseEkf(EkfConfig(
-            translation_variance_per_m=prm.translation_variance_per_m,
-            rotation_variance_per_rad=prm.rotation_variance_per_rad,
-            yaw_variance_per_m=prm.yaw_variance_per_m,
-            position_random_walk=prm.position_random_walk, yaw_random_walk=prm.yaw_random_walk,
-            measurement_variance_floor=prm.measurement_variance_floor,
-            default_position_variance=prm.default_position_variance,
-            default_yaw_variance=prm.default_yaw_variance, gate_chi2=prm.gate_chi2,
-            reinit_after_rejections=prm.reinit_after_rejections,
-            history_seconds=prm.history_seconds, max_odom_step=prm.max_odom_step))
+        self.ekf = PoseEkf(config_from(EkfConfig, prm))
         self.diagnostics = DiagnosticsReporter(self, 'pose_fusion')
         self.diagnostics.set(WARN, 'waiting for a localizer pose')
         self.fused_pub = self.create_publisher(PoseWithCovarianceStamped,

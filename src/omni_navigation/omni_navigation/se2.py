@@ -1,12 +1,9 @@
-"""Planar poses (x, y, yaw) as arrays: composition, inverse, angle wrapping (no ROS)."""
+"""Planar poses (x, y, yaw) as arrays: composition and inverse (no ROS)."""
 import math
 
 import numpy as np
 
-
-def wrap_angle(angle):
-    """Angle(s) wrapped to [-pi, pi)."""
-    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+from omni_common.angles import wrap_angle
 
 
 def compose(a, b):
@@ -27,7 +24,3 @@ def between(a, b):
     """Return the pose b expressed in frame a: inverse(a) ∘ b (e.g. an odometry increment)."""
     return compose(inverse(a), b)
 
-
-def yaw_from_quaternion(q):
-    """Heading of a geometry_msgs Quaternion-like (x, y, z, w attributes), planar or not."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))

@@ -3,7 +3,8 @@ import math
 
 import numpy as np
 
-from omni_navigation.se2 import compose, wrap_angle
+from omni_common.angles import wrap_angle
+from omni_navigation.se2 import compose
 
 
 def unicycle_step(pose, v, w, dt):

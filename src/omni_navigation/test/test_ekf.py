@@ -3,7 +3,8 @@ import math
 import numpy as np
 from omni_navigation.ekf import (ACCEPTED, GATED, INITIALISED, INVALID, REINITIALISED, TOO_OLD,
                                  EkfConfig, PoseEkf, pose_covariance_3x3)
-from omni_navigation.se2 import between, compose, wrap_angle
+from omni_common.angles import wrap_angle
+from omni_navigation.se2 import between, compose
 from simulation import DriftingOdometry, unicycle_step
 
 CAMERA_SIGMA = np.array([0.02, 0.02, math.radians(1.5)])

@@ -30,18 +30,14 @@ import yaml
 from omni_sim.lens_families import STRESS_LENS, lens_from_dict
 from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene, SceneError, default_scene_path, load_scene
-from omni_sim.trajectories import (EXPERIMENTS, Trajectory, figure_eight, mirrored,
-                                   yaw_to_quaternion)
+from omni_sim.trajectories import EXPERIMENTS, Trajectory, figure_eight, mirrored
+from omni_common.ground_truth import (BEACON_PIXELS_TOPIC, IMAGE_TOPIC, POSE_TOPIC,
+                                      WAYPOINT_TOPIC, beacon_pixels_message, pose_message)
 from omni_common.plain_data import to_plain
 from omni_common.safe_files import SafeFileError, load_yaml_file
 from omni_common.stamps import ns_to_stamp
 
-IMAGE_TOPIC = '/omni/image_raw'
-POSE_TOPIC = '/ground_truth/pose'
-WAYPOINT_TOPIC = '/ground_truth/waypoint'
-BEACON_PIXELS_TOPIC = '/ground_truth/beacon_pixels'
 CAMERA_FRAME = 'omni_camera_optical_frame'
-MAP_FRAME = 'map'
 CALIBRATION_TOPICS = {'cylinder': '/calib/cylinder/image_raw', 'grid': '/calib/grid/image_raw',
                       'checkerboard': '/calib/checkerboard/image_raw'}
 # Fixed time origin of every bag (2023-11-14T22:13:20Z): bags must not depend on the clock.
@@ -314,31 +310,7 @@ def bag_names():
     return COMMITTED + FULL + INTEGRITY
 
 
-# ------------------------------------------------------------------------------ messages
-def _pose_stamped(stamp, x, y, yaw):
-    from geometry_msgs.msg import PoseStamped
-    msg = PoseStamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = MAP_FRAME
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = float(x), float(y), 0.0
-    q = yaw_to_quaternion(yaw)
-    msg.pose.orientation.x, msg.pose.orientation.y = q[0], q[1]
-    msg.pose.orientation.z, msg.pose.orientation.w = q[2], q[3]
-    return msg
-
-
-def _beacon_pixels(stamp, truth):
-    from geometry_msgs.msg import Pose, PoseArray
-    msg = PoseArray()
-    msg.header.stamp = stamp
-    msg.header.frame_id = CAMERA_FRAME
-    for u, v, visible in truth:
-        pose = Pose()
-        pose.position.x, pose.position.y, pose.position.z = float(u), float(v), float(visible)
-        msg.poses.append(pose)
-    return msg
-
-
+# ------------------------------------------------------------------------------ files
 def _write_truth(path, truth):
     with open(Path(path) / TRUTH_FILE, 'w', encoding='utf-8') as stream:
         yaml.safe_dump(to_plain(truth), stream, sort_keys=True, default_flow_style=None, width=100)
@@ -394,7 +366,7 @@ def write_trajectory_bag(path, plan, progress=True):
             ns = STAMP_ORIGIN_NS + frame * frame_ns
             stamp = ns_to_stamp(ns)
             x, y, yaw = sample.x[i], sample.y[i], sample.yaw[i]
-            pose = _pose_stamped(stamp, x, y, yaw)
+            pose = pose_message(stamp, x, y, yaw)
             if frame not in dropped:
                 if plan.colour_noise:
                     image = _colour_noise(plan.scene, renderer.field, frame)
@@ -404,7 +376,8 @@ def write_trajectory_bag(path, plan, progress=True):
                                                            sample.yaw_rate[i]))
                     beacons = renderer.beacon_truth(x, y, yaw, t)
                 writer.write(IMAGE_TOPIC, ns, bgr_to_image(image, stamp, CAMERA_FRAME))
-                writer.write(BEACON_PIXELS_TOPIC, ns, _beacon_pixels(stamp, beacons))
+                writer.write(BEACON_PIXELS_TOPIC, ns,
+                             beacon_pixels_message(stamp, beacons, CAMERA_FRAME))
             writer.write(POSE_TOPIC, ns, pose)
             if frame in waypoint_of:
                 writer.write(WAYPOINT_TOPIC, ns, pose)
@@ -585,15 +558,15 @@ def _source_files():
     List everything whose change can change a bag's bytes.
 
     That is this package, the camera model, the calibration targets the calibration scenes draw,
-    the bag writer and the image codec.
+    the bag writer, the ground-truth messages and the image codec.
     """
     import importlib
     package = Path(__file__).resolve().parent
     # Node modules (*_node.py) only wire topics; they cannot change a bag's bytes.
     files = sorted(f for f in package.glob('*.py') if not f.name.endswith('_node.py'))
-    for module in ('omni_calib.fisheye_model', 'omni_calib.targets', 'omni_common.bag_io',
-                   'omni_common.plain_data',
-                   'omni_common.image_codec'):
+    for module in ('omni_calib.fisheye_model', 'omni_calib.targets', 'omni_common.angles',
+                   'omni_common.bag_io', 'omni_common.ground_truth', 'omni_common.image_codec',
+                   'omni_common.plain_data', 'omni_common.stamps'):
         try:
             files.append(Path(importlib.import_module(module).__file__).resolve())
         except ImportError:

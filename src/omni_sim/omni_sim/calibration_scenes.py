@@ -30,7 +30,7 @@ import math
 import cv2
 import numpy as np
 
-from omni_calib.fisheye_model import NOMINAL_LENS, FisheyeModel
+from omni_calib.fisheye_model import NOMINAL_LENS
 from omni_calib.targets import (GRID_TARGET, board_object_points, grid_target_points,
                                 ideal_equidistant)
 
@@ -240,7 +240,3 @@ def render_checkerboard_views(model, board=(9, 6), square=0.04, n_views=20, seed
                               'visible_fraction': float(np.mean(np.isfinite(pixels[:, 0]))),
                               'camera_model': model.to_dict()}))
     return views
-
-
-def true_lens_model():
-    return FisheyeModel(**TRUE_LENS)

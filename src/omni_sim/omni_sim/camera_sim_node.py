@@ -12,13 +12,16 @@ so the image and the truth share one clock. It also publishes the truth the bags
 import math
 import sys
 
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
+from omni_common.angles import quaternion_to_yaw
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
+from omni_common.ground_truth import (BEACON_PIXELS_TOPIC, POSE_TOPIC, beacon_pixels_message,
+                                      pose_message)
 from omni_common.image_codec import bgr_to_image
 from omni_common.node_main import run_node
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
@@ -63,9 +66,8 @@ class CameraSimNode(Node):
         self.diagnostics.set(WARN, 'waiting for the true pose on %s' % prm.truth_topic)
         self.image_pub = self.create_publisher(Image, prm.image_topic, SENSOR_QOS)
         if prm.publish_truth:
-            self.pose_pub = self.create_publisher(PoseStamped, '/ground_truth/pose', RELIABLE_QOS)
-            self.pixels_pub = self.create_publisher(PoseArray,
-                                                    '/ground_truth/beacon_pixels', RELIABLE_QOS)
+            self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC, RELIABLE_QOS)
+            self.pixels_pub = self.create_publisher(PoseArray, BEACON_PIXELS_TOPIC, RELIABLE_QOS)
         self.create_subscription(Odometry, prm.truth_topic, self.on_truth, RELIABLE_QOS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0 / prm.rate, self.render)
@@ -108,7 +110,7 @@ class CameraSimNode(Node):
             self.time_origin = seconds
         t = seconds - self.time_origin  # scene time: noise seed, occluder keyframes
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        yaw = quaternion_to_yaw(q)
         v, w = msg.twist.twist.linear.x, msg.twist.twist.angular.z
         velocity = (v * math.cos(yaw), v * math.sin(yaw), w)
         image = self.renderer.render(p.x, p.y, yaw, t, velocity, noise=self.prm.noise)
@@ -119,19 +121,9 @@ class CameraSimNode(Node):
         self.diagnostics.set(OK, 'rendering', frames=self.frames)
 
     def publish_truth(self, stamp, x, y, yaw, t):
-        pose = PoseStamped()
-        pose.header.stamp, pose.header.frame_id = stamp, 'map'
-        pose.pose.position.x, pose.pose.position.y = float(x), float(y)
-        pose.pose.orientation.z, pose.pose.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-        self.pose_pub.publish(pose)
-        pixels = PoseArray()
-        pixels.header.stamp, pixels.header.frame_id = stamp, self.prm.frame_id
-        for u, v, visible in self.renderer.beacon_truth(x, y, yaw, t):
-            entry = Pose()
-            entry.position.x, entry.position.y = float(u), float(v)
-            entry.position.z = float(visible)
-            pixels.poses.append(entry)
-        self.pixels_pub.publish(pixels)
+        self.pose_pub.publish(pose_message(stamp, x, y, yaw))
+        self.pixels_pub.publish(beacon_pixels_message(
+            stamp, self.renderer.beacon_truth(x, y, yaw, t), self.prm.frame_id))
 
 
 def main(args=None):

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from omni_sim.bag_library import BEACON_PIXELS_TOPIC, POSE_TOPIC, load_truth
+from omni_common.ground_truth import BEACON_PIXELS_TOPIC, POSE_TOPIC, beacon_pixels, planar_pose
+from omni_sim.bag_library import load_truth
 
 _SAMPLE_FRAMES = 4
 
@@ -21,12 +22,9 @@ def _read(bag_path):
     with BagReader(bag_path) as reader:
         for topic, stamp, msg in reader.decoded():
             if topic == POSE_TOPIC:
-                q = msg.pose.orientation
-                poses.append((stamp, msg.pose.position.x, msg.pose.position.y,
-                              2 * math.atan2(q.z, q.w)))
+                poses.append((stamp,) + planar_pose(msg.pose))
             elif topic == BEACON_PIXELS_TOPIC:
-                pixels[stamp] = np.array([[p.position.x, p.position.y, p.position.z]
-                                          for p in msg.poses])
+                pixels[stamp] = np.array(beacon_pixels(msg))
             elif hasattr(msg, 'encoding'):
                 images.setdefault(topic, []).append((stamp, image_to_bgr(msg)))
     return np.array(poses).reshape(-1, 4), images, pixels

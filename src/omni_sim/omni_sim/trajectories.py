@@ -93,12 +93,6 @@ class Trajectory:
         return self._yaw_knots.copy()
 
 
-def yaw_to_quaternion(yaw):
-    """(x, y, z, w) of a rotation by yaw about +Z."""
-    half = 0.5 * float(yaw)
-    return 0.0, 0.0, math.sin(half), math.cos(half)
-
-
 def figure_eight(centre=(0.83, 1.5), half_size=(1.3, 0.8), loops=1, points_per_loop=16,
                  turn_per_metre=2.0):
     """

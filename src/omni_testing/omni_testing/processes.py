@@ -6,7 +6,6 @@ Used by the tools that run a whole graph (bag_eval, closed_loop) and by the test
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import yaml
@@ -102,11 +101,6 @@ class NodeProcesses:
         proc = NodeProcess(name, popen, log_path)
         self.processes.append(proc)
         return proc
-
-    def python_module(self, module, args=(), name=None, env=None):
-        """Run ``python -m module`` with this interpreter (for tools without an executable)."""
-        return self.start_command([sys.executable, '-m', module] + [str(a) for a in args],
-                                  name=name or module, env=env)
 
     def stop_all(self):
         for proc in reversed(self.processes):

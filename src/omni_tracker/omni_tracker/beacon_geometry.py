@@ -21,9 +21,21 @@ import numpy as np
 
 from omni_calib.fisheye_model import NOMINAL_LENS, FisheyeModel
 from omni_common.beacon_map import PAPER_BEACONS, PAPER_LENS_HEIGHT
+from omni_common.params import ParamSpec, default_values
 
 # Rays this close to the horizon (or above it) cannot see a ceiling beacon with a finite range.
 MAX_USABLE_INCIDENCE = np.radians(88.0)
+
+# The beacon_detector node declares these; PairConsistency takes its defaults from them.
+GEOMETRY_PARAMETERS = [
+    ParamSpec('geometry_pixel_sigma', 1.5, 'pixel error assumed along the image radius when '
+              'checking the beacon spacing (detection + calibration), px', 0.01, 50.0),
+    ParamSpec('geometry_distance_sigma', 0.05, 'spacing error assumed besides the pixel error '
+              '(beacon positions, lens height), m', 0.001, 5.0),
+    ParamSpec('geometry_gate', 3.0,
+              'spacing mismatch, in sigmas, beyond which a pairing is rejected', 0.5, 100.0),
+]
+_GEOMETRY_DEFAULTS = default_values(GEOMETRY_PARAMETERS)
 
 
 def nominal_camera_model():
@@ -35,7 +47,7 @@ class BeaconMap:
     """Beacon positions in the map (m) by name, and the lens height above the floor (m)."""
 
     positions: dict            # name -> (x, y, z)
-    lens_height: float = 0.88
+    lens_height: float
 
     def __post_init__(self):
         positions = {}
@@ -64,7 +76,10 @@ class BeaconMap:
 class PairConsistency:
     """Scores candidate pixel pairs against the beacon map through the camera model."""
 
-    def __init__(self, camera_model, beacon_map, pixel_sigma=1.5, distance_sigma=0.05, gate=3.0):
+    def __init__(self, camera_model, beacon_map,
+                 pixel_sigma=_GEOMETRY_DEFAULTS.geometry_pixel_sigma,
+                 distance_sigma=_GEOMETRY_DEFAULTS.geometry_distance_sigma,
+                 gate=_GEOMETRY_DEFAULTS.geometry_gate):
         if not (pixel_sigma > 0 and distance_sigma > 0 and gate > 0):
             raise ValueError('pixel_sigma, distance_sigma and gate must be positive')
         self.model = camera_model

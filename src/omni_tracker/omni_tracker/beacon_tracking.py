@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from omni_common.params import ParamSpec, defaults_from
 from omni_tracker.appearance import measure_centre
 from omni_tracker.particle_filter import ColourParticleFilter
 
@@ -19,21 +20,38 @@ WAITING = 'waiting'
 TRACKING = 'tracking'
 LOST = 'lost'
 
+# The beacon_tracker node declares these; TrackerConfig takes its defaults from them.
+TRACKER_PARAMETERS = [
+    ParamSpec('lost_confidence', 0.5, 'confidence below which a frame counts as a miss', 0.0, 1.0),
+    ParamSpec('lost_after_frames', 2,
+              'consecutive misses before the tracker declares itself lost', 1, 100),
+    ParamSpec('refine', True, 'refine each estimate with a sub-pixel colour-blob centroid'),
+    ParamSpec('refine_feedback', 0.5,
+              'fraction of the refinement offset applied to the particles', 0.0, 1.0),
+    ParamSpec('velocity_feedback', 0.3,
+              "fraction of the refinement offset / dt applied to the particles' velocities "
+              '(follows accelerating beacons in fast turns)', 0.0, 1.0),
+    ParamSpec('reinit_max_gap', 0.5, 'a re-detection within this many s of the last good '
+              'estimate starts with the velocity the two positions imply', 0.0, 60.0),
+    ParamSpec('nominal_dt', 0.1, 'frame interval assumed when stamps go backwards or jump (s)',
+              0.001, 10.0),
+    ParamSpec('max_dt', 1.0, 'largest frame interval taken from stamps (s)', 0.001, 60.0),
+]
+
 
 @dataclass
+@defaults_from(TRACKER_PARAMETERS)
 class TrackerConfig:
-    lost_confidence: float = 0.5     # evidence below this counts as a miss
-    lost_after_frames: int = 2       # consecutive misses before declaring lost
-    refine: bool = True
+    lost_confidence: float
+    lost_after_frames: int
+    refine: bool
     refine_window: float = 2.0       # search half-size, in beacon radii
     refine_max_offset: float = 1.0   # accept a measurement within this many radii of the PF mean
-    refine_feedback: float = 0.5     # fraction of (measurement - PF mean) applied to the cloud
-    velocity_feedback: float = 0.3   # fraction of (measurement - PF mean)/dt applied to velocities
-    # s: a re-detection this soon after the last track inherits the velocity implied by the two
-    # positions
-    reinit_max_gap: float = 0.5
-    nominal_dt: float = 0.1          # s, used when stamps go backwards or jump
-    max_dt: float = 1.0              # s
+    refine_feedback: float           # of (measurement - PF mean), applied to the cloud
+    velocity_feedback: float
+    reinit_max_gap: float
+    nominal_dt: float
+    max_dt: float
 
     def validate(self):
         if not 0 <= self.lost_confidence <= 1:

@@ -21,7 +21,25 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from omni_tracker.appearance import measure_centre
+from omni_common.params import ParamSpec, defaults_from
+from omni_tracker.appearance import MIN_RADIUS_PARAMETER, measure_centre
+
+# The beacon_detector node declares these; DetectorConfig takes its defaults from them.
+DETECTOR_PARAMETERS = [
+    MIN_RADIUS_PARAMETER,
+    ParamSpec('max_radius', 30.0, 'largest beacon image radius searched (px)', 2.0, 400.0),
+    ParamSpec('mask_threshold', 0.35, 'colour membership above which a pixel is beacon-coloured',
+              0.05, 0.95),
+    ParamSpec('hough_accumulator', 8.0, 'cv2.HoughCircles accumulator threshold (param2)',
+              1.0, 200.0),
+    ParamSpec('hough_canny', 100.0, 'cv2.HoughCircles Canny high threshold (param1)',
+              1.0, 500.0),
+    ParamSpec('min_score', 0.3, 'lowest detection score published (0..1)', 0.0, 1.0),
+    ParamSpec('prior_sigma', 60.0, 'px scale over which a last known position is preferred',
+              1.0, 2000.0),
+    ParamSpec('require_geometry', True, 'when every (A, B) pairing contradicts the map, detect '
+              'neither (false: each its best candidate anyway)'),
+]
 
 
 @dataclass
@@ -38,16 +56,17 @@ class Detection:
 
 
 @dataclass
+@defaults_from(DETECTOR_PARAMETERS)
 class DetectorConfig:
-    min_radius: float = 2.0
-    max_radius: float = 30.0
-    mask_threshold: float = 0.35     # membership above which a pixel is beacon-coloured
-    hough_accumulator: float = 8.0   # cv2.HoughCircles param2: votes needed for a small circle
-    hough_canny: float = 100.0       # cv2.HoughCircles param1 on the 0/255 mask
-    min_score: float = 0.3
+    min_radius: float
+    max_radius: float
+    mask_threshold: float
+    hough_accumulator: float         # cv2.HoughCircles param2: votes needed for a small circle
+    hough_canny: float               # cv2.HoughCircles param1 on the 0/255 mask
+    min_score: float
     blob_only_penalty: float = 0.8   # score factor for candidates without CHT support
-    prior_sigma: float = 60.0        # px: how strongly a last-known position is preferred
-    require_geometry: bool = True    # no consistent pair -> report neither (False: each its best)
+    prior_sigma: float
+    require_geometry: bool
 
 
 class BeaconDetector:

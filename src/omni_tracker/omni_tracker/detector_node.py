@@ -25,14 +25,14 @@ from omni_common.frame_status import (DETECTOR_STATUS_NAME, DETECTOR_STATUS_TOPI
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
 from omni_common.input_counts import InputCounts
 from omni_common.node_main import run_node
-from omni_common.params import ParameterError, ParamSpec, declare_parameters
+from omni_common.params import ParameterError, ParamSpec, config_from, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_calib.camera_params import (CAMERA_PARAMETERS, camera_model_from_parameters,
                                       image_size_mismatch)
-from omni_tracker.appearance import MIN_RADIUS_PARAMETER, BeaconAppearance
-from omni_tracker.beacon_geometry import BeaconMap, PairConsistency
-from omni_tracker.detector import BeaconDetector, DetectorConfig
+from omni_tracker.appearance import BeaconAppearance
+from omni_tracker.beacon_geometry import GEOMETRY_PARAMETERS, BeaconMap, PairConsistency
+from omni_tracker.detector import DETECTOR_PARAMETERS, BeaconDetector, DetectorConfig
 from omni_tracker.messages import detection_message, parse_status
 from omni_common.stamps import stamp_to_ns
 
@@ -43,32 +43,13 @@ PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
               "optional (u, v) px per beacon where each is expected at start (the paper sets the "
               "landmarks' original image positions); negative = unknown"),
     ParamSpec('image_topic', '/omni/image_raw', 'input image topic (bgr8 preferred)'),
-    MIN_RADIUS_PARAMETER,
-    ParamSpec('max_radius', 30.0, 'largest beacon image radius searched (px)', 2.0, 400.0),
-    ParamSpec('mask_threshold', 0.35,
-              'colour membership above which a pixel is beacon-coloured', 0.05, 0.95),
-    ParamSpec('hough_accumulator', 8.0,
-              'cv2.HoughCircles accumulator threshold (param2)', 1.0, 200.0),
-    ParamSpec('hough_canny', 100.0, 'cv2.HoughCircles Canny high threshold (param1)', 1.0, 500.0),
-    ParamSpec('min_score', 0.3, 'lowest detection score published (0..1)', 0.0, 1.0),
-    ParamSpec('prior_sigma', 60.0,
-              'px scale over which a last known position is preferred', 1.0, 2000.0),
+] + DETECTOR_PARAMETERS + [
     ParamSpec('status_timeout', 1.0,
               's without a tracker status after which its beacon is detected anyway',
               0.05, 60.0),
     ParamSpec('use_geometry', True, 'choose candidates consistent with the beacon map through the '
               'camera model (rejects same-hue decoys); false: colour and last position only'),
-    ParamSpec('require_geometry', True,
-              'when every (A, B) pairing contradicts the map, detect neither '
-              '(false: each its best candidate anyway)'),
-    ParamSpec('geometry_pixel_sigma', 1.5,
-              'pixel error assumed along the image radius when checking '
-              'the beacon spacing (detection + calibration), px', 0.01, 50.0),
-    ParamSpec('geometry_distance_sigma', 0.05, 'spacing error assumed besides the pixel error '
-              '(beacon positions, lens height), m', 0.001, 5.0),
-    ParamSpec('geometry_gate', 3.0,
-              'spacing mismatch, in sigmas, beyond which a pairing is rejected',
-              0.5, 100.0),
+] + GEOMETRY_PARAMETERS + [
     ParamSpec('anchor_max_age', 0.5,
               'a track older than this (s, image stamps) is not used to check '
               'another beacon\'s re-detection', 0.0, 60.0),
@@ -106,12 +87,8 @@ class BeaconDetectorNode(Node):
         try:
             appearances = [BeaconAppearance(n, tuple(p.beacon_colours[3 * i:3 * i + 3]))
                            for i, n in enumerate(names)]
-            self.detector = BeaconDetector(appearances, DetectorConfig(
-                min_radius=p.min_radius, max_radius=p.max_radius, mask_threshold=p.mask_threshold,
-                hough_accumulator=p.hough_accumulator, hough_canny=p.hough_canny,
-                min_score=p.min_score, prior_sigma=p.prior_sigma,
-                require_geometry=p.require_geometry),
-                geometry=build_geometry(p, names))
+            self.detector = BeaconDetector(appearances, config_from(DetectorConfig, p),
+                                           geometry=build_geometry(p, names))
         except ParameterError:
             raise
         except ValueError as exc:

@@ -19,25 +19,45 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from omni_common.params import ParamSpec, defaults_from
+
+# The beacon_tracker node declares these; ParticleFilterConfig takes its defaults from them.
+PARTICLE_FILTER_PARAMETERS = [
+    ParamSpec('n_particles', 500, 'number of particles', 10, 100000),
+    ParamSpec('sigma_position', 1.0, 'position diffusion per frame (px)', 0.0, 100.0),
+    ParamSpec('sigma_acceleration', 500.0,
+              'white acceleration of the constant-velocity model (px/s^2)', 0.0, 1.0e5),
+    ParamSpec('sigma_scale', 0.03, 'log-scale diffusion per frame', 0.0, 1.0),
+    ParamSpec('max_speed', 600.0, 'largest beacon image speed (px/s)', 1.0, 1.0e5),
+    ParamSpec('likelihood_sigma', 0.12, 'likelihood width on the Bhattacharyya distance',
+              0.01, 2.0),
+    ParamSpec('ring_weight', 0.5, 'weight of the surrounding-ring term in the likelihood',
+              0.0, 5.0),
+    ParamSpec('adapt_rate', 0.1, 'reference histogram update rate alpha (Nummiaro)', 0.0, 1.0),
+    ParamSpec('adapt_threshold', 0.8,
+              'update the reference only above this Bhattacharyya coefficient', 0.0, 1.0),
+]
+
 
 @dataclass
+@defaults_from(PARTICLE_FILTER_PARAMETERS)
 class ParticleFilterConfig:
-    n_particles: int = 500
-    sigma_position: float = 1.0        # px per frame: diffusion on (u, v)
-    sigma_acceleration: float = 500.0  # px/s^2: constant-velocity model's white acceleration
-    sigma_scale: float = 0.03          # log-scale diffusion per frame
+    n_particles: int
+    sigma_position: float
+    sigma_acceleration: float
+    sigma_scale: float
     min_scale: float = 0.5
     max_scale: float = 2.0
-    max_speed: float = 600.0           # px/s: velocities are clipped to this
-    likelihood_sigma: float = 0.12     # on the Bhattacharyya distance
-    ring_weight: float = 0.5           # weight of the "ring must not look like the beacon" term
+    max_speed: float                   # velocities are clipped to this
+    likelihood_sigma: float
+    ring_weight: float                 # the "ring must not look like the beacon" term
     hue_bins: int = 8
     saturation_bins: int = 8
     value_bins: int = 4
     min_saturation: int = 50           # 0..255: greyer pixels go to the value bins
     min_value: int = 40                # 0..255: darker pixels go to the value bins
-    adapt_rate: float = 0.1            # Nummiaro's alpha
-    adapt_threshold: float = 0.8       # update the reference only when rho(estimate) exceeds this
+    adapt_rate: float
+    adapt_threshold: float
     resample_fraction: float = 0.5     # resample when ESS < fraction * N
     init_sigma_position: float = 1.0   # px
     init_sigma_velocity: float = 20.0  # px/s
@@ -138,7 +158,6 @@ class ColourParticleFilter:
         self.weights = None
         self.reference = None
         self.base_radius = None
-        self.image_shape = None
 
     @property
     def initialised(self):
@@ -151,7 +170,6 @@ class ColourParticleFilter:
             raise ValueError('initialisation needs a finite centre and a positive radius')
         n = cfg.n_particles
         self.base_radius = float(radius)
-        self.image_shape = bgr.shape[:2]
         p = np.empty((n, 5))
         p[:, 0] = u + cfg.init_sigma_position * self.rng.standard_normal(n)
         p[:, 1] = v + cfg.init_sigma_position * self.rng.standard_normal(n)

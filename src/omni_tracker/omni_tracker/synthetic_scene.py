@@ -7,7 +7,7 @@ decoy, fast motion or a lighting change. Independent of the scene simulator (omn
 tracker can be tested on its own; the simulator's bags are used as well when they exist.
 No rclpy here. Everything is seeded.
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -102,7 +102,6 @@ class SequenceSpec:
     rim: bool = False              # beacons near the image-circle rim, drawn as ellipses
     leave_image: bool = False      # beacon B drifts out of the image...
     leave_from: int = 0            # ...starting at this frame
-    extras: dict = field(default_factory=dict)
 
 
 NAMED_SEQUENCES = {

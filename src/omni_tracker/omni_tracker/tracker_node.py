@@ -20,14 +20,15 @@ from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, image_to_bgr
 from omni_common.input_counts import InputCounts
 from omni_common.node_main import run_node
-from omni_common.params import ParameterError, ParamSpec, declare_parameters
+from omni_common.params import ParameterError, ParamSpec, config_from, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_tracker.appearance import (BeaconAppearance, MIN_RADIUS_PARAMETER,
                                      lacks_beacon_evidence)
-from omni_tracker.beacon_tracking import TRACKING, BeaconTracker, TrackerConfig
+from omni_tracker.beacon_tracking import (TRACKER_PARAMETERS, TRACKING, BeaconTracker,
+                                          TrackerConfig)
 from omni_tracker.messages import (parse_detection, particles_message, status_message,
                                    track_message)
-from omni_tracker.particle_filter import ParticleFilterConfig
+from omni_tracker.particle_filter import PARTICLE_FILTER_PARAMETERS, ParticleFilterConfig
 from omni_common.stamps import STAMP_PARAMETERS, AbsurdStamps, stamp_to_ns
 
 # the camera parameters give the image size frames must have
@@ -42,36 +43,7 @@ PARAMS = STAMP_PARAMETERS + CAMERA_PARAMETERS + [MIN_RADIUS_PARAMETER] + [
     ParamSpec('buffer_frames', 20,
               'frames kept to initialise on a late-arriving detection', 1, 100),
     ParamSpec('seed', 0, 'random seed of the particle filter', 0, 2 ** 31 - 1),
-    ParamSpec('n_particles', 500, 'number of particles', 10, 100000),
-    ParamSpec('sigma_position', 1.0, 'position diffusion per frame (px)', 0.0, 100.0),
-    ParamSpec('sigma_acceleration', 500.0,
-              'white acceleration of the constant-velocity model (px/s^2)',
-              0.0, 1.0e5),
-    ParamSpec('sigma_scale', 0.03, 'log-scale diffusion per frame', 0.0, 1.0),
-    ParamSpec('max_speed', 600.0, 'largest beacon image speed (px/s)', 1.0, 1.0e5),
-    ParamSpec('likelihood_sigma', 0.12,
-              'likelihood width on the Bhattacharyya distance', 0.01, 2.0),
-    ParamSpec('ring_weight', 0.5,
-              'weight of the surrounding-ring term in the likelihood', 0.0, 5.0),
-    ParamSpec('adapt_rate', 0.1, 'reference histogram update rate alpha (Nummiaro)', 0.0, 1.0),
-    ParamSpec('adapt_threshold', 0.8,
-              'update the reference only above this Bhattacharyya coefficient',
-              0.0, 1.0),
-    ParamSpec('lost_confidence', 0.5, 'confidence below which a frame counts as a miss', 0.0, 1.0),
-    ParamSpec('lost_after_frames', 2,
-              'consecutive misses before the tracker declares itself lost', 1, 100),
-    ParamSpec('refine', True, 'refine each estimate with a sub-pixel colour-blob centroid'),
-    ParamSpec('refine_feedback', 0.5,
-              'fraction of the refinement offset applied to the particles', 0.0, 1.0),
-    ParamSpec('velocity_feedback', 0.3,
-              "fraction of the refinement offset / dt applied to the particles' "
-              'velocities (follows accelerating beacons in fast turns)', 0.0, 1.0),
-    ParamSpec('reinit_max_gap', 0.5, 'a re-detection within this many s of the last good estimate '
-              'starts with the velocity the two positions imply', 0.0, 60.0),
-    ParamSpec('nominal_dt', 0.1,
-              'frame interval assumed when stamps go backwards or jump (s)', 0.001, 10.0),
-    ParamSpec('max_dt', 1.0, 'largest frame interval taken from stamps (s)', 0.001, 60.0),
-]
+] + PARTICLE_FILTER_PARAMETERS + TRACKER_PARAMETERS
 
 
 class BeaconTrackerNode(Node):
@@ -87,19 +59,7 @@ class BeaconTrackerNode(Node):
             appearance = BeaconAppearance(p.beacon_name, tuple(p.beacon_colour))
             self.appearance, self.min_radius = appearance, p.min_radius
             self.make_tracker = lambda seed: BeaconTracker(
-                appearance,
-                ParticleFilterConfig(n_particles=p.n_particles, sigma_position=p.sigma_position,
-                                     sigma_acceleration=p.sigma_acceleration,
-                                     sigma_scale=p.sigma_scale,
-                                     max_speed=p.max_speed, likelihood_sigma=p.likelihood_sigma,
-                                     ring_weight=p.ring_weight, adapt_rate=p.adapt_rate,
-                                     adapt_threshold=p.adapt_threshold),
-                TrackerConfig(lost_confidence=p.lost_confidence,
-                              lost_after_frames=p.lost_after_frames,
-                              refine=p.refine, refine_feedback=p.refine_feedback,
-                              velocity_feedback=p.velocity_feedback,
-                              reinit_max_gap=p.reinit_max_gap,
-                              nominal_dt=p.nominal_dt, max_dt=p.max_dt),
+                appearance, config_from(ParticleFilterConfig, p), config_from(TrackerConfig, p),
                 seed=seed)
             self.tracker = self.make_tracker(p.seed)
         except ValueError as exc:

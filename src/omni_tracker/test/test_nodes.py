@@ -16,6 +16,7 @@ from sensor_msgs.msg import Image
 
 from omni_common.image_codec import bgr_to_image
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_testing.bags import committed_bag
 from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 from omni_tracker.synthetic_scene import SequenceSpec, make_sequence
 
@@ -166,14 +167,6 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
         assert proc.alive(), node_processes.dump_logs()
 
 
-def bag_path(name):
-    import os
-    path = os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'bags', name))
-    if not os.path.isdir(path):
-        pytest.skip('bag %s not present' % path)
-    return path
-
-
 @pytest.mark.timeout(180) if hasattr(pytest.mark, 'timeout') else (lambda f: f)
 def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_node):
     """
@@ -183,7 +176,7 @@ def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_
     against B's live track) when it comes back; no track is ever off its beacon.
     """
     from omni_common.ground_truth import bag_frames
-    frames = list(bag_frames(bag_path('stress_occlusion_short')))
+    frames = list(bag_frames(committed_bag('stress_occlusion_short')))
     for n in 'ab':
         node_processes.start('omni_tracker', 'beacon_tracker', params=TRACKER_PARAMS[n],
                              node_name='beacon_tracker_%s' % n)
