@@ -66,8 +66,8 @@ def test_nodes_build_their_configs_from_the_declared_values():
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
                     and node.func.id.endswith('Config'):
-                hand_built.append('%s:%d %s(...)' % (path.relative_to(ROOT), node.lineno,
-                                                    node.func.id))
+                hand_built.append('%s:%d %s(...)'
+                                  % (path.relative_to(ROOT), node.lineno, node.func.id))
     assert not hand_built, 'build configs with omni_common.params.config_from: %s' \
         % ', '.join(hand_built)
 

@@ -23,4 +23,3 @@ def inverse(a):
 def between(a, b):
     """Return the pose b expressed in frame a: inverse(a) ∘ b (e.g. an odometry increment)."""
     return compose(inverse(a), b)
-
