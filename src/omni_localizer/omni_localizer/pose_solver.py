@@ -670,7 +670,8 @@ def _two_range_intersection(p_i, p_j, rho_i, rho_j, alpha_i, alpha_j, sigma_i, s
     return point[:, 0], point[:, 1], gap, np.hypot(sigma_i, sigma_j)
 
 
-# ---------------------------------------------------------------- plain-float helpers (solve_frame)
+# ----------------------------------------------------------------
+# plain-float helpers (solve_frame)
 def _sqrt(value):
     """Take the square root as numpy does: NaN (not an exception) below zero."""
     return math.sqrt(value) if value >= 0.0 else math.nan
