@@ -101,7 +101,6 @@ class NavigatorNode(Node):
         self.teleop = (0.0, 0.0)
         self.teleop_time = None
         self.ranges = {}  # topic -> (distance, receive time)
-        self.last_command = None
         self.goal_reached = False
 
         self.cmd_pub = self.create_publisher(Twist, prm.cmd_vel_topic, RELIABLE_QOS)
@@ -253,7 +252,6 @@ class NavigatorNode(Node):
         twist = Twist()
         twist.linear.x, twist.angular.z = float(v), float(w)
         self.cmd_pub.publish(twist)
-        self.last_command = (float(v), float(w))
 
     def control(self):
         now = self._now()

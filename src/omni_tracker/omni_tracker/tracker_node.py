@@ -71,7 +71,6 @@ class BeaconTrackerNode(Node):
         self.last_tracked_ns = None
         self.publish_particles = p.publish_particles
         self.frames = deque(maxlen=p.buffer_frames)   # (stamp_ns, header, bgr)
-        self.last_processed_ns = None
         # (stamp_ns, u, v, radius) for a frame not yet seen
         self.pending_detection = None
         self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0,
@@ -127,13 +126,12 @@ class BeaconTrackerNode(Node):
                                % divmod(stamp_ns, 10**9))
         self.tracker = self.make_tracker(self.seed)
         self.frames.clear()
-        self.last_tracked_ns = self.last_processed_ns = self.pending_detection = None
+        self.last_tracked_ns = self.pending_detection = None
         self.counts['restarts'] = self.counts.get('restarts', 0) + 1
 
     def process(self, stamp_ns, header, bgr):
         was_tracking = self.tracker.state == TRACKING
         out = self.tracker.update(bgr, stamp_ns * 1e-9)
-        self.last_processed_ns = stamp_ns
         self.counts['frames'] += 1
         self.publish(header, out)
         if was_tracking and not out.tracking:
