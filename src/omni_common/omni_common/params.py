@@ -8,8 +8,7 @@ elements and NaN, and reported as one clear ParameterError instead of a tracebac
 A parameter has one default, its ParamSpec. The ROS-free cores keep the specs of their config
 next to it (``@defaults_from(SPECS)`` gives the config dataclass those defaults) and the node
 declares the same specs and builds the config with ``config_from``; so the specs and the
-dataclasses in this module import no ROS package (only ``declare_parameters`` and ``run_node``
-need rclpy).
+dataclasses in this module import no ROS package (only ``declare_parameters`` needs rclpy).
 """
 import math
 from dataclasses import dataclass
