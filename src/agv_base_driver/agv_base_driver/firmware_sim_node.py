@@ -31,7 +31,8 @@ from agv_base_driver.robot_parameters import (RANGE_SENSOR_PARAMETERS, SERVO_PAR
                                               WHEEL_GEOMETRY_PARAMETERS)
 from omni_common.angles import set_yaw
 from omni_common.node_main import run_node
-from omni_common.params import ParamSpec, ParameterError, attribute_name, config_from, declare_parameters
+from omni_common.params import (ParameterError, ParamSpec, attribute_name, config_from,
+                                declare_parameters)
 from omni_common.qos import RELIABLE_QOS
 
 WHEEL_JOINTS = ['left_wheel_joint', 'right_wheel_joint']
