@@ -16,7 +16,7 @@ a changed renderer or scene shows up here as "bag differs from the pinned manife
 a mysterious accuracy change. Re-pin deliberately (see that folder's README) after checking why.
 
 The y < 0 comparison (experiment 1 reflected in the AB line) runs the same detector, tracker and
-solver objects offline, in this process, over both bags.
+localizer cores offline, in this process, over both bags.
 """
 import json
 import math
@@ -84,13 +84,12 @@ def test_live_graph_meets_the_targets_on_the_full_experiment(name, pinned, tmp_p
 
 
 def test_mirrored_trajectory_localizes_as_well_as_its_mirror_image(pinned):
-    values = bag_eval.localizer_values({})
-    colours = bag_eval.beacon_colours({}, ['a', 'b'])
+    _, _, values = bag_eval.graph_setup()
     summaries = {}
     for name in ('experiment1', 'experiment1_mirrored'):
         bag = pinned_bag(name, pinned)
         truth = bag_eval.read_ground_truth(bag)
-        estimates = bag_eval.run_offline(bag, values, colours, progress=False)
+        estimates = bag_eval.run_offline(bag, values, progress=False)
         summaries[name], _ = bag_eval.report(bag, truth, estimates, None, 'offline')
         summaries[name]['truth_y'] = truth.truth[:, 1]
     original, mirrored = summaries['experiment1'], summaries['experiment1_mirrored']

@@ -19,12 +19,16 @@
   <exec_depend>omni_tracker</exec_depend>
   <exec_depend>omni_localizer</exec_depend>
   <exec_depend>agv_base_driver</exec_depend>
+  <!-- started by the launch file with with_navigation:=true (omni_bringup.graph) -->
+  <exec_depend>omni_navigation</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>omni_testing</test_depend>
   <test_depend>std_msgs</test_depend>
   <test_depend>sensor_msgs</test_depend>
   <test_depend>geometry_msgs</test_depend>
+  <test_depend>diagnostic_msgs</test_depend>
+  <test_depend>nav_msgs</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-numpy</test_depend>

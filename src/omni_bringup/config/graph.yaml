@@ -27,14 +27,14 @@ beacon_tracker_a:
     beacon_name: a
     beacon_colour: [40.0, 40.0, 220.0]
     n_particles: 500
-    seed: 1
+    seed: 0
 
 beacon_tracker_b:
   ros__parameters:
     beacon_name: b
     beacon_colour: [220.0, 90.0, 30.0]
     n_particles: 500
-    seed: 2
+    seed: 1
 
 localizer:
   ros__parameters:

@@ -155,5 +155,44 @@ def declare_parameters(node, specs):
     return SimpleNamespace(**values)
 
 
+def values_from_parameters(specs, given):
+    """
+    Return the namespace declare_parameters would give for the values ``given``, no ROS.
+
+    ``given`` maps names to values (e.g. read from a parameter file); missing names take their
+    declared default, names no spec declares are ignored (as rclpy ignores undeclared
+    overrides). Integers are taken for floats as declare_parameters takes them; a value of
+    another type or out of range is a ParameterError.
+    """
+    values = {}
+    for spec in specs:
+        value = given.get(spec.name, spec.default)
+        value = _as_declared_type(spec, value)
+        spec.check(value)
+        values[spec.name.replace('.', '_')] = value
+    return SimpleNamespace(**values)
+
+
+def _as_declared_type(spec, value):
+    default = spec.default
+    if isinstance(value, tuple):
+        value = list(value)
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(default, list) and isinstance(value, list):
+        if default and isinstance(default[0], float):
+            value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                     for v in value]
+        kind = type(default[0]) if default else None
+        if kind is not None and not all(type(v) is kind for v in value):
+            raise ParameterError("parameter '%s' must be a list of %s, got %r"
+                                 % (spec.name, kind.__name__, value))
+        return value
+    if type(value) is not type(default):
+        raise ParameterError("parameter '%s' must be a %s, got %r"
+                             % (spec.name, type(default).__name__, value))
+    return value
+
+
 def _one_line(exc):
     return ' '.join(str(exc).split())

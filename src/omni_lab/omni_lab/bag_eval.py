@@ -6,18 +6,20 @@ bag_eval: localize a recorded bag and compare with its ground truth (paper §6, 
                                          [--realtime [--rate R]] [--paper-experiment {1,2}]
                                          [--overwrite]
 
-Live (default): starts the detector, one tracker per beacon and the localizer as separate node
-processes, replays the bag's images into them in lockstep (each image once the graph has finished
-the previous one: the same result on a busy machine; frames that time out are counted) and
-records /agv/pose. ``--realtime`` replays at ``--rate`` x recorded speed instead and reports the
-frames each node received, processed and dropped, from the nodes' own diagnostics counters.
-``--offline`` runs the same algorithm objects over the bag in this process without DDS
-(deterministic, fast); ``--geometry-only`` skips detection and tracking and solves the simulator's
-exact beacon pixels (isolates camera model + solver). Live, it also counts the frames every tracker
-processed (their per-frame status; JSON ``frames_received``), so frames lost on the way into the
-graph are told apart from frames the localizer did not solve. Prints the paper's table layout at
-the waypoints (or notes their absence), the error summary, and writes the JSON summary and the
-plot.
+Live (default): starts the perception graph of omni_bringup.graph (detector, one tracker per
+beacon, localizer) as separate node processes with the whole-graph parameter file (``--params``,
+default config/graph.yaml of omni_bringup) and ``--calibration``, replays the bag's images into
+them in lockstep (each image once the graph has finished the previous one: the same result on a
+busy machine; frames that time out are counted) and records /agv/pose. ``--realtime`` replays at
+``--rate`` x recorded speed instead and reports the frames each node received, processed and
+dropped, from the nodes' own diagnostics counters. ``--offline`` runs the same nodes' cores with
+the same parameters and calibration over the bag in this process without DDS
+(omni_bringup.offline_graph: deterministic, fast, the lockstep live poses); ``--geometry-only``
+skips detection and tracking and solves the simulator's exact beacon pixels (isolates camera
+model + solver). Live, it also counts the frames every tracker processed (their per-frame
+status; JSON ``frames_received``), so frames lost on the way into the graph are told apart from
+frames the localizer did not solve. Prints the paper's table layout at the waypoints (or notes
+their absence), the error summary, and writes the JSON summary and the plot.
 """
 import argparse
 import os
@@ -25,14 +27,11 @@ import sys
 import tempfile
 import threading
 import time
-from types import SimpleNamespace
 
 import numpy as np
-import yaml
 
 from omni_calib.camera_params import camera_model_from_parameters
 from omni_common.beacon_map import beacon_map_from_parameters
-from omni_common.safe_files import SafeFileError, load_yaml_file
 from omni_lab import evaluation, offline_eval
 from omni_lab.bag_truth import IMAGE_TOPIC, read_ground_truth
 
@@ -47,73 +46,43 @@ class EvalError(Exception):
 
 
 # ---------------------------------------------------------------- parameters
-def load_graph_params(path):
-    """Whole-graph parameter file -> {node name: {param: value}}; '/**' entries apply to all."""
-    try:
-        data = load_yaml_file(path)
-    except SafeFileError as exc:
-        raise EvalError('parameter file %s' % exc) from None
-    if not isinstance(data, dict):
-        raise EvalError('parameter file %s must map node names to ros__parameters' % path)
-    nodes = {}
-    for node, section in data.items():
-        if not isinstance(section, dict) \
-                or not isinstance(section.get('ros__parameters', {}), dict):
-            raise EvalError("parameter file %s: entry '%s' needs a ros__parameters mapping"
-                            % (path, node))
-        nodes[str(node).lstrip('/')] = dict(section.get('ros__parameters') or {})
-    return nodes
+def tracker_overrides(params_file):
+    """
+    Per-node parameters the graph needs that the parameter file does not give.
+
+    A tracker node beacon_tracker_<name> without beacon_name / beacon_colour in the file tracks
+    beacon <name> in the colour the detector's parameters give it.
+    """
+    from omni_bringup import graph
+    from omni_bringup.offline_graph import node_values
+    detector = node_values(graph.graph_node('beacon_detector'), params_file)
+    names, colours = list(detector.beacon_names), list(detector.beacon_colours)
+    table = {n: colours[3 * i:3 * i + 3] for i, n in enumerate(names)}
+    overrides = {}
+    for node in graph.graph_nodes():
+        if node.executable != 'beacon_tracker':
+            continue
+        given = graph.resolved_parameters(node, graph.node_parameters(node, params_file))
+        beacon = given.get('beacon_name', node.name[len('beacon_tracker_'):])
+        section = {}
+        if 'beacon_name' not in given:
+            section['beacon_name'] = beacon
+        if 'beacon_colour' not in given:
+            if beacon not in table:
+                raise EvalError('no colour for beacon %s in the detector parameters' % beacon)
+            section['beacon_colour'] = [float(c) for c in table[beacon]]
+        if section:
+            overrides[node.name] = section
+    return overrides
 
 
-def node_params(graph, node):
-    """Parameters one node gets from the whole-graph file ('**' first, then its own section)."""
-    merged = dict(graph.get('**', {}))
-    merged.update(graph.get(node, {}))
-    return merged
-
-
-def localizer_values(graph, calibration=None):
-    """Return the localizer's parameter namespace: declared defaults, overridden by the file."""
-    from omni_common.params import ParameterError
-    from omni_localizer.localizer_node import PARAMETERS
-    given = node_params(graph, 'localizer')
-    values = {}
-    for spec in PARAMETERS:
-        value = given.get(spec.name, spec.default)
-        if isinstance(spec.default, float) and isinstance(value, int) \
-                and not isinstance(value, bool):
-            value = float(value)
-        if isinstance(spec.default, list) and isinstance(value, list) and spec.default \
-                and isinstance(spec.default[0], float):
-            value = [float(v) if isinstance(v, int) else v for v in value]
-        if type(value) is not type(spec.default):
-            raise EvalError("localizer parameter '%s' must be a %s, got %r"
-                            % (spec.name, type(spec.default).__name__, value))
-        try:
-            spec.check(value)
-        except ParameterError as exc:
-            raise EvalError(str(exc)) from None
-        values[spec.name] = value
-    if calibration:
-        values['calibration_file'] = calibration
-    return SimpleNamespace(**values)
-
-
-def beacon_colours(graph, names):
-    from omni_common.params import default_values
-    from omni_tracker.detector_node import PARAMS as DETECTOR_PARAMS
-    defaults = default_values(DETECTOR_PARAMS)
-    detector = node_params(graph, 'beacon_detector')
-    colours = list(detector.get('beacon_colours', defaults.beacon_colours))
-    detector_names = list(detector.get('beacon_names', defaults.beacon_names))
-    if len(colours) != 3 * len(detector_names):
-        raise EvalError('beacon_detector.beacon_colours needs three values per beacon')
-    table = {n: tuple(colours[3 * i:3 * i + 3]) for i, n in enumerate(detector_names)}
-    missing = [n for n in names if n not in table]
-    if missing:
-        raise EvalError('no colour for beacon(s) %s in the detector parameters'
-                        % ', '.join(missing))
-    return [table[n] for n in names]
+def graph_setup(params_file=None, calibration=None):
+    """(parameter file, overrides, GraphValues) of the graph bag_eval runs, live or offline."""
+    from omni_bringup import graph
+    from omni_bringup.offline_graph import graph_values
+    params_file = params_file or graph.default_params_file()
+    overrides = tracker_overrides(params_file)
+    return params_file, overrides, graph_values(params_file, calibration, overrides)
 
 
 # ---------------------------------------------------------------- offline modes
@@ -136,92 +105,48 @@ def image_frames(bag_path, progress=True):
             yield bgr, stamp_ns * 1e-9, stamp_ns
 
 
-def run_offline(bag_path, values, colours, seed=0, progress=True):
-    """Detector + trackers (omni_tracker.pipeline) + the localizer's solver, frame by frame."""
-    from omni_tracker.appearance import BeaconAppearance
-    from omni_tracker.pipeline import track_frames
-    from omni_localizer.beacon_observations import observe_pixels
-    from omni_localizer.integrity import check_batch
-    from omni_localizer.localizer_node import build_integrity_monitor, build_solver
-
-    names, _ = beacon_map_from_parameters(values)
-    solver, model = build_solver(values), camera_model_from_parameters(values)
-    appearances = [BeaconAppearance(n, c) for n, c in zip(names, colours)]
-    stamps = []
-    frames = ((bgr, stamp_s)
-              for bgr, stamp_s, stamp_ns in _recording(image_frames(bag_path, progress), stamps))
-    rows, covs, valid, confidences = [], [], [], []
-    for outputs in track_frames(frames, appearances, seed=seed):
-        pixel = np.full((len(names), 2), np.nan)
-        cov = np.tile(np.eye(2), (len(names), 1, 1))
-        confidence = np.zeros(len(names))
-        for i, name in enumerate(names):
-            out = outputs.get(name)
-            if out is not None and out.tracking:
-                pixel[i] = out.u, out.v
-                confidence[i] = out.confidence
-                if out.covariance is not None:
-                    cov[i] = out.covariance
-        rows.append(pixel)
-        covs.append(cov)
-        valid.append(np.all(np.isfinite(pixel), axis=1))
-        confidences.append(confidence)
+def run_offline(bag_path, values, progress=True):
+    """Run the graph's own cores (omni_bringup.offline_graph) over the bag, frame by frame."""
+    from omni_bringup.offline_graph import OfflineGraph
+    from omni_localizer.localizer_messages import pose_message
+    from omni_common.stamps import ns_to_stamp
+    offline = OfflineGraph(values)
+    for bgr, _, stamp_ns in image_frames(bag_path, progress):
+        offline.process(stamp_ns, bgr)
+    offline.finish()
+    rows = []
+    map_frame = values.localizer.map_frame
+    for stamp_ns, result in sorted(offline.poses().items()):
+        # through the pose message, as the live graph's poses come
+        rows.append((stamp_ns,) + pose_row(pose_message(result, ns_to_stamp(stamp_ns),
+                                                        map_frame)))
+    rejected = {key: count for key, count in offline.localizer.rejections.items() if count}
     if not rows:
         return offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)),
-                                             np.zeros((0, 3, 3)), {})
-    observations = observe_pixels(model, np.array(rows),
-                                  np.array(covs) * values.track_covariance_scale,
-                                  np.array(valid), values.pixel_sigma_floor)
-    batch = solver.solve_batch(observations)
-    stamps = np.asarray(stamps, dtype=np.int64)
-    reasons = check_batch(build_integrity_monitor(values), stamps * 1e-9, batch, observations,
-                          np.array(confidences))
-    keep = np.array([key == 'ok' for key in reasons], dtype=bool)
-    keys, counts = np.unique([key for key in reasons if key != 'ok'], return_counts=True)
+                                             np.zeros((0, 3, 3)), rejected)
     return offline_eval.OfflineEstimates(
-        stamps=stamps[keep], poses=np.stack([batch.x, batch.y, batch.yaw], -1)[keep],
-        covariances=batch.cov[keep], rejected={str(k): int(c) for k, c in zip(keys, counts)})
+        stamps=np.array([r[0] for r in rows], dtype=np.int64),
+        poses=np.array([r[1:4] for r in rows]), covariances=np.array([r[4] for r in rows]),
+        rejected=rejected)
 
 
-def _recording(frames, stamps):
-    for bgr, stamp_s, stamp_ns in frames:
-        stamps.append(stamp_ns)
-        yield bgr, stamp_s, stamp_ns
+def pose_row(msg):
+    """(x, y, yaw, 3x3 covariance of x, y, yaw) of a PoseWithCovarianceStamped."""
+    from omni_common.angles import quaternion_to_yaw
+    c = np.array(msg.pose.covariance).reshape(6, 6)[np.ix_((0, 1, 5), (0, 1, 5))]
+    return (msg.pose.pose.position.x, msg.pose.pose.position.y,
+            quaternion_to_yaw(msg.pose.pose.orientation), c)
 
 
 def run_geometry_only(ground_truth, values):
-    from omni_localizer.localizer_node import build_solver
+    """Solve the bag's exact beacon pixels with the localizer's solver and camera model."""
+    from omni_localizer.localizer_core import build_solver
     return offline_eval.solve_ground_truth_pixels(ground_truth, build_solver(values),
                                                   camera_model_from_parameters(values))
 
 
 # ---------------------------------------------------------------- live graph
-def _graph_override_file(directory, graph, names, colours, calibration):
-    """
-    Write the per-node parameters the graph needs that the user's file does not give.
-
-    Those are the tracker names and colours, plus the calibration file for every node when given.
-    """
-    overrides = {}
-    for name, colour in zip(names, colours):
-        node = 'beacon_tracker_%s' % name
-        given = node_params(graph, node)
-        section = {}
-        if 'beacon_name' not in given:
-            section['beacon_name'] = name
-        if 'beacon_colour' not in given:
-            section['beacon_colour'] = [float(c) for c in colour]
-        if section:
-            overrides[node] = {'ros__parameters': section}
-    if calibration:
-        overrides['/**'] = {'ros__parameters': {'calibration_file': calibration}}
-    path = os.path.join(directory, 'bag_eval_overrides.yaml')
-    with open(path, 'w') as f:
-        yaml.safe_dump(overrides or {'/**': {'ros__parameters': {}}}, f)
-    return path
-
-
-def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibration, rate,
+def run_live(bag_path, ground_truth, params_file, overrides, values, calibration, rate,
              progress=True, log_dir=None, realtime=False):
     """
     Start the graph, replay the images, record /agv/pose.
@@ -241,18 +166,15 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     from omni_common.qos import RELIABLE_QOS
     from omni_common.replayer import ReplayOptions, Replayer
     from omni_common.stamps import stamp_to_ns
-    from omni_common.angles import quaternion_to_yaw
     from omni_testing.processes import NodeProcesses
 
-    names, _ = beacon_map_from_parameters(values)
+    from omni_bringup import graph
+    names = [v.beacon_name for v in values.trackers]
     if log_dir:
         os.makedirs(log_dir, exist_ok=True)
     else:
         log_dir = tempfile.mkdtemp(prefix='bag_eval-')
     print('node logs: %s' % log_dir, flush=True)
-    override = _graph_override_file(log_dir, graph, names, colours, calibration)
-    params_args = ['--params-file', graph_file] if graph_file else []
-    params_args += ['--params-file', override]
     processes = NodeProcesses(log_dir)
     received = []        # (stamp_ns, x, y, yaw, cov3x3, monotonic receive time)
     published_at = {}    # image stamp ns -> monotonic publish time
@@ -267,23 +189,17 @@ def run_live(bag_path, ground_truth, graph_file, graph, values, colours, calibra
     replayer = None
     stop = threading.Event()
     try:
-        processes.start('omni_tracker', 'beacon_detector', node_name='beacon_detector',
-                        ros_args=params_args)
-        for name in names:
-            processes.start('omni_tracker', 'beacon_tracker', node_name='beacon_tracker_%s' % name,
-                            ros_args=params_args)
-        processes.start('omni_localizer', 'localizer', node_name='localizer', ros_args=params_args)
+        for graph_node in graph.graph_nodes():
+            processes.start_graph_node(graph_node, graph.node_parameters(
+                graph_node, params_file, calibration, overrides.get(graph_node.name)))
 
         context = rclpy.Context()
         rclpy.init(context=context)
         node = rclpy.create_node('bag_eval', context=context)
 
         def on_pose(msg):
-            c = np.array(msg.pose.covariance).reshape(6, 6)[np.ix_((0, 1, 5), (0, 1, 5))]
-            received.append((stamp_to_ns(msg.header.stamp), msg.pose.pose.position.x,
-                             msg.pose.pose.position.y,
-                             quaternion_to_yaw(msg.pose.pose.orientation),
-                             c, time.monotonic()))
+            received.append((stamp_to_ns(msg.header.stamp),) + pose_row(msg)
+                            + (time.monotonic(),))
 
         def on_pose_status(msg):
             if (status_values(msg, POSE_STATUS_NAME) or {}).get('result') == 'ok':
@@ -523,7 +439,6 @@ def parse_args(argv):
                         help='with --realtime: replay speed factor (default 1)')
     parser.add_argument('--paper-experiment', type=int, choices=(1, 2),
                         help="add the paper's published localization (Table 1 or 2) to the table")
-    parser.add_argument('--seed', type=int, default=0, help='tracker seed for --offline')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace existing --json / --plot files')
     parser.add_argument('--log-dir',
@@ -542,27 +457,23 @@ def main(argv=None):
     try:
         _check_output(args.json, args.overwrite)
         _check_output(args.plot, args.overwrite)
-        graph = load_graph_params(args.params) if args.params else {}
-        values = localizer_values(graph, args.calibration)
-        from omni_localizer.localizer_node import build_solver
-        names, positions = beacon_map_from_parameters(values)
-        build_solver(values)
-        camera_model_from_parameters(values)          # fail early on a bad calibration file
+        params_file, overrides, values = graph_setup(args.params, args.calibration)
+        _, positions = beacon_map_from_parameters(values.localizer)
+        from omni_localizer.localizer_core import LocalizerCore
+        LocalizerCore(values.localizer)   # fail early on a bad map or calibration file
         ground_truth = read_ground_truth(args.bag)
         latencies = frames_received = live = None
         if args.geometry_only:
             mode = 'geometry only'
-            estimates = run_geometry_only(ground_truth, values)
+            estimates = run_geometry_only(ground_truth, values.localizer)
         elif args.offline:
             mode = 'offline'
-            estimates = run_offline(args.bag, values, beacon_colours(graph, names), args.seed,
-                                    progress=not args.quiet)
+            estimates = run_offline(args.bag, values, progress=not args.quiet)
         else:
             mode = 'live graph, rate %g' % args.rate if args.realtime else 'live graph, lockstep'
             estimates, latencies, frames_received, live = run_live(
-                args.bag, ground_truth, args.params, graph, values, beacon_colours(graph, names),
-                args.calibration, args.rate, progress=not args.quiet, log_dir=args.log_dir,
-                realtime=args.realtime)
+                args.bag, ground_truth, params_file, overrides, values, args.calibration,
+                args.rate, progress=not args.quiet, log_dir=args.log_dir, realtime=args.realtime)
         summary, text = report(args.bag, ground_truth, estimates, latencies, mode,
                                args.paper_experiment, frames_received, live)
         print(text, end='', flush=True)

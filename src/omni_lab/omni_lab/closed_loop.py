@@ -31,37 +31,36 @@ SCENE_ROOM = [-1.5, 3.0, -3.9, 3.9]  # omni_sim paper_room walls: what the ultra
 
 def graph_specs(workdir, waypoints, speed=0.3, camera_rate=10.0, seed=0):
     """
-    List (package, executable, kwargs) for every process of the closed loop, in start order.
+    (package, executable, kwargs) for every process of the closed loop, in start order.
 
+    The simulators (firmware_sim, camera_sim) first, then the graph of omni_bringup.graph with
+    the base driver and navigation, with its parameter file and this loop's overrides.
     Obstacles are placed later, live, with ``set_obstacles``.
     """
+    from omni_bringup import graph
     link = os.path.join(workdir, 'ttyAGV')
     path_file = save_path(os.path.join(workdir, 'loop_path.yaml'), waypoints, overwrite=True)
     x0, y0 = waypoints[0][:2]
     heading = math.atan2(waypoints[1][1] - y0, waypoints[1][0] - x0)
-    tracker = {'image_topic': '/omni/image_raw', 'publish_particles': False}
-    return [
+    overrides = {
+        'base_driver': {'port': link},
+        'navigator': {'path_file': path_file, 'max_linear_speed': float(speed),
+                      # ranges: base_driver's
+                      'taught_path_file': os.path.join(workdir, 'taught_path.yaml')},
+    }
+    params_file = graph.default_params_file()
+    specs = [
         ('agv_base_driver', 'firmware_sim', dict(
             args=['--link', link],
             params={'seed': seed, 'room': SCENE_ROOM,
                     'initial_pose': [float(x0), float(y0), heading], 'truth_rate': 50.0})),
-        ('agv_base_driver', 'base_driver', dict(params={'port': link})),
         ('omni_sim', 'camera_sim', dict(params={'rate': float(camera_rate)})),
-        ('omni_tracker', 'beacon_detector', dict(params={})),
-        ('omni_tracker', 'beacon_tracker', dict(
-            node_name='beacon_tracker_a',
-            params=dict(tracker, beacon_name='a', beacon_colour=[40.0, 40.0, 220.0], seed=seed))),
-        ('omni_tracker', 'beacon_tracker', dict(
-            node_name='beacon_tracker_b',
-            params=dict(tracker, beacon_name='b', beacon_colour=[220.0, 90.0, 30.0],
-                        seed=seed + 1))),
-        ('omni_localizer', 'localizer', dict(params={})),
-        ('omni_navigation', 'pose_fusion', dict(params={})),
-        ('omni_navigation', 'navigator', dict(params={
-            'path_file': path_file, 'max_linear_speed': float(speed),
-            # ranges: base_driver's
-            'taught_path_file': os.path.join(workdir, 'taught_path.yaml')})),
     ]
+    for node in graph.graph_nodes(with_base_driver=True, with_navigation=True):
+        specs.append((node.package, node.executable, dict(
+            graph_node=node, parameters=graph.node_parameters(
+                node, params_file, overrides=overrides.get(node.name)))))
+    return specs
 
 
 class Monitor:
@@ -185,8 +184,13 @@ def start_graph(processes, specs):
     from omni_testing.processes import wait_until
     started = {}
     for package, executable, kwargs in specs:
-        name = kwargs.get('node_name') or executable
-        started[name] = processes.start(package, executable, **kwargs)
+        if 'graph_node' in kwargs:
+            node = kwargs['graph_node']
+            name = node.name
+            started[name] = processes.start_graph_node(node, kwargs['parameters'])
+        else:
+            name = kwargs.get('node_name') or executable
+            started[name] = processes.start(package, executable, **kwargs)
         if executable == 'firmware_sim':  # the driver needs the pty link to exist
             proc = started[name]
             wait_until(lambda: 'link' in proc.log() or not proc.alive(), 20.0)

@@ -4,34 +4,15 @@ The perception graph (detector, one tracker per beacon, localizer) as separate p
 For the graph tests and the throughput benchmark: start the nodes with the whole-graph parameter
 file, and watch what comes out (/agv/pose as raw bytes, the per-frame pose status).
 """
-import os
-
 from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, status_values
 
-BEACONS = ('a', 'b')
 
-
-def graph_params_file():
-    """Find the installed whole-graph parameter file of omni_bringup."""
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        candidate = os.path.join(prefix, 'share', 'omni_bringup', 'config', 'graph.yaml')
-        if prefix and os.path.isfile(candidate):
-            return candidate
-    raise FileNotFoundError('omni_bringup config/graph.yaml not found on AMENT_PREFIX_PATH')
-
-
-def start_perception_graph(processes, params_file=None, beacons=BEACONS):
-    """Start detector, trackers and localizer; returns {node name: NodeProcess}."""
-    params = ['--params-file', params_file or graph_params_file()]
-    started = {'beacon_detector': processes.start('omni_tracker', 'beacon_detector',
-                                                  node_name='beacon_detector', ros_args=params)}
-    for name in beacons:
-        node = 'beacon_tracker_%s' % name
-        started[node] = processes.start('omni_tracker', 'beacon_tracker', node_name=node,
-                                        ros_args=params)
-    started['localizer'] = processes.start('omni_localizer', 'localizer', node_name='localizer',
-                                           ros_args=params)
-    return started
+def start_perception_graph(processes, params_file=None):
+    """Start the nodes of omni_bringup.graph; returns {node name: NodeProcess}."""
+    from omni_bringup import graph
+    params_file = params_file or graph.default_params_file()
+    return {node.name: processes.start_graph_node(node, graph.node_parameters(node, params_file))
+            for node in graph.graph_nodes()}
 
 
 class PoseCollector:

@@ -40,9 +40,8 @@ def test_offline_pipeline_on_the_occlusion_bag(capsys):
     assert code == 0
     assert 'no waypoint marks' in printed and 'frames replayed 10' in printed
     ground_truth = bag_eval.read_ground_truth(bag('stress_occlusion_short'))
-    values = bag_eval.localizer_values({})
-    estimates = bag_eval.run_offline(bag('stress_occlusion_short'), values,
-                                     bag_eval.beacon_colours({}, ['a', 'b']), progress=False)
+    _, _, values = bag_eval.graph_setup()
+    estimates = bag_eval.run_offline(bag('stress_occlusion_short'), values, progress=False)
     summary, _ = bag_eval.report(bag('stress_occlusion_short'), ground_truth,
                                  estimates, None, 'offline')
     # beacon A is hidden for half of this excerpt: poses only where both are tracked, all accurate;
@@ -122,15 +121,22 @@ def test_graph_parameter_file_is_validated(tmp_path):
     path.write_text(yaml.safe_dump({
         '/**': {'ros__parameters': {'lens_height': 0.9}},
         'localizer': {'ros__parameters': {'lens_height': 1, 'beacon_names': ['a', 'b']}},
-        'beacon_detector': {
-            'ros__parameters': {'beacon_colours': [1.0, 2.0, 250.0, 250.0, 2.0, 1.0]}}}))
-    graph = bag_eval.load_graph_params(str(path))
-    values = bag_eval.localizer_values(graph, calibration='/x.yaml')
-    assert values.lens_height == 1.0 and values.calibration_file == '/x.yaml'
-    assert bag_eval.beacon_colours(graph, ['a', 'b']) == [(1.0, 2.0, 250.0), (250.0, 2.0, 1.0)]
-    with pytest.raises(bag_eval.EvalError, match='below its minimum'):
-        bag_eval.localizer_values({'localizer': {'lens_height': -1.0}})
-    with pytest.raises(bag_eval.EvalError, match='must be a float'):
-        bag_eval.localizer_values({'localizer': {'lens_height': 'high'}})
+        'beacon_detector': {'ros__parameters': {
+            'beacon_colours': [1.0, 2.0, 250.0, 250.0, 2.0, 1.0]}}}))
+    _, overrides, values = bag_eval.graph_setup(str(path), calibration='/x.yaml')
+    assert values.localizer.lens_height == 1.0 and values.detector.lens_height == 0.9
+    assert values.localizer.calibration_file == values.detector.calibration_file == '/x.yaml'
+    # trackers the file says nothing about track their beacon in the detector's colour
+    assert overrides['beacon_tracker_a'] == {'beacon_name': 'a',
+                                             'beacon_colour': [1.0, 2.0, 250.0]}
+    assert [(t.beacon_name, t.beacon_colour) for t in values.trackers] == [
+        ('a', [1.0, 2.0, 250.0]), ('b', [250.0, 2.0, 1.0])]
+    for section, message in (({'lens_height': -1.0}, 'below its minimum'),
+                             ({'lens_height': 'high'}, 'must be a float')):
+        path.write_text(yaml.safe_dump({'localizer': {'ros__parameters': section}}))
+        with pytest.raises(ValueError, match=message):
+            bag_eval.graph_setup(str(path))
+    path.write_text(yaml.safe_dump({'beacon_detector': {'ros__parameters': {
+        'beacon_names': ['a', 'c']}}}))
     with pytest.raises(bag_eval.EvalError, match='no colour'):
-        bag_eval.beacon_colours({}, ['a', 'c'])
+        bag_eval.graph_setup(str(path))

@@ -89,6 +89,26 @@ class NodeProcesses:
             cmd += ['--ros-args'] + extra_ros
         return self.start_command(cmd, name=name, env=env)
 
+    def start_graph_node(self, node, parameters, args=(), env=None):
+        """
+        Run one node of omni_bringup.graph with its parameter list (files and dicts).
+
+        Dicts go in through generated parameter files, in order, so later entries win as they do
+        in launch_ros; remappings and the node name are passed as --ros-args.
+        """
+        ros_args = []
+        for index, entry in enumerate(parameters):
+            if isinstance(entry, dict):
+                entry = write_params_file(
+                    os.path.join(self.log_dir, '%s-%d-%d.params.yaml'
+                                 % (node.name, len(self.processes), index)),
+                    node.name, entry)
+            ros_args += ['--params-file', str(entry)]
+        for source, target in node.remappings:
+            ros_args += ['-r', '%s:=%s' % (source, target)]
+        return self.start(node.package, node.executable, args=args, node_name=node.name,
+                          ros_args=ros_args, env=env)
+
     def start_command(self, cmd, name, env=None):
         log_path = os.path.join(self.log_dir, '%s-%d.log' % (name, len(self.processes)))
         child_env = dict(os.environ if env is None else env)

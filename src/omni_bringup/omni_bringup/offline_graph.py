@@ -1,0 +1,95 @@
+"""
+The perception graph's cores in one process, without DDS: what the live graph computes.
+
+Built from omni_bringup.graph (the same parameter file, calibration and per-node overrides as
+the processes the launch file and bag_eval start), the detector, tracker and localizer cores
+run frame by frame in the live graph's order, their outputs passing through the same message
+conversions as on the wire, so a bag gives the poses a lockstep live replay gives.
+"""
+from dataclasses import dataclass
+
+from omni_bringup import graph
+from omni_common.params import values_from_parameters
+from omni_localizer.localizer_core import LocalizerCore, PARAMETERS as LOCALIZER_PARAMETERS
+from omni_localizer.localizer_messages import (status_confidence, status_state,
+                                               track_measurement, TrackError)
+from omni_tracker import tracker_core
+from omni_tracker.detector_core import PARAMS as DETECTOR_PARAMS
+from omni_tracker.pipeline import TrackingGraph
+
+DETECTOR = 'beacon_detector'
+LOCALIZER = 'localizer'
+TRACKER_EXECUTABLE = 'beacon_tracker'
+DECLARATIONS = {DETECTOR: DETECTOR_PARAMS, TRACKER_EXECUTABLE: tracker_core.PARAMS,
+                LOCALIZER: LOCALIZER_PARAMETERS}
+
+
+def node_values(node, params_file, calibration=None, overrides=None):
+    """Return a graph node's parameters as declare_parameters gives them in the live node."""
+    entries = graph.node_parameters(node, params_file, calibration, overrides)
+    return values_from_parameters(DECLARATIONS[node.executable],
+                                  graph.resolved_parameters(node, entries))
+
+
+@dataclass
+class GraphValues:
+    """The parameter namespaces of the perception nodes."""
+
+    detector: object
+    trackers: list
+    localizer: object
+
+
+def graph_values(params_file, calibration=None, overrides=None):
+    """
+    Return the GraphValues of the graph's detector, trackers and localizer.
+
+    ``overrides`` maps node names to extra parameters (applied last, as in live runs).
+    """
+    overrides = overrides or {}
+    nodes = graph.graph_nodes()
+    values = {node.name: node_values(node, params_file, calibration, overrides.get(node.name))
+              for node in nodes if node.executable in DECLARATIONS}
+    return GraphValues(
+        detector=values[DETECTOR], localizer=values[LOCALIZER],
+        trackers=[values[node.name] for node in nodes
+                  if node.executable == TRACKER_EXECUTABLE])
+
+
+class OfflineGraph:
+    """Detector, trackers and localizer cores, frame by frame; poses in ``results``."""
+
+    def __init__(self, values):
+        self.values = values
+        self.localizer = LocalizerCore(values.localizer)
+        self.tracking = TrackingGraph(values.detector, values.trackers, [self._to_localizer])
+        self.results = []           # localizer_core.FrameResult, in the order they came out
+
+    def process(self, stamp_ns, bgr, frame_id=''):
+        """One frame through the whole graph."""
+        self.tracking.process(stamp_ns, bgr, frame_id)
+
+    def finish(self):
+        """Release what still waits (nothing does when every tracker answered every frame)."""
+        self.results += self.localizer.flush(float('inf'))
+        return self.results
+
+    def poses(self):
+        """{stamp ns: PoseResult} of every frame that gave a pose."""
+        return {r.stamp_ns: r.result for r in self.results if r.ok}
+
+    def _to_localizer(self, name, event, msg):
+        now = self.tracking.now
+        if event.kind == tracker_core.TRACK:
+            try:
+                stamp_ns, pixel, cov = track_measurement(
+                    msg, self.values.localizer.default_pixel_sigma)
+            except TrackError:
+                self.results += self.localizer.on_absent(name, event.stamp_ns, now)
+                return
+            self.results += self.localizer.on_track(name, stamp_ns, pixel, cov, now)
+        else:
+            stamp_ns, state = status_state(msg, 'beacon_%s' % name)
+            if state is not None:
+                self.results += self.localizer.on_status(
+                    name, stamp_ns, state, now, status_confidence(msg, 'beacon_%s' % name))

@@ -1,0 +1,233 @@
+"""
+The localizer node without ROS: beacon tracks grouped by image stamp, solved into poses.
+
+The ``localizer`` node converts messages and calls this; the offline graph
+(omni_bringup.offline_graph) calls the same object. Tracks and not-tracking statuses go in per
+beacon and frame (TrackSynchronizer); every frame that becomes ready is solved (PoseSolver, the
+scalar one-frame path), checked by the integrity monitor (map, motion, confirmation, tracker
+confidence), and comes back as a FrameResult: a pose, or the reason there is none.
+"""
+import math
+from collections import Counter, OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
+from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
+from omni_common.params import ParameterError, ParamSpec, config_from
+from omni_common.stamps import NS_PER_S, STAMP_PARAMETERS
+from omni_localizer.beacon_observations import ScalarLens, observe_frame
+from omni_localizer.integrity import REASONS as INTEGRITY_REASONS
+from omni_localizer.integrity import IntegrityConfig, IntegrityMonitor
+from omni_localizer.pose_solver import (REASON_KEYS, REASONS, SOLVER_PARAMETERS, PoseSolver,
+                                        SolverConfig)
+from omni_localizer.track_sync import TrackSynchronizer
+
+PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
+    ParamSpec('pixel_sigma_floor', 0.015,
+              'pixel noise added in quadrature to every track covariance: the lens model error '
+              'of a calibration (0.01 px on the double sphere stress lens) and what the trackers '
+              'miss, px', 0.0, 100.0),
+    ParamSpec('track_covariance_scale', 0.01,
+              'factor on the trackers\' pixel covariance: their centroid-noise estimate is about '
+              '100 times the variance of the centre error measured on the integrity bags (NEES)',
+              1e-4, 100.0),
+    ParamSpec('default_pixel_sigma', 1.0,
+              'pixel noise assumed when a track carries no covariance, px',
+              0.01, 100.0),
+] + SOLVER_PARAMETERS + [
+    ParamSpec('sync_timeout', 0.3,
+              'wait this long for all beacons of a frame before solving with what arrived, s',
+              0.0, 10.0),
+    ParamSpec('sync_max_pending', 50, 'frames waiting for beacons at most', 1, 10000),
+    ParamSpec('path_max_length', 2000, 'poses kept in /agv/path', 1, 1000000),
+    ParamSpec('path_jump_back', 1.0,
+              'a pose this much older than the newest in /agv/path means the stamps jumped back '
+              '(bag replayed, clock reset): the path starts again, s', 0.0, 1.0e9),
+    ParamSpec('map_frame', 'map', 'frame_id of the published pose and path'),
+    ParamSpec('integrity_p_value', 1e-3,
+              'false-rejection rate of the integrity chi-square tests against the map; 0 '
+              'disables them', 0.0, 0.5),
+    ParamSpec('max_speed', 2.5, 'fastest the robot drives: larger pose jumps are rejected, m/s',
+              0.01, 100.0),
+    ParamSpec('max_yaw_rate', 7.0, 'fastest the robot turns: larger heading jumps are rejected, '
+              'rad/s', 0.01, 100.0),
+    ParamSpec('motion_gap', 0.5,
+              'after this long without a published pose the next needs a confirming one; the '
+              'motion test spans at most this; 0 disables both (poses of unrelated scenes), s',
+              0.0, 60.0),
+    ParamSpec('min_track_confidence', 0.0,
+              'poses from a beacon tracked with less confidence are rejected; 0 disables',
+              0.0, 1.0),
+    ParamSpec('publish_rejected', False,
+              'also publish poses the integrity monitor rejects on agv/pose_rejected (debugging)'),
+]
+
+
+def build_solver(values):
+    """Build the PoseSolver from the parameter namespace (shared with the offline evaluation)."""
+    _, positions = beacon_map_from_parameters(values)
+    try:
+        return PoseSolver(positions, values.lens_height, config_from(SolverConfig, values))
+    except ValueError as exc:
+        raise ParameterError('localizer parameters: %s' % exc) from None
+
+
+def build_integrity_monitor(values):
+    """Build the IntegrityMonitor from the parameter namespace (shared with bag_eval)."""
+    _, positions = beacon_map_from_parameters(values)
+    return IntegrityMonitor(positions, values.lens_height, IntegrityConfig(
+        p_value=values.integrity_p_value, max_speed=values.max_speed,
+        max_yaw_rate=values.max_yaw_rate, max_gap=values.motion_gap,
+        min_confidence=values.min_track_confidence))
+
+
+@dataclass
+class FrameResult:
+    """One solved frame: ``result`` (PoseResult) ok or not, or ``error`` when solving failed."""
+
+    frame: object                  # track_sync.SyncedFrame
+    result: object = None          # pose_solver.PoseResult
+    error: str = ''
+    integrity: str = 'ok'          # the integrity monitor's reason key when it rejected the pose
+    newest: bool = False           # the newest frame solved so far (it extends the path)
+    path_restarted: bool = False   # stamps jumped back: the path starts again with this frame
+
+    @property
+    def stamp_ns(self):
+        """Return the image stamp of the frame."""
+        return self.frame.stamp_ns
+
+    @property
+    def solved(self):
+        """Whether the solver gave a pose (the integrity monitor may still reject it)."""
+        return self.result is not None and bool(self.result.ok)
+
+    @property
+    def ok(self):
+        """Whether the frame gave a pose to publish."""
+        return self.solved and self.integrity == 'ok'
+
+    @property
+    def reason_key(self):
+        """'ok', or the key of why there is no pose (solver or integrity monitor)."""
+        if self.error:
+            return 'solver_failed'
+        if not self.solved:
+            return REASON_KEYS[self.result.reason]
+        return self.integrity
+
+    @property
+    def reason(self):
+        """Why there is no pose, in words ('' when there is one)."""
+        if self.error:
+            return self.error
+        if not self.solved:
+            return REASONS[self.result.reason]
+        return '' if self.ok else INTEGRITY_REASONS[self.integrity]
+
+
+class LocalizerCore:
+    """The localizer node's state and logic; ``values`` is the namespace of PARAMETERS."""
+
+    def __init__(self, values):
+        self.values = values
+        self.names, _ = beacon_map_from_parameters(values)
+        self.solver = build_solver(values)
+        self.integrity = build_integrity_monitor(values)
+        # trackers' confidence by (beacon, image stamp), from their status messages
+        self.confidence = OrderedDict()
+        self.camera_model = camera_model_from_parameters(values)
+        self.lens = ScalarLens.for_model(self.camera_model)
+        self.sync = TrackSynchronizer(self.names, values.sync_timeout, values.sync_max_pending)
+        self.poses_published = 0
+        self.rejections = Counter()
+        # a rejected frame can still be solved when a late track re-opens it; then it is no
+        # longer counted as rejected
+        self.rejected_frames = OrderedDict()
+        self.last_path_stamp = -1
+        self.path_restarts = 0
+        self._path_sync_restarts = 0
+
+    def on_track(self, name, stamp_ns, pixel, pixel_cov, now):
+        """Take a beacon's track for the frame ``stamp_ns``; FrameResults of frames now ready."""
+        if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
+            return self.flush(now)
+        return []
+
+    def on_absent(self, name, stamp_ns, now):
+        """Note that the beacon answered this frame with nothing usable: do not wait for it."""
+        if self.sync.add_absent(name, stamp_ns, now):
+            return self.flush(now)
+        return []
+
+    def on_status(self, name, stamp_ns, state, now, confidence=None):
+        """Take a tracker's state (and confidence) for the frame; not tracking: no track."""
+        if confidence is not None:
+            self.confidence[(name, stamp_ns)] = confidence
+            while len(self.confidence) > 200 * len(self.names):
+                self.confidence.popitem(last=False)
+        if state != 'tracking':
+            return self.on_absent(name, stamp_ns, now)
+        return []
+
+    def flush(self, now):
+        """Solve every frame that is complete or has timed out."""
+        results = []
+        for frame in self.sync.pop_ready(now):
+            try:
+                results.append(self.solve_frame(frame))
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                # never die on one frame; the solver itself should already have rejected it
+                results.append(FrameResult(frame, error='frame %d: solver failed: %s'
+                                           % (frame.stamp_ns, exc)))
+        return results
+
+    def solve_frame(self, frame):
+        """One synchronised frame -> FrameResult (rejections counted by reason)."""
+        # the scalar one-frame path: the batch path's results at a tenth of its cost
+        obs = observe_frame(self.camera_model, frame.pixels,
+                            frame.pixel_cov * self.values.track_covariance_scale, frame.valid,
+                            self.values.pixel_sigma_floor, self.lens)
+        result = self.solver.solve_frame(obs)
+        key = self.rejected_frames.pop(frame.stamp_ns, None)
+        if key is not None:
+            self.rejections[key] -= 1
+        frame_result = FrameResult(frame, result)
+        if result.ok:
+            confidence = [self.confidence.get((name, frame.stamp_ns), math.nan)
+                          for name in self.names]
+            frame_result.integrity = self.integrity.check(
+                frame.stamp_ns * 1e-9, (result.x, result.y, result.yaw), result.cov, obs.omega,
+                obs.alpha, np.asarray(obs.cov, dtype=float).reshape(-1, 2, 2), result.used,
+                result.chi2, result.dof, confidence)
+        if not frame_result.ok:
+            key = frame_result.reason_key
+            self.rejections[key] += 1
+            self.rejected_frames[frame.stamp_ns] = key
+            while len(self.rejected_frames) > 1000:
+                self.rejected_frames.popitem(last=False)
+            return frame_result
+        self.sync.mark_solved(frame.stamp_ns)
+        self.poses_published += 1
+        frame_result.path_restarted = self._restart_path_on_jump_back(frame.stamp_ns)
+        frame_result.newest = frame.stamp_ns > self.last_path_stamp
+        if frame_result.newest:
+            self.last_path_stamp = frame.stamp_ns
+        return frame_result
+
+    def _restart_path_on_jump_back(self, stamp_ns):
+        # The path only grows with newer stamps (frames may be solved out of order); stamps that
+        # went back, or a replayed bag the synchroniser restarted on, start a new path instead
+        # of freezing the old one until the clock catches up.
+        jumped = stamp_ns < self.last_path_stamp - self.values.path_jump_back * NS_PER_S
+        if not jumped and self.sync.restarts == self._path_sync_restarts:
+            return False
+        self._path_sync_restarts = self.sync.restarts
+        self.last_path_stamp = -1
+        self.path_restarts += 1
+        return True
+
+    def rejection_values(self):
+        """{'rejected_<reason>': count} for the diagnostics."""
+        return {'rejected_' + key: count for key, count in self.rejections.items()}

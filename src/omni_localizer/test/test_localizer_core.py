@@ -1,0 +1,63 @@
+"""
+The localizer core offline: tracks in by beacon and frame, poses out, against exact geometry.
+
+Exact pixels of the paper's beacons seen from known poses (synthetic.render_pixels through the
+nominal lens the parameters declare) go in as the trackers would send them.
+"""
+import math
+
+import numpy as np
+from omni_common.params import values_from_parameters
+from omni_localizer.localizer_core import LocalizerCore, PARAMETERS
+from synthetic import lens_model, render_pixels
+
+POSES = np.array([[0.8, 1.2, 0.3], [1.1, 1.4, -0.4], [0.2, 0.9, 2.0]])
+COV = np.eye(2) * 0.04
+
+
+def core(**given):
+    """Build a LocalizerCore from the declared defaults and ``given``."""
+    return LocalizerCore(values_from_parameters(PARAMETERS, given))
+
+
+def test_complete_frames_give_the_true_pose():
+    localizer = core()
+    pixels = render_pixels(lens_model(), POSES)
+    results = []
+    for k, frame in enumerate(pixels):
+        stamp = 1000 + k
+        assert localizer.on_track('a', stamp, frame[0], COV, now=0.0) == []
+        results += localizer.on_track('b', stamp, frame[1], COV, now=0.0)
+    assert [r.stamp_ns for r in results] == [1000, 1001, 1002]
+    for result, truth in zip(results, POSES):
+        assert result.ok and result.newest
+        assert math.hypot(result.result.x - truth[0], result.result.y - truth[1]) < 1e-6
+        assert abs(math.remainder(result.result.yaw - truth[2], math.tau)) < 1e-6
+    assert localizer.poses_published == 3 and not localizer.rejections
+
+
+def test_a_frame_rejected_for_a_missing_beacon_is_solved_when_its_track_comes():
+    localizer = core()
+    frame = render_pixels(lens_model(), POSES[:1])[0]
+    localizer.on_track('a', 7, frame[0], COV, now=0.0)
+    # b's tracker was waiting on this frame: released with one beacon, rejected
+    (rejected,) = localizer.on_status('b', 7, 'waiting', now=0.0)
+    assert not rejected.ok and localizer.rejection_values() == {'rejected_too_few_beacons': 1}
+    # ... then a detection started b on that very frame: its track re-opens the frame
+    (solved,) = localizer.on_track('b', 7, frame[1], COV, now=0.0)
+    assert solved.ok and localizer.rejection_values() == {'rejected_too_few_beacons': 0}
+    assert math.hypot(solved.result.x - POSES[0, 0], solved.result.y - POSES[0, 1]) < 1e-6
+    # a tracking status says nothing new; an older frame solved later does not extend the path
+    assert localizer.on_status('a', 8, 'tracking', now=0.0) == []
+    localizer.on_track('a', 5, frame[0], COV, now=0.0)
+    (older,) = localizer.on_track('b', 5, frame[1], COV, now=0.0)
+    assert older.ok and not older.newest
+
+
+def test_a_silent_tracker_releases_the_frame_after_the_sync_timeout():
+    localizer = core(sync_timeout=0.3)
+    frame = render_pixels(lens_model(), POSES[:1])[0]
+    localizer.on_track('a', 9, frame[0], COV, now=10.0)
+    assert localizer.flush(now=10.2) == []
+    (released,) = localizer.flush(now=10.31)
+    assert not released.ok and not released.frame.complete
