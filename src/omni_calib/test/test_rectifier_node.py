@@ -1,4 +1,4 @@
-"""The rectifier as its own process: rectifies live and replayed input, survives bad frames."""
+"""The rectifier as its own process: rectifies live and recorded input, survives bad frames."""
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -8,7 +8,7 @@ from omni_calib.calibration_file import load_camera_model, save_calibration
 from omni_calib.rectify import panorama_maps, perspective_maps, remap
 from omni_common.image_codec import bgr_to_image, image_to_bgr
 from omni_common.qos import SENSOR_QOS
-from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
+from omni_testing.graph_probe import spin_until, wait_for_node
 
 RECT = dict(rect_width=320, rect_height=320, rect_fov_deg=110.0, panorama_width=720,
             panorama_height=180)
@@ -53,6 +53,26 @@ def start_rectifier(node_processes, ros_node, calibration_path):
     return proc
 
 
+def publish_one_by_one(ros_node, publisher, outputs, messages, good, timeout=30):
+    """
+    Publish each frame only once the rectifier has answered the previous one.
+
+    A good frame is answered by its rectified image, a bad one by a higher bad-input count in
+    /diagnostics: on a busy machine best-effort frames sent faster than the node takes them
+    would be dropped by design (depth-1 queue), which is not what these tests are about.
+    """
+    for msg in messages:
+        sec, bad_before = msg.header.stamp.sec, outputs.bad_input_count()
+        publisher.publish(msg)
+        if sec in good:
+            answered = spin_until(
+                ros_node, lambda: sec in {m.header.stamp.sec for m in outputs.rect}, timeout)
+        else:
+            answered = spin_until(ros_node, lambda: outputs.bad_input_count() > bad_before,
+                                  timeout)
+        assert answered, 'frame %d got no answer from the rectifier' % sec
+
+
 def wait_matched(ros_node, topic_counts, timeout=20):
     return spin_until(ros_node,
                       lambda: all(ros_node.count_publishers(t) >= 1 for t in topic_counts),
@@ -67,20 +87,15 @@ def test_rectifies_live_frames_and_survives_bad_ones(node_processes, ros_node, c
     assert spin_until(ros_node, lambda: publisher.get_subscription_count() >= 1, 20)
     assert wait_matched(ros_node,
                         ['/omni/image_rect', '/omni/image_panorama', '/omni/camera_info'])
-    spin_for(ros_node, 1.0)
     image = grid_image[0]
     sequence = [frame(image, 1), frame(image, 2, encoding='32FC1'), frame(image, 3, truncate=True),
                 frame(np.ascontiguousarray(image[:400, :400]), 4),
                 frame(image, 5, encoding='rgb16'),
                 frame(image, 6)]
-    for msg in sequence:
-        publisher.publish(msg)
-        spin_for(ros_node, 0.4)
+    publish_one_by_one(ros_node, publisher, outputs, sequence, good={1, 6})
     assert spin_until(ros_node,
-                      lambda: {m.header.stamp.sec for m in outputs.rect} >= {1, 6}, 15), \
-        node_processes.dump_logs()
-    assert spin_until(ros_node, lambda: outputs.bad_input_count() >= 4, 10), \
-        node_processes.dump_logs()
+                      lambda: {m.header.stamp.sec for m in outputs.panorama} >= {1, 6}, 30)
+    assert outputs.bad_input_count() >= 4, node_processes.dump_logs()
     assert proc.alive()
     # Only the good frames were rectified, and the output equals the offline remap.
     assert {m.header.stamp.sec for m in outputs.rect} == {1, 6}
@@ -107,7 +122,7 @@ def test_rectifies_live_frames_and_survives_bad_ones(node_processes, ros_node, c
 
 def test_rectifies_a_replayed_bag_with_corrupt_frames(node_processes, ros_node, calibration_path,
                                                       grid_image, tmp_path):
-    from omni_common.bag_io import BagWriter
+    from omni_common.bag_io import BagReader, BagWriter
     from omni_common.qos import SENSOR_QOS as qos
     bag = str(tmp_path / 'bag')
     image = grid_image[0]
@@ -117,19 +132,18 @@ def test_rectifies_a_replayed_bag_with_corrupt_frames(node_processes, ros_node, 
             msg = frame(image, sec, truncate=(sec % 3 == 0))
             writer.write('/omni/image_raw', sec * 200_000_000, msg)
     outputs = Outputs(ros_node)
+    publisher = ros_node.create_publisher(Image, '/omni/image_raw', qos)
     proc = start_rectifier(node_processes, ros_node, calibration_path)
+    assert spin_until(ros_node, lambda: publisher.get_subscription_count() >= 1, 20)
     assert wait_matched(ros_node, ['/omni/image_rect', '/omni/camera_info'])
-    spin_for(ros_node, 1.0)
-    replay = node_processes.start('omni_bringup', 'replay',
-                                  args=[bag, '--wait-for-subscribers', '--quiet'])
+    # the bag's frames in its order, each once the rectifier answered the one before
+    with BagReader(bag) as reader:
+        messages = [msg for _, _, msg in reader.decoded(['/omni/image_raw'])]
     good = {1, 2, 4, 5, 7, 8}
-    assert spin_until(ros_node, lambda: {m.header.stamp.sec for m in outputs.rect} >= good, 30), \
-        node_processes.dump_logs()
+    publish_one_by_one(ros_node, publisher, outputs, messages, good)
     assert {m.header.stamp.sec for m in outputs.rect} == good
-    assert spin_until(ros_node, lambda: outputs.bad_input_count() >= 2, 10), \
-        node_processes.dump_logs()
+    assert outputs.bad_input_count() >= 2, node_processes.dump_logs()
     assert proc.alive()
-    replay.stop()
 
 
 def test_bad_calibration_file_is_one_clear_line(node_processes, tmp_path):
