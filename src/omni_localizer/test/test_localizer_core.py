@@ -21,7 +21,7 @@ def core(**given):
 
 
 def test_complete_frames_give_the_true_pose():
-    localizer = core()
+    localizer = core(motion_gap=0.0)     # unrelated poses: no motion or confirmation test
     pixels = render_pixels(lens_model(), POSES)
     results = []
     for k, frame in enumerate(pixels):
@@ -37,7 +37,7 @@ def test_complete_frames_give_the_true_pose():
 
 
 def test_a_frame_rejected_for_a_missing_beacon_is_solved_when_its_track_comes():
-    localizer = core()
+    localizer = core(motion_gap=0.0)
     frame = render_pixels(lens_model(), POSES[:1])[0]
     localizer.on_track('a', 7, frame[0], COV, now=0.0)
     # b's tracker was waiting on this frame: released with one beacon, rejected
@@ -61,3 +61,23 @@ def test_a_silent_tracker_releases_the_frame_after_the_sync_timeout():
     assert localizer.flush(now=10.2) == []
     (released,) = localizer.flush(now=10.31)
     assert not released.ok and not released.frame.complete
+
+
+def test_the_integrity_monitor_confirms_the_first_pose_and_rejects_impossible_motion():
+    localizer = core(max_speed=1.0)
+    still, jumped = render_pixels(lens_model(), np.array([POSES[0], POSES[0] + [0.5, 0.0, 0.0]]))
+
+    def solve(stamp_s, frame):
+        stamp = int(stamp_s * 1e9)
+        localizer.on_track('a', stamp, frame[0], COV, now=0.0)
+        (result,) = localizer.on_track('b', stamp, frame[1], COV, now=0.0)
+        return result
+    first = solve(1.0, still)
+    # a pose after none (or after a gap) is published only once a second one confirms it
+    assert not first.ok and first.solved and first.reason_key == 'unconfirmed'
+    assert solve(1.1, still).ok
+    # 0.5 m in 0.1 s is five times max_speed: not published, counted by its reason
+    moved = solve(1.2, jumped)
+    assert not moved.ok and moved.reason_key == 'motion' and moved.reason
+    assert localizer.rejection_values() == {'rejected_unconfirmed': 1, 'rejected_motion': 1}
+    assert localizer.poses_published == 1

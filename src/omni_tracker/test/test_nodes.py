@@ -141,6 +141,13 @@ def test_detector_and_two_trackers_as_processes(node_processes, ros_node):
         assert ok, node_processes.dump_logs()
         spin_until(ros_node, lambda: ns in graph.status['b'], 2.0)
         errors['a'].append(error(graph.tracks['a'][ns], frame.truth['a']))
+    # b answers every frame it received, late on a busy machine: judge it once it answered
+    # the last frame (a track goes out before its frame's status)
+    last_ns = BASE_NS + frames[-1].stamp_ns
+    assert spin_until(ros_node, lambda: last_ns in graph.status['b'], 30.0), \
+        node_processes.dump_logs()
+    for frame in frames[17:]:
+        ns = BASE_NS + frame.stamp_ns
         if ns in graph.tracks['b']:
             if resumed_at is None:
                 resumed_at = frame.index
