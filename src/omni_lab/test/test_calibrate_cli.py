@@ -99,8 +99,8 @@ def test_bad_inputs_one_clear_line(tmp_path, args, message):
 
 
 @pytest.mark.parametrize('content, message', [
-    (None, 'no such truth file'),
-    ('grid: [1, 2\n', 'not a readable YAML truth file'),
+    (None, 'cannot read: No such file'),
+    ('grid: [1, 2\n', 'is not valid YAML'),
     ('bag: x\n', 'no grid section'),
     ('grid: {target_points: [[0, 0, 1]], image_points: [[1, 2]], ideal_points: [[1, 2]]}\n',
      'lacks or mangles'),
