@@ -305,7 +305,8 @@ class TrackFeed:
 
 def test_absurd_stamps_ignored_and_a_jump_back_restarts_the_path(node_processes, ros_node):
     from omni_common.stamps import NS_PER_S, stamp_to_ns
-    localizer = node_processes.start('omni_localizer', 'localizer')
+    # stamps, not motion, are under test: frames 30 s apart need no confirming second pose
+    localizer = node_processes.start('omni_localizer', 'localizer', params={'motion_gap': 0.0})
     feed = TrackFeed(ros_node, (1.31, 1.35, 0.785))
     assert spin_until(ros_node, feed.connected, 60), localizer.log()
     now = ros_node.get_clock().now().nanoseconds

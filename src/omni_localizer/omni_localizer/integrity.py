@@ -14,11 +14,11 @@ navigator trust /agv/pose and its covariance. Before a pose leaves the localizer
   ``max_yaw_rate``) plus both poses' uncertainty. If several poses in a row are rejected by this
   test alone and agree with each other, the last accepted pose was the wrong one: the monitor
   re-anchors on them.
-* ``unconfirmed``: with no accepted pose in the last ``max_gap`` seconds there is nothing to
+* ``unconfirmed``: with no accepted pose in the last ``motion_gap`` seconds there is nothing to
   test the motion against, so a pose is accepted only once the next solved pose confirms it
   (within the motion limits); the first one is held back. Noise that happens to pass the map
   test once does not pass it twice at consistent places.
-* ``confidence``: every beacon used must be tracked with at least ``min_confidence`` (the
+* ``confidence``: every beacon used must be tracked with at least ``min_track_confidence`` (the
   trackers' colour-histogram confidence drops when a beacon is partly hidden or smeared).
 
 ``IntegrityMonitor.check`` returns the reason key ('ok' or the test that failed) and counts the
@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2 as chi2_distribution
+
+from omni_common.params import ParamSpec, defaults_from
 
 OK = 'ok'
 MAP = 'map'
@@ -44,19 +46,39 @@ REASONS = {
 }
 
 
+# The localizer declares these; IntegrityConfig takes its defaults from them.
+INTEGRITY_PARAMETERS = [
+    ParamSpec('integrity_p_value', 1e-3,
+              'false-rejection rate of the integrity chi-square tests against the map; 0 '
+              'disables them', 0.0, 0.5),
+    ParamSpec('max_speed', 2.5, 'fastest the robot drives: larger pose jumps are rejected, m/s',
+              0.01, 100.0),
+    ParamSpec('max_yaw_rate', 7.0, 'fastest the robot turns: larger heading jumps are rejected, '
+              'rad/s', 0.01, 100.0),
+    ParamSpec('motion_gap', 0.5,
+              'after this long without a published pose the next needs a confirming one; the '
+              'motion test spans at most this; 0 disables both (poses of unrelated scenes), s',
+              0.0, 60.0),
+    ParamSpec('min_track_confidence', 0.0,
+              'poses from a beacon tracked with less confidence are rejected; 0 disables',
+              0.0, 1.0),
+]
+
+
 @dataclass(frozen=True)
+@defaults_from(INTEGRITY_PARAMETERS)
 class IntegrityConfig:
     """Limits of the integrity tests; lengths in m, angles in rad, times in s."""
 
-    p_value: float = 1e-3           # false-rejection rate of each chi-square test; 0 disables
-    max_speed: float = 2.5
-    max_yaw_rate: float = 7.0
+    integrity_p_value: float        # false-rejection rate of each chi-square test; 0 disables
+    max_speed: float
+    max_yaw_rate: float
     motion_sigmas: float = 5.0      # standard deviations of both poses allowed on top
     motion_margin: float = 0.02     # m (and rad for the heading) on top: model errors
     reanchor_after: int = 3         # motion-only rejections in a row that agree -> re-anchor
     # s without an accepted pose: the next one needs confirming; 0 disables motion tests
-    max_gap: float = 0.5
-    min_confidence: float = 0.0
+    motion_gap: float
+    min_track_confidence: float
 
 
 class IntegrityMonitor:
@@ -70,7 +92,7 @@ class IntegrityMonitor:
         self.pairs = [(i, j) for i in range(len(positions)) for j in range(i + 1, len(positions))]
         self.spacings = [float(np.hypot(*(positions[j, :2] - positions[i, :2])))
                          for i, j in self.pairs]
-        p = self.config.p_value
+        p = self.config.integrity_p_value
         self._limits = ([math.inf] * (2 * len(positions) + 1) if p <= 0 else
                         [math.inf] + [float(chi2_distribution.isf(p, k))
                                       for k in range(1, 2 * len(positions) + 1)])
@@ -151,26 +173,26 @@ class IntegrityMonitor:
         cov = np.asarray(cov, dtype=float)
         used = np.asarray(used, dtype=bool)
         reason = OK
-        if confidence is not None and self.config.min_confidence > 0:
+        if confidence is not None and self.config.min_track_confidence > 0:
             confidence = np.asarray(confidence, dtype=float)
-            if np.any(used & ~(confidence >= self.config.min_confidence)):
+            if np.any(used & ~(confidence >= self.config.min_track_confidence)):
                 reason = CONFIDENCE
         if reason == OK and not self._map_ok(np.asarray(omega, float), np.asarray(alpha, float),
                                              np.asarray(angle_cov, float), used, solver_chi2, dof):
             reason = MAP
         candidate = (t, state, cov)
-        if self.config.max_gap <= 0:
+        if self.config.motion_gap <= 0:
             self._last = self._pending = None
             if reason != OK:
                 self.rejected[reason] += 1
                 return reason
             self.accepted += 1
             return OK
-        if self._last is not None and abs(t - self._last[0]) > self.config.max_gap:
+        if self._last is not None and abs(t - self._last[0]) > self.config.motion_gap:
             self._last = None
         if reason == OK and self._last is None:
             pending, self._pending = self._pending, None
-            if pending is None or abs(t - pending[0]) > self.config.max_gap \
+            if pending is None or abs(t - pending[0]) > self.config.motion_gap \
                     or not self._motion_ok(pending, t, state, cov):
                 self._pending = candidate
                 reason = UNCONFIRMED

@@ -18,7 +18,7 @@ from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_common.stamps import NS_PER_S, STAMP_PARAMETERS
 from omni_localizer.beacon_observations import ScalarLens, observe_frame
 from omni_localizer.integrity import REASONS as INTEGRITY_REASONS
-from omni_localizer.integrity import IntegrityConfig, IntegrityMonitor
+from omni_localizer.integrity import INTEGRITY_PARAMETERS, IntegrityConfig, IntegrityMonitor
 from omni_localizer.pose_solver import (REASON_KEYS, REASONS, SOLVER_PARAMETERS, PoseSolver,
                                         SolverConfig)
 from omni_localizer.track_sync import TrackSynchronizer
@@ -45,20 +45,7 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
               'a pose this much older than the newest in /agv/path means the stamps jumped back '
               '(bag replayed, clock reset): the path starts again, s', 0.0, 1.0e9),
     ParamSpec('map_frame', 'map', 'frame_id of the published pose and path'),
-    ParamSpec('integrity_p_value', 1e-3,
-              'false-rejection rate of the integrity chi-square tests against the map; 0 '
-              'disables them', 0.0, 0.5),
-    ParamSpec('max_speed', 2.5, 'fastest the robot drives: larger pose jumps are rejected, m/s',
-              0.01, 100.0),
-    ParamSpec('max_yaw_rate', 7.0, 'fastest the robot turns: larger heading jumps are rejected, '
-              'rad/s', 0.01, 100.0),
-    ParamSpec('motion_gap', 0.5,
-              'after this long without a published pose the next needs a confirming one; the '
-              'motion test spans at most this; 0 disables both (poses of unrelated scenes), s',
-              0.0, 60.0),
-    ParamSpec('min_track_confidence', 0.0,
-              'poses from a beacon tracked with less confidence are rejected; 0 disables',
-              0.0, 1.0),
+] + INTEGRITY_PARAMETERS + [
     ParamSpec('publish_rejected', False,
               'also publish poses the integrity monitor rejects on agv/pose_rejected (debugging)'),
 ]
@@ -76,10 +63,8 @@ def build_solver(values):
 def build_integrity_monitor(values):
     """Build the IntegrityMonitor from the parameter namespace (shared with bag_eval)."""
     _, positions = beacon_map_from_parameters(values)
-    return IntegrityMonitor(positions, values.lens_height, IntegrityConfig(
-        p_value=values.integrity_p_value, max_speed=values.max_speed,
-        max_yaw_rate=values.max_yaw_rate, max_gap=values.motion_gap,
-        min_confidence=values.min_track_confidence))
+    return IntegrityMonitor(positions, values.lens_height,
+                            config_from(IntegrityConfig, values))
 
 
 @dataclass
