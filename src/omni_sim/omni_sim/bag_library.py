@@ -1,12 +1,16 @@
 """
-The bag library: named, seeded, byte-reproducible bags rendered from the paper room.
+The bag library: named, seeded, reproducible bags rendered from the paper room.
 
 Each bag is a rosbag2 MCAP directory (omni_common.bag_io.BagWriter: metadata version 9, zstd
 chunks with CRCs) with a ``truth.yaml`` beside its data file holding what the bag cannot carry in
 standard messages: the true lens, the scene, the waypoint table, dropped frames.
 
-- ``COMMITTED`` bags are small and live in the repository's ``bags/`` (hashes in
-  ``bags/MANIFEST.sha256``); ``FULL`` bags are rendered on demand.
+- ``COMMITTED`` bags are small and live in the repository's ``bags/`` (``bags/MANIFEST.sha256``
+  guards the committed files' integrity); ``FULL`` bags are rendered on demand.
+- Reproducible means the same content, not the same bytes: on another CPU a float's last bit
+  may round differently (an edge pixel a few grey levels, a truth float 1e-14).
+  ``omni_sim.bag_fingerprint`` compares bags (and fingerprints of bags) within tolerances far
+  below any real change.
 - ``ensure_bag(name)`` returns a cached bag under ``bags/generated/<generator hash>/<name>``,
   rendering it once if missing; the hash covers this package's sources, the camera model, the
   bag writer and the scene YAML, so a code or scene change never serves a stale bag.
@@ -44,6 +48,8 @@ CALIBRATION_TOPICS = {'cylinder': '/calib/cylinder/image_raw', 'grid': '/calib/g
 STAMP_ORIGIN_NS = 1_700_000_000 * 10**9
 TRUTH_FILE = 'truth.yaml'
 MANIFEST_FILE = 'MANIFEST.sha256'
+# Modules of this package that never write a bag (left out of the generator hash).
+READ_ONLY_MODULES = ('bag_fingerprint.py',)
 
 # Stress runs are cut from the start of experiment 1 (waypoint 1 toward waypoint 2).
 STRESS_FRAMES = 80
@@ -562,8 +568,10 @@ def _source_files():
     """
     import importlib
     package = Path(__file__).resolve().parent
-    # Node modules (*_node.py) only wire topics; they cannot change a bag's bytes.
-    files = sorted(f for f in package.glob('*.py') if not f.name.endswith('_node.py'))
+    # Node modules (*_node.py) only wire topics and bag_fingerprint only reads bags: neither can
+    # change a bag's bytes.
+    files = sorted(f for f in package.glob('*.py')
+                   if not f.name.endswith('_node.py') and f.name not in READ_ONLY_MODULES)
     for module in ('omni_calib.fisheye_model', 'omni_calib.targets', 'omni_common.angles',
                    'omni_common.bag_io', 'omni_common.ground_truth', 'omni_common.image_codec',
                    'omni_common.plain_data', 'omni_common.stamps'):

@@ -1,16 +1,20 @@
 """
-generate_bags: render the bag library, seeded and byte-reproducible.
+generate_bags: render the bag library, seeded and reproducible.
 
   generate_bags --set committed --out bags            # the small committed set + MANIFEST.sha256
   generate_bags --set full --out bags/generated       # the long experiment / stress bags
   generate_bags --bags stress_decoy,experiment2 --out /tmp/b
-  generate_bags --check --out bags                    # re-render the committed set, compare hashes
+  generate_bags --check --out bags                    # re-render the committed set, compare
+                                                      # content (omni_sim.bag_fingerprint)
   generate_bags --list
   generate_bags --prune-cache                         # drop cached bags of older generators
   generate_bags --warm-cache --jobs 2                 # render the test/demo cache, in parallel
   generate_bags --bags experiment2 --out /tmp/b --preview /tmp/previews
 
-Existing bags are never replaced unless --overwrite is given. Errors are one line on stderr and
+Reproducible means the same content within tolerances far below any real change (another CPU
+may round a float's last bit differently), see omni_sim.bag_fingerprint; MANIFEST.sha256 only
+guards the committed files' integrity. Existing bags are never replaced unless --overwrite is
+given. Errors are one line on stderr and
 a non-zero exit status.
 """
 import argparse
@@ -22,6 +26,7 @@ from pathlib import Path
 
 from omni_common.bag_io import BagError
 from omni_sim import bag_library
+from omni_sim.bag_fingerprint import summary_line
 from omni_sim.bag_library import COMMITTED, FULL, INTEGRITY, LibraryError, bag_names
 
 
@@ -45,8 +50,9 @@ def _parser():
     parser.add_argument('--scene', help='scene YAML (default: the paper room)')
     parser.add_argument('--overwrite', action='store_true', help='replace existing bags')
     parser.add_argument('--check', action='store_true',
-                        help='re-render the committed set into a temporary folder and compare it '
-                        'with <out>/MANIFEST.sha256 (exit 1 on any difference)')
+                        help='re-render the bags listed in <out>/MANIFEST.sha256 into a temporary '
+                        'folder and compare their content with <out>/<bag> (exit 1 naming what '
+                        'differs)')
     parser.add_argument('--preview', metavar='DIR',
                         help='also write DIR/<bag>.png: the path in the room and sample frames')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
@@ -109,14 +115,25 @@ def generate(names, out, scene=None, overwrite=False, progress=True):
 
 
 def check(out, scene=None, progress=True):
-    """Re-render the manifest's bags in a temporary folder; list of differing files."""
-    expected = bag_library.read_manifest(out)
-    names = sorted({rel.split('/')[0] for rel in expected})
+    """
+    Re-render the manifest's bags in a temporary folder and compare them with ``out`` by content.
+
+    Returns one-line differences, each prefixed by the bag name (empty: all reproduce).
+    """
+    from omni_sim.bag_fingerprint import compare_bags
+    out = Path(out)
+    names = sorted({rel.split('/')[0] for rel in bag_library.read_manifest(out)})
+    missing = [n for n in names if not (out / n).is_dir()]
+    if missing:
+        raise LibraryError('%s listed in %s but missing in %s'
+                           % (', '.join(missing), bag_library.MANIFEST_FILE, out))
+    differences = []
     with tempfile.TemporaryDirectory(prefix='omni-bag-check-') as scratch:
         generate(names, scratch, scene, progress=progress)
-        actual = bag_library.bag_hashes(scratch, names)
-    return sorted(rel for rel in set(expected) | set(actual)
-                  if expected.get(rel) != actual.get(rel))
+        for name in names:
+            differences += ['%s: %s' % (name, d)
+                            for d in compare_bags(out / name, Path(scratch) / name)]
+    return differences
 
 
 def _ensure_quietly(name):
@@ -157,11 +174,11 @@ def main(argv=None):
         if args.check:
             differing = check(out, args.scene, progress)
             if differing:
-                print('generate_bags: %d file(s) differ from %s: %s' % (
-                    len(differing), out / bag_library.MANIFEST_FILE, ', '.join(differing)),
-                    file=sys.stderr)
+                print('generate_bags: re-rendered bags differ from %s: %s'
+                      % (out, summary_line(differing)), file=sys.stderr)
                 return 1
-            print('all bags in %s reproduce their manifest hashes' % out)
+            print('all bags in %s reproduce (same content within omni_sim.bag_fingerprint\'s '
+                  'tolerances)' % out)
             return 0
         names = _names(args)
         summaries = generate(names, out, args.scene, args.overwrite, progress)

@@ -1,4 +1,4 @@
-"""The bag library: committed bags reproduce their hashes, read back, and carry exact truth."""
+"""The bag library: committed bags reproduce (by content), read back, and carry exact truth."""
 import math
 import os
 
@@ -7,6 +7,7 @@ import pytest
 import yaml
 
 from omni_sim import bag_library, generate_bags
+from omni_sim.bag_fingerprint import compare_bags, compare_images
 from omni_sim.bag_library import (BEACON_PIXELS_TOPIC, COMMITTED, IMAGE_TOPIC, WAYPOINT_TOPIC,
                                   LibraryError)
 from omni_sim.renderer import Renderer
@@ -31,6 +32,8 @@ def _decoded(path, topics=None):
 
 
 def test_committed_bags_match_their_manifest_and_stay_small():
+    # MANIFEST.sha256 guards the committed files (a broken checkout or LFS pointer), not the
+    # generator: a re-render on another CPU may differ in the last bits of floats.
     manifest = bag_library.read_manifest(BAGS)
     assert sorted({rel.split('/')[0] for rel in manifest}) == sorted(COMMITTED)
     assert bag_library.bag_hashes(BAGS, COMMITTED) == manifest
@@ -64,10 +67,12 @@ def test_committed_bag_is_rosbag2_v9_mcap_with_zstd_chunks_and_valid_crcs(name):
     assert decoded == count
 
 
-def test_generator_reproduces_the_committed_hashes(tmp_path):
-    manifest = bag_library.read_manifest(BAGS)
+def test_generator_reproduces_the_committed_bags(tmp_path):
+    # Same content within omni_sim.bag_fingerprint's tolerances: images pixel by pixel (a few
+    # anti-aliased pixels may round another way on another CPU), floats within 1e-9.
     generate_bags.generate(list(COMMITTED), tmp_path, progress=False)
-    assert bag_library.bag_hashes(tmp_path, COMMITTED) == manifest
+    for name in COMMITTED:
+        assert compare_bags(_committed(name), tmp_path / name) == [], name
 
 
 def test_experiment_waypoint_bag_carries_the_paper_table_and_exact_beacon_pixels():
@@ -111,7 +116,7 @@ def test_bag_images_are_what_the_live_renderer_draws_for_the_truth_pose():
             assert math.isclose(float(state.x[0]), waypoint['x'], abs_tol=1e-12)
             live = renderer.render(state.x[0], state.y[0], state.yaw[0], t,
                                    (state.vx[0], state.vy[0], state.yaw_rate[0]))
-            assert live.tobytes() == image_to_bgr(msg).tobytes()
+            assert compare_images(image_to_bgr(msg), live) is None
             return
     pytest.fail('waypoint 4 frame not found')
 
@@ -152,11 +157,8 @@ def test_ensure_bag_renders_once_into_the_hash_keyed_cache(tmp_path, monkeypatch
     stamp = os.path.getmtime(os.path.join(path, 'metadata.yaml'))
     assert bag_library.ensure_bag('experiment1_waypoints', progress=False) == path
     assert os.path.getmtime(os.path.join(path, 'metadata.yaml')) == stamp
-    # Same generator, same bytes as the committed copy.
-    assert bag_library.bag_hashes(tmp_path / 'generated' / bag_library.generator_hash(),
-                                  ['experiment1_waypoints']) == {
-        k: v for k, v in bag_library.read_manifest(BAGS).items()
-        if k.startswith('experiment1_waypoints/')}
+    # Same generator, same content as the committed copy.
+    assert compare_bags(_committed('experiment1_waypoints'), path) == []
     with pytest.raises(LibraryError, match='unknown bag'):
         bag_library.ensure_bag('no_such_bag')
 
