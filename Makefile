@@ -65,7 +65,7 @@ SIM_OUT ?= sim_results
 sim: build
 	$(RUN) install/omni_lab/lib/omni_lab/closed_loop --obstacle --output-dir $(SIM_OUT)
 
-# Re-render the committed bags and compare them with bags/MANIFEST.sha256.
+# Re-render the committed bags and compare their content with bags/ (omni_sim.bag_fingerprint).
 bags: build
 	$(RUN) install/omni_sim/lib/omni_sim/generate_bags --check --out bags
 

@@ -9,11 +9,12 @@ deg, and a pose for every replayed frame. bag_eval also counts the frames each t
 (its per-frame status), so a frame lost on the way into the graph under load is reported as such
 instead of being blamed on - or hidden by - the localizer.
 
-The bags come from omni_sim's cache (rendered once per generator version). The generator is
-deterministic, so their bytes are pinned in
-src/omni_localizer/test/regression_bags/MANIFEST.sha256:
-a changed renderer or scene shows up here as "bag differs from the pinned manifest" first, not as
-a mysterious accuracy change. Re-pin deliberately (see that folder's README) after checking why.
+The bags come from omni_sim's cache (rendered once per generator version). Their content is
+pinned by fingerprints in src/omni_lab/test/regression_bags/<bag>.npz (omni_sim.bag_fingerprint:
+stamps, every ground-truth field within 1e-9, image block means and noise signatures; another
+CPU's last-bit rounding passes, any real change does not): a changed renderer or scene shows up
+here as "bag differs from its pinned fingerprint" first, not as a mysterious accuracy change.
+Re-pin deliberately (see that folder's README) after checking why.
 
 The y < 0 comparison (experiment 1 reflected in the AB line) runs the same detector, tracker and
 localizer cores offline, in this process, over both bags.
@@ -27,31 +28,38 @@ import numpy as np
 import pytest
 
 from omni_lab import bag_eval
-from omni_sim.bag_library import bag_hashes, ensure_bag, read_manifest
+from omni_sim.bag_fingerprint import (bag_fingerprint, compare_fingerprints, load_fingerprint,
+                                      restrict, summary_line)
+from omni_sim.bag_library import bags_root, ensure_bag
 from omni_testing.processes import find_executable
 
 WORKSPACE = Path(__file__).resolve().parents[1]
-MANIFEST_ROOT = WORKSPACE / 'src' / 'omni_lab' / 'test' / 'regression_bags'
+PINS = WORKSPACE / 'src' / 'omni_lab' / 'test' / 'regression_bags'
 TARGETS = {'position_error_mean_m': 0.015, 'position_error_max_m': 0.04,
            'heading_error_mean_deg': 0.5, 'heading_error_max_deg': 1.5}
+_CHECKED = {}
 
 
-@pytest.fixture(scope='module')
-def pinned():
-    return read_manifest(MANIFEST_ROOT)
+def pinned_bag(name):
+    """Return the cached bag (rendered if missing), checked against its pinned fingerprint."""
+    if name not in _CHECKED:
+        path = Path(ensure_bag(name, progress=False))
+        pin = PINS / (name + '.npz')
+        assert pin.is_file(), 'no pinned fingerprint %s' % pin
+        differences = compare_fingerprints(load_fingerprint(pin), bag_fingerprint(path))
+        assert not differences, ('bag %s differs from its pinned fingerprint %s: the generator '
+                                 'output changed: %s' % (path, pin, summary_line(differences)))
+        _CHECKED[name] = str(path)
+    return _CHECKED[name]
 
 
-def pinned_bag(name, pinned):
-    """Return the cached bag (rendered if missing), checked byte for byte against the manifest."""
-    path = Path(ensure_bag(name, progress=False))
-    expected = {rel: digest for rel, digest in pinned.items() if rel.split('/')[0] == name}
-    assert expected, 'no pinned hashes for %s in %s' % (name, MANIFEST_ROOT)
-    actual = bag_hashes(path.parent, [name])
-    changed = sorted(rel for rel in set(expected) | set(actual)
-                     if expected.get(rel) != actual.get(rel))
-    assert not changed, ('bag %s differs from the pinned manifest %s/MANIFEST.sha256 in %s: the '
-                         'generator output changed' % (path, MANIFEST_ROOT, ', '.join(changed)))
-    return str(path)
+def test_experiment1_pin_agrees_with_the_committed_waypoint_frames():
+    # the committed excerpt was rendered elsewhere: its frames are experiment 1's (shared seed)
+    committed = bags_root() / 'experiment1_waypoints'
+    excerpt = bag_fingerprint(committed)
+    stamps = excerpt['topics']['/omni/image_raw']['stamps']
+    pin = restrict(load_fingerprint(PINS / 'experiment1.npz'), stamps)
+    assert compare_fingerprints(restrict(excerpt, stamps), pin) == []
 
 
 def assert_targets(summary, label):
@@ -62,8 +70,8 @@ def assert_targets(summary, label):
 
 
 @pytest.mark.parametrize('name', ['experiment1', 'experiment2'])
-def test_live_graph_meets_the_targets_on_the_full_experiment(name, pinned, tmp_path):
-    bag = pinned_bag(name, pinned)
+def test_live_graph_meets_the_targets_on_the_full_experiment(name, tmp_path):
+    bag = pinned_bag(name)
     out_json, logs = tmp_path / 'summary.json', tmp_path / 'logs'
     result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag,
                              '--json', str(out_json), '--quiet', '--log-dir', str(logs)],
@@ -83,11 +91,11 @@ def test_live_graph_meets_the_targets_on_the_full_experiment(name, pinned, tmp_p
     assert summary['latency_mean_s'] > 0
 
 
-def test_mirrored_trajectory_localizes_as_well_as_its_mirror_image(pinned):
+def test_mirrored_trajectory_localizes_as_well_as_its_mirror_image():
     _, _, values = bag_eval.graph_setup()
     summaries = {}
     for name in ('experiment1', 'experiment1_mirrored'):
-        bag = pinned_bag(name, pinned)
+        bag = pinned_bag(name)
         truth = bag_eval.read_ground_truth(bag)
         estimates = bag_eval.run_offline(bag, values, progress=False)
         summaries[name], _ = bag_eval.report(bag, truth, estimates, None, 'offline')

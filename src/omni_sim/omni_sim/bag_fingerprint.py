@@ -173,6 +173,29 @@ def fingerprint_messages(messages, truth=None):
     return {'truth': truth, 'topics': topics}
 
 
+def restrict(fingerprint, stamps, truth=None):
+    """
+    Keep only the messages whose log stamp is in ``stamps`` (e.g. a committed excerpt's frames).
+
+    The truth is replaced by ``truth``: an excerpt's truth.yaml is not its full run's.
+    """
+    keep_stamps = set(int(s) for s in stamps)
+    topics = {}
+    for topic, arrays in fingerprint['topics'].items():
+        keep = np.asarray([int(s) in keep_stamps for s in arrays['stamps']], dtype=bool)
+        out = {}
+        for values, counts in (('floats', 'float_counts'), ('ints', 'int_counts')):
+            parts = _split(arrays[values], arrays[counts])
+            kept = [p for p, k in zip(parts, keep) if k]
+            out[values] = np.concatenate(kept) if kept else arrays[values][:0]
+            out[counts] = arrays[counts][keep]
+        for key in ('stamps', 'texts', 'thumbs', 'signatures'):
+            if key in arrays:
+                out[key] = arrays[key][keep]
+        topics[topic] = out
+    return {'truth': truth, 'topics': topics}
+
+
 def bag_fingerprint(path):
     """Fingerprint the bag directory ``path`` (all topics plus its truth.yaml, if any)."""
     from omni_common.bag_io import BagReader
@@ -237,8 +260,8 @@ def compare_plain(expected, actual, where='truth'):
         out = []
         for key in sorted(set(expected) | set(actual), key=str):
             if key not in expected or key not in actual:
-                out.append('%s.%s only in the %s' % (where, key, 'expected' if key in expected
-                                                    else 'actual'))
+                side = 'expected' if key in expected else 'actual'
+                out.append('%s.%s only in the %s' % (where, key, side))
             else:
                 out.extend(compare_plain(expected[key], actual[key], '%s.%s' % (where, key)))
         return out

@@ -10,6 +10,8 @@ generate_bags: render the bag library, seeded and reproducible.
   generate_bags --prune-cache                         # drop cached bags of older generators
   generate_bags --warm-cache --jobs 2                 # render the test/demo cache, in parallel
   generate_bags --bags experiment2 --out /tmp/b --preview /tmp/previews
+  generate_bags --bags experiment1,experiment2 --fingerprint DIR
+                                                      # DIR/<bag>.npz of the cached bags (pins)
 
 Reproducible means the same content within tolerances far below any real change (another CPU
 may round a float's last bit differently), see omni_sim.bag_fingerprint; MANIFEST.sha256 only
@@ -53,6 +55,10 @@ def _parser():
                         help='re-render the bags listed in <out>/MANIFEST.sha256 into a temporary '
                         'folder and compare their content with <out>/<bag> (exit 1 naming what '
                         'differs)')
+    parser.add_argument('--fingerprint', metavar='DIR',
+                        help='write DIR/<bag>.npz, the content fingerprint (omni_sim.'
+                        'bag_fingerprint) of each named bag in the cache (rendered if missing), '
+                        'instead of rendering into --out')
     parser.add_argument('--preview', metavar='DIR',
                         help='also write DIR/<bag>.png: the path in the room and sample frames')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
@@ -136,6 +142,20 @@ def check(out, scene=None, progress=True):
     return differences
 
 
+def write_fingerprints(names, folder, scene=None, progress=True):
+    """Fingerprint the cached bags ``names`` into ``folder``/<name>.npz; [(name, path)]."""
+    from omni_sim.bag_fingerprint import bag_fingerprint, save_fingerprint
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise LibraryError('fingerprint folder %s does not exist' % folder)
+    written = []
+    for name in names:
+        target = folder / (name + '.npz')
+        save_fingerprint(target, bag_fingerprint(bag_library.ensure_bag(name, scene, progress)))
+        written.append((name, target))
+    return written
+
+
 def _ensure_quietly(name):
     return name, bag_library.ensure_bag(name, progress=False)
 
@@ -169,8 +189,13 @@ def main(argv=None):
             for path in bag_library.prune_cache(args.scene):
                 print('removed %s' % path)
             return 0
-        out = Path(args.out) if args.out else _default_out(args)
         progress = not args.no_progress
+        if args.fingerprint:
+            for name, path in write_fingerprints(_names(args), args.fingerprint, args.scene,
+                                                 progress):
+                print('%-24s %s' % (name, path))
+            return 0
+        out = Path(args.out) if args.out else _default_out(args)
         if args.check:
             differing = check(out, args.scene, progress)
             if differing:

@@ -122,8 +122,8 @@ def test_truth_stamps_and_counts_are_exact(occlusion):
     moved = copy.deepcopy(truth)
     moved['fully_hidden'][0] += 1e-6
     assert _verdicts(messages, messages, truth, moved)[0] == [
-        'truth.yaml.fully_hidden[0] is %r, expected %r' % (moved['fully_hidden'][0],
-                                                          truth['fully_hidden'][0])]
+        'truth.yaml.fully_hidden[0] is %r, expected %r'
+        % (moved['fully_hidden'][0], truth['fully_hidden'][0])]
     late = [(topic, stamp + (topic == BEACON_PIXELS_TOPIC), msg)
             for topic, stamp, msg in messages]
     assert 'stamp' in bf.compare_fingerprints(bf.fingerprint_messages(messages, truth),
