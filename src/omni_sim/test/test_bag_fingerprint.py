@@ -24,7 +24,7 @@ BAGS = bag_library.bags_root()
 
 @pytest.fixture(scope='module')
 def occlusion():
-    """The committed occlusion bag: (decoded messages, truth)."""
+    """Return the committed occlusion bag as (decoded messages, truth)."""
     path = BAGS / 'stress_occlusion_short'
     return bf._decoded(path), bag_library.load_truth(path)
 
