@@ -131,14 +131,15 @@ def signature(image):
 
 
 # ------------------------------------------------------------------------------ fingerprints
-def fingerprint_messages(messages, truth=None):
+def fingerprint_messages(messages, truth=None, images=True):
     """
     Fingerprint decoded messages ``(topic, log stamp ns, msg)`` plus the bag's truth mapping.
 
     Returns {'truth': truth, 'topics': {topic: arrays}} with per topic: ``stamps`` (int64),
     ``floats`` / ``ints`` (concatenated over messages) with ``float_counts`` / ``int_counts``,
     ``texts`` (one string per message), and for images ``thumbs`` (uint16 fixed point,
-    1/THUMB_SCALE grey level) and ``signatures`` (float64, messages x patterns+1 x channels).
+    1/THUMB_SCALE grey level) and ``signatures`` (float64, messages x patterns+1 x channels)
+    unless ``images`` is false.
     """
     collected = {}
     for topic, stamp, msg in messages:
@@ -149,7 +150,7 @@ def fingerprint_messages(messages, truth=None):
         entry['floats'].append(floats)
         entry['ints'].append(ints)
         entry['texts'].append('\x1f'.join(texts))
-        if _is_image(msg):
+        if images and _is_image(msg):
             image = _pixels(msg)
             entry['thumbs'].append(np.round(thumbnail(image) * THUMB_SCALE).astype(np.uint16))
             entry['signatures'].append(signature(image))
@@ -387,8 +388,8 @@ def compare_message_lists(expected, actual):
     Everything but the pixels goes through the fingerprint comparison (stamps, fields, truth are
     not part of this: see compare_bags).
     """
-    out = compare_fingerprints(_without_images(fingerprint_messages(expected)),
-                               _without_images(fingerprint_messages(actual)))
+    out = compare_fingerprints(fingerprint_messages(expected, images=False),
+                               fingerprint_messages(actual, images=False))
     pairs = {}
     for side, messages in enumerate((expected, actual)):
         for topic, stamp, msg in messages:
@@ -400,13 +401,6 @@ def compare_message_lists(expected, actual):
             if problem:
                 out.append('%s image at stamp %d: %s' % (topic, stamp, problem))
     return out
-
-
-def _without_images(fingerprint):
-    for arrays in fingerprint['topics'].values():
-        arrays.pop('thumbs', None)
-        arrays.pop('signatures', None)
-    return fingerprint
 
 
 def _decoded(path):
