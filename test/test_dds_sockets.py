@@ -1,31 +1,140 @@
 """
-Every DDS participant of a running graph binds UDP only on loopback (or the multicast group).
+Issue 14.10: DDS stays on this machine, for a running graph of every executable kind.
 
-Sockets bound to 127.0.0.1 cannot send to another host, so this is the proof that no discovery
-or data packet leaves the machine; README "DDS stays on this machine" has the interface counters.
+One process of every executable that is a DDS participant (the perception graph with both
+trackers, the rectifier, the simulated firmware and the base driver, pose fusion, the navigator,
+the camera simulator, replay, record, image_stream) talks: the replayed bag becomes /agv/pose,
+the driver's odometry, the simulator's and the stream's images and every node's diagnostics reach
+the probe. Meanwhile
+
+- every participant (and the probe in this process) binds UDP only on 127.0.0.1 or the
+  discovery multicast group (``/proc/<pid>/net/udp{,6}``), so nothing can be sent to, or received
+  from, another host;
+- the transmit packet counters of every interface but loopback (``/proc/net/dev``) stay put from
+  before the first node starts until after the last one stopped. A participant that leaked would
+  send at least Fast DDS's five initial discovery announcements, then one every 3 s, on every
+  interface it bound: with this many participants far more packets than the allowance of one per
+  participant the check leaves for unrelated traffic of other programs on the machine.
+
+The executables not started here either hold no DDS participant or drive a graph of these same
+executables from a probe like this test's (``DRIVERS``); a new executable fails
+``test_every_executable_is_covered`` until it is sorted into one of the lists.
 """
 import os
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Image
 
-from omni_common.qos import RELIABLE_QOS
-from omni_testing.graph_probe import spin_until
+from omni_common.bag_io import BagReader
+from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_lab.perception_graph import start_perception_graph
+from omni_testing.graph_probe import node_names, spin_until
+from omni_testing.processes import wait_until
 from omni_testing.sockets import outside_loopback, udp_sockets
+from test_workspace import PACKAGES, console_scripts
+
+BAG = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'bags',
+                   'stress_occlusion_short')
+# started by the test below (the perception graph: detector, trackers a and b, localizer)
+PARTICIPANTS = {'beacon_detector', 'beacon_tracker', 'localizer', 'rectifier', 'firmware_sim',
+                'base_driver', 'pose_fusion', 'navigator', 'camera_sim', 'replay', 'record',
+                'image_stream'}
+# start the executables above as separate processes plus an rclpy probe in their own process
+DRIVERS = {'bag_eval', 'demo', 'closed_loop', 'throughput_bench'}
+NO_DDS = {'calibrate', 'generate_bags', 'parameter_docs', 'bench_calibration', 'compare_trackers',
+          'evaluate_tracking'}
+ANNOUNCEMENTS = 5   # Fast DDS initial_announcements.count: what even a short-lived leak sends
 
 
-def test_nodes_bind_udp_only_on_loopback_and_still_discover(node_processes, ros_node):
-    heard = set()
-    ros_node.create_subscription(
-        DiagnosticArray, '/diagnostics',
-        lambda msg: heard.update(status.name for status in msg.status), RELIABLE_QOS)
-    tracker = node_processes.start('omni_tracker', 'beacon_tracker', node_name='beacon_tracker_a')
-    localizer = node_processes.start('omni_localizer', 'localizer')
-    # discovery and data across processes still work: the probe hears both nodes' diagnostics
-    assert spin_until(ros_node, lambda: {'beacon_tracker_a', 'localizer'} <= heard, 60), \
-        (heard, node_processes.dump_logs())
-    sockets = {'test process': udp_sockets(os.getpid()),
-               'beacon_tracker_a': udp_sockets(tracker.pid),
-               'localizer': udp_sockets(localizer.pid)}
+def transmitted_packets():
+    """``{interface: packets sent}`` of every interface but loopback, from /proc/net/dev."""
+    with open('/proc/net/dev') as f:
+        rows = f.read().splitlines()[2:]
+    counters = {}
+    for row in rows:
+        name, _, fields = row.partition(':')
+        if name.strip() != 'lo':
+            counters[name.strip()] = int(fields.split()[9])
+    return counters
+
+
+def test_every_executable_is_covered():
+    scripts = {script for package in PACKAGES for script in console_scripts(package)}
+    assert scripts, 'workspace not built'
+    assert scripts == PARTICIPANTS | DRIVERS | NO_DDS, (
+        'sort into PARTICIPANTS / DRIVERS / NO_DDS: %s' % sorted(
+            scripts ^ (PARTICIPANTS | DRIVERS | NO_DDS)))
+
+
+class TalkProbe:
+    """What the graph says to the probe: poses, odometry, images and diagnostics names."""
+
+    def __init__(self, node):
+        self.counts = {'pose': 0, 'odom': 0, 'camera_sim': 0, 'image_stream': 0}
+        self.diagnostics = set()
+
+        def count(key):
+            return lambda msg: self.counts.__setitem__(key, self.counts[key] + 1)
+        node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', count('pose'),
+                                 RELIABLE_QOS)
+        node.create_subscription(Odometry, '/odom', count('odom'), RELIABLE_QOS)
+        node.create_subscription(Image, '/dds_check/camera_sim', count('camera_sim'), SENSOR_QOS)
+        node.create_subscription(Image, '/dds_check/image_stream', count('image_stream'),
+                                 SENSOR_QOS)
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: self.diagnostics
+                                 .update(status.name for status in msg.status), RELIABLE_QOS)
+
+    def talked(self):
+        return all(n >= 3 for n in self.counts.values()) and {
+            'beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b', 'localizer', 'rectifier',
+            'base_driver', 'pose_fusion', 'navigator', 'camera_sim'} <= self.diagnostics
+
+
+def test_a_talking_graph_binds_only_loopback_and_sends_nothing_out(node_processes, ros_node,
+                                                                   tmp_path):
+    before = transmitted_packets()
+    probe = TalkProbe(ros_node)
+    started = dict(start_perception_graph(node_processes))
+    link = str(tmp_path / 'ttyAGV')
+    started['firmware_sim'] = node_processes.start('agv_base_driver', 'firmware_sim',
+                                                   args=['--link', link])
+    assert wait_until(lambda: os.path.exists(link) or not started['firmware_sim'].alive(), 60), \
+        started['firmware_sim'].log()
+    started['base_driver'] = node_processes.start('agv_base_driver', 'base_driver',
+                                                  params={'port': link})
+    started['navigator'] = node_processes.start(
+        'omni_navigation', 'navigator',
+        params={'initial_mode': 'remote', 'taught_path_file': str(tmp_path / 'taught.yaml')})
+    started['pose_fusion'] = node_processes.start('omni_navigation', 'pose_fusion')
+    started['rectifier'] = node_processes.start('omni_calib', 'rectifier')
+    started['camera_sim'] = node_processes.start(
+        'omni_sim', 'camera_sim', params={'rate': 2.0, 'image_topic': '/dds_check/camera_sim'})
+    started['image_stream'] = node_processes.start(
+        'omni_lab', 'image_stream', ['--rate', '5', '--count', '100000', '--width', '64',
+                                     '--height', '64', '--topic', '/dds_check/image_stream'])
+    started['record'] = node_processes.start('omni_bringup', 'record',
+                                             [str(tmp_path / 'poses'), '--topics', '/agv/pose',
+                                              '--quiet'])
+    started['replay'] = node_processes.start('omni_bringup', 'replay',
+                                             [BAG, '--loop', '--quiet',
+                                              '--topics', '/omni/image_raw'])
+    # discovery across processes works, and data flows from every node to another process
+    assert spin_until(ros_node, probe.talked, 180), (probe.counts, probe.diagnostics,
+                                                     node_processes.dump_logs())
+    assert {'/omni_replay', '/omni_record', '/image_stream'} <= node_names(ros_node)
+    sockets = {name: udp_sockets(proc.pid) for name, proc in started.items()}
+    sockets['test process'] = udp_sockets(os.getpid())
     assert all(sockets.values()), sockets  # every participant has its sockets: not vacuous
     leaks = {name: outside_loopback(found) for name, found in sockets.items()}
     assert not any(leaks.values()), leaks
+    assert all(proc.alive() for proc in started.values()), node_processes.dump_logs()
+    node_processes.stop_all()
+    after = transmitted_packets()
+    with BagReader(tmp_path / 'poses') as bag:    # record heard the localizer too
+        assert bag.topics['/agv/pose'].count >= 1
+    sent = {name: after[name] - before.get(name, 0) for name in after}
+    # leaking participants would send ANNOUNCEMENTS each at least; allowance: one per participant
+    allowance = len(sockets)
+    assert sum(sent.values()) < allowance < ANNOUNCEMENTS * len(sockets), (sent, allowance)
