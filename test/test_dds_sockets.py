@@ -10,11 +10,15 @@ the probe. Meanwhile
 - every participant (and the probe in this process) binds UDP only on 127.0.0.1 or the
   discovery multicast group (``/proc/<pid>/net/udp{,6}``), so nothing can be sent to, or received
   from, another host;
-- the transmit packet counters of every interface but loopback (``/proc/net/dev``) stay put from
-  before the first node starts until after the last one stopped. A participant that leaked would
-  send at least Fast DDS's five initial discovery announcements, then one every 3 s, on every
-  interface it bound: with this many participants far more packets than the allowance of one per
-  participant the check leaves for unrelated traffic of other programs on the machine.
+- the transmit packet counters of every interface but loopback (``/proc/net/dev``) move by less
+  than one packet per participant from before the first node starts until the graph has talked.
+  A participant that leaked would send at least Fast DDS's five initial discovery announcements,
+  then one every 3 s, on every interface it bound. Measured here with one participant for 4 s:
+  0 packets out of eth0 with the profile, 7 with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, 11
+  with neither. Other programs on a shared machine (a package download) send packets too: when
+  the counters moved, the graph keeps running and windows of two announcement periods are
+  watched; a leaking graph sends at least two packets per participant in every such window, so
+  the check passes only on a window with less than one per participant.
 
 The executables not started here either hold no DDS participant or drive a graph of these same
 executables from a probe like this test's (``DRIVERS``); a new executable fails
@@ -30,7 +34,7 @@ from sensor_msgs.msg import Image
 from omni_common.bag_io import BagReader
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_lab.perception_graph import start_perception_graph
-from omni_testing.graph_probe import node_names, spin_until
+from omni_testing.graph_probe import node_names, spin_for, spin_until
 from omni_testing.processes import wait_until
 from omni_testing.sockets import outside_loopback, udp_sockets
 from test_workspace import PACKAGES, console_scripts
@@ -45,7 +49,8 @@ PARTICIPANTS = {'beacon_detector', 'beacon_tracker', 'localizer', 'rectifier', '
 DRIVERS = {'bag_eval', 'demo', 'closed_loop', 'throughput_bench'}
 NO_DDS = {'calibrate', 'generate_bags', 'parameter_docs', 'bench_calibration', 'compare_trackers',
           'evaluate_tracking'}
-ANNOUNCEMENTS = 5   # Fast DDS initial_announcements.count: what even a short-lived leak sends
+ANNOUNCEMENT_PERIOD = 3.0    # s, Fast DDS's participant announcement period (default)
+WINDOWS = 6                  # quiet windows tried when other programs' traffic moved the counters
 
 
 def transmitted_packets():
@@ -58,6 +63,10 @@ def transmitted_packets():
         if name.strip() != 'lo':
             counters[name.strip()] = int(fields.split()[9])
     return counters
+
+
+def packets_sent_since(before):
+    return sum(packets - before.get(name, 0) for name, packets in transmitted_packets().items())
 
 
 def test_every_executable_is_covered():
@@ -130,11 +139,14 @@ def test_a_talking_graph_binds_only_loopback_and_sends_nothing_out(node_processe
     leaks = {name: outside_loopback(found) for name, found in sockets.items()}
     assert not any(leaks.values()), leaks
     assert all(proc.alive() for proc in started.values()), node_processes.dump_logs()
+    # every participant leaking would send more than one packet each in any window
+    allowance = len(sockets)
+    windows = [packets_sent_since(before)]
+    while windows[-1] >= allowance and len(windows) <= WINDOWS:
+        start = transmitted_packets()
+        spin_for(ros_node, 2 * ANNOUNCEMENT_PERIOD + 0.5)
+        windows.append(packets_sent_since(start))
+    assert windows[-1] < allowance, ('packets sent out per window', windows, allowance)
     node_processes.stop_all()
-    after = transmitted_packets()
     with BagReader(tmp_path / 'poses') as bag:    # record heard the localizer too
         assert bag.topics['/agv/pose'].count >= 1
-    sent = {name: after[name] - before.get(name, 0) for name in after}
-    # leaking participants would send ANNOUNCEMENTS each at least; allowance: one per participant
-    allowance = len(sockets)
-    assert sum(sent.values()) < allowance < ANNOUNCEMENTS * len(sockets), (sent, allowance)

@@ -2,10 +2,35 @@
 Fault suite (issue 14): each hostile case against real node processes, with the outcome asserted.
 
 Bad start-up input (a missing, unparsable, 100 kB deeply nested or FIFO parameter file, an
-unparsable ``-p``, a FIFO, device or deeply nested calibration file) must end in one ``error:``
-line naming the file or argument and exit code 2, never a traceback or a hang. A misspelt
-override is warned about (refused with strict_parameters). SIGINT/SIGTERM stop every executable
-with exit code 0, and the navigator and the base driver send their stop command first.
+unparsable ``-p``, a FIFO, device or deeply nested calibration file, for every node that reads
+one) must end in one ``error:`` line naming the file or argument and exit code 2, never a
+traceback or a hang. A misspelt override is warned about (refused with strict_parameters).
+SIGINT/SIGTERM stop every executable with exit code 0, and the navigator and the base driver
+send their stop command first. Absurd stamps are ignored and counted, a backward jump restarts
+/agv/path, a bag replayed twice gives its poses twice, wrong image sizes and noise are refused.
+
+Where each item of the issue is checked (all against separate processes):
+
+1. record --overwrite keeps other files, refuses a non-bag: omni_bringup
+   test_bag_tools.py::test_record_overwrite_keeps_the_users_other_files
+2. future / zero stamps, /agv/path after a jump back:
+   test_absurd_stamps_ignored_and_a_jump_back_restarts_the_path,
+   test_tracker_and_detector_refuse_zero_stamps_and_wrong_sizes
+3. a bag replayed twice / looped: test_a_bag_replayed_twice_into_one_graph_gives_its_poses_twice,
+   test_lockstep_replay.py (--loop 3: three times the poses)
+4. deep YAML: test_every_node_refuses_a_deep_params_file_in_one_line, the deep calibration
+   cases, test_tools_refuse_hostile_files_in_one_line
+5. bad --params-file or -p: test_bad_arguments_and_hostile_files_are_one_line_and_exit_2
+6. misspelt overrides: test_misspelt_override_warned_and_refused_when_strict
+7. FIFO / device calibration files:
+   test_every_calibration_reader_refuses_hostile_calibration_files and the localizer's cases
+8. replay of a wrong-typed image topic: omni_bringup
+   test_bag_tools.py::test_replay_refuses_an_image_topic_of_the_wrong_type
+9. SIGINT / SIGTERM: test_sigint_and_sigterm_stop_every_executable_cleanly_after_the_stop_command
+10. sockets and packets: test_dds_sockets.py
+11. image sizes and beacon evidence: test_tracker_and_detector_refuse_zero_stamps_and_wrong_sizes,
+    test_tracker_starts_only_on_beacon_evidence_not_on_noise
+12. docs: test_docs.py::test_readme_names_the_paper_and_the_base_driver_diagnostics_rate
 """
 import os
 import signal
@@ -103,6 +128,21 @@ def test_bad_arguments_and_hostile_files_are_one_line_and_exit_2(hostile):
     results = run_concurrently(commands)
     for (args, names), command, (returncode, output) in zip(CASES, commands, results):
         assert_one_error_line(returncode, output, resolve(names), command)
+
+
+CALIBRATION_READERS = [('omni_calib', 'rectifier'), ('omni_tracker', 'beacon_detector'),
+                       ('omni_tracker', 'beacon_tracker')]   # and the localizer, above
+
+
+def test_every_calibration_reader_refuses_hostile_calibration_files(hostile):
+    """Issues 14.4 and 14.7 for each node that reads a calibration file, not only the localizer."""
+    cases = [(package, exe, path) for package, exe in CALIBRATION_READERS
+             for path in (hostile['deep_calibration'], hostile['fifo'], '/dev/zero')]
+    commands = [[find_executable(package, exe), '--ros-args', '-p', 'calibration_file:=' + path]
+                for package, exe, path in cases]
+    for (_, _, path), command, (returncode, output) in zip(cases, commands,
+                                                           run_concurrently(commands)):
+        assert_one_error_line(returncode, output, path, command)
 
 
 def test_tools_refuse_hostile_files_in_one_line(hostile, tmp_path):
@@ -433,3 +473,28 @@ def test_tracker_starts_only_on_beacon_evidence_not_on_noise(node_processes, ros
             spin_until(ros_node, lambda: states[stamp_ns] == 'tracking', 15)
     assert claimed.radius < 2.0
     assert states[now + 1] == 'tracking', (states, tracker.log())
+
+
+def test_a_bag_replayed_twice_into_one_graph_gives_its_poses_twice(node_processes, ros_node):
+    """
+    Issue 14.3 with two replay runs into the same running graph (``--loop`` is in lockstep_replay).
+
+    The second run's stamps jump back to the first frame's: the trackers and the localizer's
+    synchroniser restart and the second run gives the first run's poses again, pose for pose.
+    """
+    import collections
+    from omni_lab.perception_graph import PoseCollector, start_perception_graph
+    collector = PoseCollector(ros_node)
+    start_perception_graph(node_processes)
+    assert spin_until(ros_node, collector.connected, 120), node_processes.dump_logs()
+    runs = []
+    for _ in range(2):
+        first = len(collector.poses)
+        replay = node_processes.start('omni_bringup', 'replay', [
+            BAG, '--topics', '/omni/image_raw', '--lockstep', '--wait-for-subscribers', '3',
+            '--wait-timeout', '120', '--quiet'])
+        assert spin_until(ros_node, lambda: not replay.alive() and collector.complete(), 300), \
+            node_processes.dump_logs()
+        assert replay.popen.returncode == 0 and '0 timed out' in replay.log(), replay.log()
+        runs.append(collections.Counter(bytes(p) for p in collector.poses[first:]))
+    assert runs[0] and runs[1] == runs[0], [sum(run.values()) for run in runs]
