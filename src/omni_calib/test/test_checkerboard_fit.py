@@ -164,6 +164,19 @@ def test_mislabelled_view_dropped_with_its_holdout_reason():
     assert result.rms_px < 0.08
 
 
+def test_robust_loss_keeps_scattered_bad_corners_from_bending_the_lens():
+    """Issue 12.3: one corner per view 2 px off (a glint) neither drops views nor bends the fit."""
+    views, truths = _views(POLYNOMIAL_TRUTH, seed=5)
+    rng = np.random.default_rng(1)
+    for view in views:
+        view.image_points = view.image_points.copy()
+        view.image_points[rng.integers(len(view.image_points))] += rng.normal(0, 1.5, 2)
+    result = calibrate_views(views, 748, 480, families=('odd_polynomial_equidistant',))
+    assert not result.rejected
+    # 0.019 px (0.018 without the bad corners); plain least squares: 0.068 px
+    assert _corner_truth_rms(result, views, truths) < 0.03
+
+
 def _drawn_board(rotate=False, crop=None, inner=BOARD):
     """Draw a board of (cols, rows) inner corners by a homography; return it and each corner."""
     cols, rows = inner
