@@ -241,9 +241,12 @@ def test_sigint_and_sigterm_stop_every_executable_cleanly_after_the_stop_command
     started['record'] = node_processes.start('omni_bringup', 'record',
                                              [str(tmp_path / 'recorded'), '--topics',
                                               '/navigator/mode', '--quiet'])
+    started['image_stream'] = node_processes.start(
+        'omni_lab', 'image_stream', ['--rate', '5', '--count', '100000', '--width', '32',
+                                     '--height', '32', '--topic', '/fault_suite/stream'])
     for name in ('firmware_sim', 'base_driver', 'navigator', 'rectifier', 'beacon_detector',
                  'beacon_tracker', 'localizer', 'pose_fusion', 'camera_sim', 'omni_replay',
-                 'omni_record'):
+                 'omni_record', 'image_stream'):
         assert wait_for_node(ros_node, '/' + name, 90), (name, node_processes.dump_logs())
 
     # navigator in remote mode passes the teleop on; the last /cmd_vel it sends must be zero
