@@ -1,11 +1,16 @@
 """
 Start workspace executables as separate processes, the way ``ros2 run`` does.
 
-Used by the tools that run a whole graph (bag_eval, closed_loop) and by the tests.
+Used by the tools that run a whole graph (bag_eval, closed_loop) and by the tests. The children
+run in sessions of their own (a Ctrl-C in the terminal reaches only the tool, which stops them in
+order), so whoever starts them must stop them: SIGTERM to the starting process raises
+KeyboardInterrupt as SIGINT does, and its ``finally`` / fixture teardown stops them instead of
+leaving them running.
 """
 import os
 import signal
 import subprocess
+import threading
 import time
 
 import yaml
@@ -20,6 +25,13 @@ def find_executable(package, executable):
     raise FileNotFoundError(
         "executable '%s' of package '%s' not found on AMENT_PREFIX_PATH (is the workspace built "
         'and install/local_setup.bash sourced?)' % (executable, package))
+
+
+def interrupt_on_sigterm():
+    """Let SIGTERM raise KeyboardInterrupt (main thread, when nobody else handles it)."""
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
 
 
 def write_params_file(path, node_name, params):
@@ -70,6 +82,7 @@ class NodeProcesses:
     def __init__(self, log_dir):
         self.log_dir = str(log_dir)
         self.processes = []
+        interrupt_on_sigterm()
 
     def start(self, package, executable, args=(), params=None, node_name=None, ros_args=(),
               name=None, env=None):

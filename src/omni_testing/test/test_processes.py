@@ -19,3 +19,33 @@ def test_start_command_logs_and_stops(tmp_path):
     assert proc.alive()
     procs.stop_all()
     assert not proc.alive()
+
+
+DRIVER = '''
+import sys, time
+from omni_testing.processes import NodeProcesses
+procs = NodeProcesses(sys.argv[1])
+try:
+    child = procs.start_command([sys.executable, '-c', 'import time; time.sleep(300)'], 'child')
+    print(child.pid, flush=True)
+    time.sleep(300)
+except KeyboardInterrupt:
+    print('interrupted', flush=True)
+finally:
+    procs.stop_all()
+'''
+
+
+def test_sigterm_to_the_starting_process_stops_its_children(tmp_path):
+    """A tool like bag_eval killed with SIGTERM leaves no node running (they have own sessions)."""
+    import os
+    import signal
+    import subprocess
+    driver = subprocess.Popen([sys.executable, '-c', DRIVER, str(tmp_path)],
+                              stdout=subprocess.PIPE, text=True)
+    child = int(driver.stdout.readline())
+    driver.send_signal(signal.SIGTERM)
+    output, _ = driver.communicate(timeout=30)
+    assert 'interrupted' in output
+    assert wait_until(lambda: not os.path.exists('/proc/%d' % child)
+                      or open('/proc/%d/stat' % child).read().split()[2] == 'Z', 10)
