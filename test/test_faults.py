@@ -149,6 +149,10 @@ def test_tools_refuse_hostile_files_in_one_line(hostile, tmp_path):
     bag = tmp_path / 'bag'
     bag.mkdir()
     os.mkfifo(bag / 'metadata.yaml')
+    deep_bag = tmp_path / 'deep_bag'      # record --overwrite reads the metadata it replaces
+    deep_bag.mkdir()
+    (deep_bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: '
+                                            + '[' * DEPTH + ']' * DEPTH + '\n')
     commands = [
         [find_executable('omni_lab', 'bag_eval'), BAG, '--params',
          hostile['deep_params']],
@@ -157,6 +161,8 @@ def test_tools_refuse_hostile_files_in_one_line(hostile, tmp_path):
         [find_executable('omni_lab', 'bag_eval'), BAG,
          '--calibration', hostile['deep_calibration']],
         [find_executable('omni_bringup', 'replay'), str(bag)],
+        [find_executable('omni_bringup', 'record'), str(deep_bag), '--all', '--overwrite',
+         '--quiet'],
     ]
     for command, (returncode, output) in zip(commands, run_concurrently(commands)):
         lines = [line for line in output.splitlines() if line.strip()]

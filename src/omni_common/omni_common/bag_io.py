@@ -11,7 +11,6 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapFileWriter
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
@@ -261,9 +260,11 @@ def _bag_files(path):
         raise BagError('%s exists and is not a rosbag2 bag (no metadata.yaml); refusing to '
                        'replace it' % path)
     try:
-        info = yaml.safe_load(metadata.read_text())['rosbag2_bagfile_information']
+        info = load_yaml_file(str(metadata))['rosbag2_bagfile_information']
         listed = [str(name) for name in info.get('relative_file_paths') or []]
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+    except SafeFileError as exc:
+        raise BagError('%s; refusing to replace the bag' % exc) from None
+    except (KeyError, TypeError, AttributeError):
         raise BagError('%s: metadata.yaml is not a rosbag2 bag description; refusing to replace '
                        'it' % path) from None
     for name in listed:

@@ -136,3 +136,9 @@ def test_overwrite_refuses_a_metadata_file_that_lists_outside_paths(tmp_path):
     with pytest.raises(BagError, match='not a rosbag2 bag description'):
         BagWriter(folder, overwrite=True)
     assert (folder / 'metadata.yaml').is_file()
+    # 100 kB of nesting: a one-line BagError, not a RecursionError (issue 14.4)
+    (folder / 'metadata.yaml').write_text('rosbag2_bagfile_information: '
+                                          + '[' * 50_000 + ']' * 50_000 + '\n')
+    with pytest.raises(BagError, match='refusing to replace the bag'):
+        BagWriter(folder, overwrite=True)
+    assert (folder / 'metadata.yaml').is_file()
