@@ -6,7 +6,8 @@ rectifier, the detector, both trackers and the localizer, started as separate pr
 whole-graph parameters. Frames rendered by the simulator through that very lens, of the robot
 standing at a known pose, go in: the localizer's /agv/pose must be that pose (the detector and
 trackers found the beacons in the double-sphere image, the localizer turned their pixels into
-rays with the file's model), and the rectifier announces the model in /omni/camera_info.
+rays with the file's model), and the rectifier unwraps the frames with it and announces the model
+in /omni/camera_info.
 """
 import math
 
@@ -45,6 +46,10 @@ def test_a_double_sphere_calibration_file_works_in_every_node(node_processes, ro
     ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', poses.append,
                                  RELIABLE_QOS)
     ros_node.create_subscription(CameraInfo, '/omni/camera_info', infos.append, SENSOR_QOS)
+    rectified = []
+    for topic in ('/omni/image_rect', '/omni/image_panorama'):
+        ros_node.create_subscription(Image, topic, lambda m, t=topic: rectified.append(t),
+                                     SENSOR_QOS)
     images = ros_node.create_publisher(Image, '/omni/image_raw', SENSOR_QOS)
     params_file = graph.default_params_file()
     for node in graph.graph_nodes(**{graph.WITH_RECTIFIER: True}):
@@ -62,7 +67,8 @@ def test_a_double_sphere_calibration_file_works_in_every_node(node_processes, ro
                                     'omni_camera_optical_frame'))
         sent[0] += 1
     ros_node.create_timer(0.2, publish)
-    assert spin_until(ros_node, lambda: len(poses) >= 5 and infos, 180), (
+    assert spin_until(ros_node, lambda: len(poses) >= 5 and infos and len(set(rectified)) == 2,
+                      180), (
         sent, len(poses), node_processes.dump_logs())
     assert infos[-1].distortion_model == 'double_sphere'
     assert list(infos[-1].d) == [STRESS_LENS['xi'], STRESS_LENS['alpha']]
