@@ -507,3 +507,18 @@ def test_a_bag_replayed_twice_into_one_graph_gives_its_poses_twice(node_processe
         assert replay.popen.returncode == 0 and '0 timed out' in replay.log(), replay.log()
         runs.append(collections.Counter(bytes(p) for p in collector.poses[first:]))
     assert runs[0] and runs[1] == runs[0], [sum(run.values()) for run in runs]
+
+
+def test_a_tool_that_starts_the_graph_stops_it_on_sigint_with_exit_0(
+        node_processes, ros_node, tmp_path):
+    """bag_eval interrupted mid-replay: its nodes stop with it, exit 0, no traceback."""
+    tool = node_processes.start('omni_lab', 'bag_eval',
+                                [BAG, '--realtime', '--rate', '0.02', '--quiet',
+                                 '--log-dir', str(tmp_path / 'logs')])
+    assert wait_for_node(ros_node, '/localizer', 90), tool.log()
+    tool.popen.send_signal(signal.SIGINT)
+    assert tool.popen.wait(60) == 0, tool.log()
+    assert 'Traceback' not in tool.log() and 'interrupted' in tool.log(), tool.log()
+    # the graph it started is gone too (rclpy sees the nodes leave the graph)
+    assert spin_until(ros_node, lambda: not {'localizer', 'beacon_detector'} & set(
+        ros_node.get_node_names()), 60), ros_node.get_node_names()

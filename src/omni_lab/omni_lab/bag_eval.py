@@ -492,8 +492,10 @@ def main(argv=None):
         print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr, flush=True)
         return 1
     except KeyboardInterrupt:
-        print('%s: interrupted' % PROGRAM, file=sys.stderr, flush=True)
-        return 130
+        # a stop the user asked for, like every executable's: nodes stopped, exit 0
+        print('%s: interrupted; nodes stopped, no results written' % PROGRAM, file=sys.stderr,
+              flush=True)
+        return 0
     return 0
 
 

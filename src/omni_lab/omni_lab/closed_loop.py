@@ -323,7 +323,9 @@ def main(argv=None):
     try:
         return run(args)
     except KeyboardInterrupt:
-        return 130
+        # a stop the user asked for, like every executable's: nodes stopped, exit 0
+        print('closed_loop: interrupted; nodes stopped', file=sys.stderr, flush=True)
+        return 0
     except FileNotFoundError as exc:
         print('closed_loop: error: %s' % exc, file=sys.stderr)
         return 1

@@ -264,7 +264,9 @@ def main(argv=None):
         print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        return 130
+        # a stop the user asked for, like every executable's: nodes stopped, exit 0
+        print('%s: interrupted; nodes stopped' % PROGRAM, file=sys.stderr, flush=True)
+        return 0
     print(markdown_tables(results), end='')
     if args.json:
         import json
