@@ -26,6 +26,7 @@ setup(
         'console_scripts': [
             'replay = omni_bringup.replay:main',
             'record = omni_bringup.record:main',
+            'perception_graph = omni_bringup.perception_graph:main',
         ],
     },
 )

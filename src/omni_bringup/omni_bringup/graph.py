@@ -18,6 +18,10 @@ WITH_RECTIFIER = 'with_rectifier'
 WITH_BASE_DRIVER = 'with_base_driver'
 WITH_NAVIGATION = 'with_navigation'
 OPTIONS = (WITH_RECTIFIER, WITH_BASE_DRIVER, WITH_NAVIGATION)
+# Launch argument: the nodes with a component run in one process (the perception_graph
+# executable of this package) instead of a process each.
+SINGLE_PROCESS = 'single_process'
+PERCEPTION_EXECUTABLE = 'perception_graph'
 
 
 class GraphParamsError(ValueError):
@@ -34,14 +38,22 @@ class GraphNode:
     option: str = ''              # '' = always; else one of OPTIONS
     takes_calibration: bool = True  # gets calibration_file when a calibration is given
     remappings: tuple = ()        # (from, to) topic pairs
+    # 'module:Class' of the node, for the nodes the single-process perception graph
+    # (perception_graph) runs in one process; '' = always a process of its own
+    component: str = ''
 
 
 NODES = (
-    GraphNode('omni_calib', 'rectifier', 'rectifier', option=WITH_RECTIFIER),
-    GraphNode('omni_tracker', 'beacon_detector', 'beacon_detector'),
-    GraphNode('omni_tracker', 'beacon_tracker', 'beacon_tracker_a'),
-    GraphNode('omni_tracker', 'beacon_tracker', 'beacon_tracker_b'),
-    GraphNode('omni_localizer', 'localizer', 'localizer'),
+    GraphNode('omni_calib', 'rectifier', 'rectifier', option=WITH_RECTIFIER,
+              component='omni_calib.rectifier_node:Rectifier'),
+    GraphNode('omni_tracker', 'beacon_detector', 'beacon_detector',
+              component='omni_tracker.detector_node:BeaconDetectorNode'),
+    GraphNode('omni_tracker', 'beacon_tracker', 'beacon_tracker_a',
+              component='omni_tracker.tracker_node:BeaconTrackerNode'),
+    GraphNode('omni_tracker', 'beacon_tracker', 'beacon_tracker_b',
+              component='omni_tracker.tracker_node:BeaconTrackerNode'),
+    GraphNode('omni_localizer', 'localizer', 'localizer',
+              component='omni_localizer.localizer_node:LocalizerNode'),
     GraphNode('agv_base_driver', 'base_driver', 'base_driver', option=WITH_BASE_DRIVER,
               takes_calibration=False),
     # the closed loop: beacon poses fused with odometry, and the path follower on the fused pose
@@ -59,6 +71,11 @@ def graph_nodes(**options):
         raise ValueError('unknown graph option(s) %s (known: %s)'
                          % (', '.join(unknown), ', '.join(OPTIONS)))
     return [node for node in NODES if not node.option or options.get(node.option)]
+
+
+def perception_nodes(**options):
+    """Return the nodes of graph_nodes(**options) the single-process perception graph runs."""
+    return [node for node in graph_nodes(**options) if node.component]
 
 
 def graph_node(name):

@@ -17,6 +17,7 @@ from omni_common.diagnostics import OK, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, bgr_to_image, image_to_bgr
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import SENSOR_QOS
+from omni_common.shared_image import subscribe_image
 
 OPTICAL_FRAME = 'omni_camera_optical_frame'
 
@@ -37,8 +38,11 @@ PARAMS = CAMERA_PARAMETERS + [
 
 
 class Rectifier(Node):
-    def __init__(self):
-        super().__init__('rectifier')
+    """Fisheye frames in; perspective, panorama and camera info out."""
+
+    def __init__(self, image_source=None, **node_options):
+        """Start; ``image_source``: omni_common.shared_image.SharedImages of the process, if any."""
+        super().__init__('rectifier', **node_options)
         self.p = declare_parameters(self, PARAMS)
         if self.p.panorama_max_elevation_deg <= self.p.panorama_min_elevation_deg:
             raise ParameterError(
@@ -60,7 +64,7 @@ class Rectifier(Node):
         self.rect_pub = self.create_publisher(Image, '/omni/image_rect', SENSOR_QOS)
         self.panorama_pub = self.create_publisher(Image, '/omni/image_panorama', SENSOR_QOS)
         self.info_pub = self.create_publisher(CameraInfo, '/omni/camera_info', SENSOR_QOS)
-        self.create_subscription(Image, '/omni/image_raw', self.on_image, SENSOR_QOS)
+        subscribe_image(self, image_source, '/omni/image_raw', self.on_image, SENSOR_QOS)
         self.get_logger().info('rectifier ready: %r, maps %dx%d and %dx%d' % (
             self.model, self.p.rect_width, self.p.rect_height, self.p.panorama_width,
             self.p.panorama_height))
@@ -78,7 +82,8 @@ class Rectifier(Node):
                                  % self.p.calibration_file)
         return calibration.camera_model, calibration.svr.tabulated()
 
-    def on_image(self, msg):
+    def on_image(self, msg, info=None):
+        """Rectify one frame (``info``: the shared image source passes rclpy's message info)."""
         try:
             image = image_to_bgr(msg, expected_size=self.expected_size)
         except ImageDecodeError as exc:

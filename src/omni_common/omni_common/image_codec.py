@@ -20,9 +20,13 @@ class ImageDecodeError(ValueError):
 
 def image_to_bgr(msg, expected_size=None):
     """
-    Return the frame as an (H, W, 3) uint8 BGR array (a view where the data allows).
+    Return the frame as an (H, W, 3) uint8 BGR array: a read-only view on ``msg.data`` for bgr8.
 
-    ``expected_size``: optional (width, height) the caller is calibrated for.
+    No copy is made for bgr8 (the frame stays in the message's buffer, which the view keeps
+    alive), so every node in a process can share one decoded frame; the view is read-only so
+    that no algorithm can change a frame another one reads. Other encodings are converted
+    (a new array, read-only as well). ``expected_size``: optional (width, height) the caller
+    is calibrated for.
     """
     encoding = msg.encoding.lower()
     if encoding not in _DECODERS:
@@ -48,9 +52,10 @@ def image_to_bgr(msg, expected_size=None):
                                % (buffer.size, step * height, width, height, msg.encoding))
     rows = buffer[:step * height].reshape(height, step)[:, :width * channels]
     pixels = rows.reshape(height, width, channels)
-    if conversion is None:
-        return pixels
-    return cv2.cvtColor(np.ascontiguousarray(pixels), conversion)
+    if conversion is not None:
+        pixels = cv2.cvtColor(np.ascontiguousarray(pixels), conversion)
+    pixels.flags.writeable = False
+    return pixels
 
 
 def bgr_to_image(pixels, stamp=None, frame_id=''):

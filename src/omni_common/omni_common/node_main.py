@@ -235,8 +235,22 @@ def run_node(node_factory, args=None):
     ``args`` is the full argv (``sys.argv`` when None). A node's ``close()`` (if it has one)
     runs while the context is still up, so what it publishes is delivered.
     """
+    return run_nodes(lambda nodes: nodes.append(node_factory()), args)
+
+
+def run_nodes(nodes_factory, args=None, threads=None):
+    """
+    Run in one process the nodes ``nodes_factory(nodes)`` appends to ``nodes``; as run_node.
+
+    One node: a SingleThreadedExecutor (what every node executable runs). Several (the
+    single-process perception graph): a MultiThreadedExecutor with ``threads`` workers (None:
+    one per core); each node's callbacks stay in its own mutually exclusive group, so a node
+    sees one callback at a time while the nodes work in parallel. Every node is checked for
+    unmatched overrides and closed (``close()``, publishers flushed) at the stop, in order.
+    """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                                 SingleThreadedExecutor)
     from rclpy.signals import SignalHandlerOptions
 
     argv = list(sys.argv if args is None else args)
@@ -250,34 +264,49 @@ def run_node(node_factory, args=None):
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: B902 - rclpy raises RCLError for what it refuses
         return _fail(prog, _rcl_message(exc))
-    node = None
+    nodes = []
     try:
-        node = node_factory()
-        strict = _strict(node)
-        unmatched = unmatched_overrides(node, overrides)
-        if unmatched and strict:
-            raise ParameterError(_describe_unmatched(node, unmatched) + ' (strict_parameters)')
-        if unmatched:
-            node.get_logger().warning(_describe_unmatched(node, unmatched))
+        nodes_factory(nodes)      # appends as it goes: a refusal destroys what was built
+        for node in nodes:
+            strict = _strict(node)
+            unmatched = unmatched_overrides(node, overrides)
+            if unmatched and strict:
+                raise ParameterError(_describe_unmatched(node, unmatched)
+                                     + ' (strict_parameters)')
+            if unmatched:
+                node.get_logger().warning(_describe_unmatched(node, unmatched))
     except (ParameterError, SafeFileError) as exc:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
         return _fail(prog, exc)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    watcher.attach(node)
+    executor = SingleThreadedExecutor() if len(nodes) == 1 \
+        else MultiThreadedExecutor(num_threads=threads)
+    for node in nodes:
+        executor.add_node(node)
+    watcher.attach(nodes[0])
     try:
         while not watcher.stop.is_set() and rclpy.ok():
             executor.spin_once()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        _stop(executor, nodes)
+        rclpy.try_shutdown()
+    return 0
+
+
+def _stop(executor, nodes):
+    if len(nodes) > 1:
+        # callbacks still running in the worker threads finish before the nodes close
+        executor.shutdown(timeout_sec=FLUSH_TIMEOUT_S)
+    for node in nodes:
         close = getattr(node, 'close', None)
         if callable(close):
             close()
+    for node in nodes:
         _flush(node)
-        executor.remove_node(node)
+    for node in nodes:
+        if len(nodes) == 1:
+            executor.remove_node(node)
         node.destroy_node()
-        rclpy.try_shutdown()
-    return 0

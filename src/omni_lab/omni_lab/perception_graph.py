@@ -1,5 +1,5 @@
 """
-The perception graph (detector, one tracker per beacon, localizer) as separate processes.
+The perception graph (detector, one tracker per beacon, localizer): a process each, or one.
 
 For the graph tests and the throughput benchmark: start the nodes with the whole-graph parameter
 file, and watch what comes out (/agv/pose as raw bytes, the per-frame pose status).
@@ -7,10 +7,19 @@ file, and watch what comes out (/agv/pose as raw bytes, the per-frame pose statu
 from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, status_values
 
 
-def start_perception_graph(processes, params_file=None):
-    """Start the nodes of omni_bringup.graph; returns {node name: NodeProcess}."""
+def start_perception_graph(processes, params_file=None, single_process=False, args=()):
+    """
+    Start the nodes of omni_bringup.graph; returns {node name: NodeProcess}.
+
+    ``single_process``: all of them in one ``perception_graph`` process (every name maps to
+    it; ``args`` go to its command line, e.g. ``--threads``), else a process per node.
+    """
     from omni_bringup import graph
     params_file = params_file or graph.default_params_file()
+    if single_process:
+        process = processes.start(graph.PACKAGE, graph.PERCEPTION_EXECUTABLE, args=args,
+                                  ros_args=['--params-file', params_file])
+        return {node.name: process for node in graph.perception_nodes()}
     return {node.name: processes.start_graph_node(node, graph.node_parameters(node, params_file))
             for node in graph.graph_nodes()}
 

@@ -36,8 +36,9 @@ build_integrity_monitor = localizer_core.build_integrity_monitor
 class LocalizerNode(Node):
     """Wiring of LocalizerCore: tracks and statuses in; pose, path and diagnostics out."""
 
-    def __init__(self):
-        super().__init__('localizer')
+    def __init__(self, **node_options):
+        """Start; ``node_options`` go to rclpy's Node (e.g. cli_args in a shared process)."""
+        super().__init__('localizer', **node_options)
         self.values = declare_parameters(self, PARAMETERS)
         self.core = LocalizerCore(self.values)
         self.names = self.core.names

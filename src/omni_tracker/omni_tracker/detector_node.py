@@ -20,12 +20,12 @@ from omni_common.input_counts import InputCounts
 from omni_common.node_main import run_node
 from omni_common.params import declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_common.shared_image import subscribe_image
 from omni_common.stamps import stamp_to_ns
 from omni_tracker import detector_core
 from omni_tracker.detector_core import DetectorCore
 from omni_tracker.messages import detection_message, parse_status
 from rclpy.node import Node
-from sensor_msgs.msg import Image
 
 PARAMS = detector_core.PARAMS
 
@@ -33,8 +33,9 @@ PARAMS = detector_core.PARAMS
 class BeaconDetectorNode(Node):
     """Wiring of DetectorCore: image, statuses and tracks in; detections out."""
 
-    def __init__(self):
-        super().__init__('beacon_detector')
+    def __init__(self, image_source=None, **node_options):
+        """Start; ``image_source``: omni_common.shared_image.SharedImages of the process, if any."""
+        super().__init__('beacon_detector', **node_options)
         p = declare_parameters(self, PARAMS)
         self.core = DetectorCore(p)
         self.names = self.core.names
@@ -58,7 +59,7 @@ class BeaconDetectorNode(Node):
         # backlog (a tracker can only initialise on a frame it still has buffered).
         newest_only = copy.copy(SENSOR_QOS)
         newest_only.depth = 1
-        self.create_subscription(Image, p.image_topic, self.on_image, newest_only)
+        subscribe_image(self, image_source, p.image_topic, self.on_image, newest_only)
         self.diagnostics.set(OK, 'waiting for images')
 
     def on_status(self, name, msg):

@@ -15,13 +15,13 @@ from omni_common.input_counts import InputCounts
 from omni_common.node_main import run_node
 from omni_common.params import declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_common.shared_image import subscribe_image
 from omni_common.stamps import AbsurdStamps, stamp_to_ns
 from omni_tracker import tracker_core
 from omni_tracker.messages import (parse_detection, particles_message, status_message,
                                    track_message)
 from omni_tracker.tracker_core import TrackerCore
 from rclpy.node import Node
-from sensor_msgs.msg import Image
 
 PARAMS = tracker_core.PARAMS
 
@@ -29,8 +29,9 @@ PARAMS = tracker_core.PARAMS
 class BeaconTrackerNode(Node):
     """Wiring of TrackerCore: image and detection in; track, status, particles out."""
 
-    def __init__(self):
-        super().__init__('beacon_tracker')
+    def __init__(self, image_source=None, **node_options):
+        """Start; ``image_source``: omni_common.shared_image.SharedImages of the process, if any."""
+        super().__init__('beacon_tracker', **node_options)
         p = declare_parameters(self, PARAMS)
         self.core = TrackerCore(p)
         self.name = p.beacon_name
@@ -47,7 +48,7 @@ class BeaconTrackerNode(Node):
         self.diagnostics.set(WARN, 'waiting for a detection')
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
                                  self.on_detection, RELIABLE_QOS)
-        self.create_subscription(Image, p.image_topic, self.on_image, SENSOR_QOS)
+        subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)
 
     def on_image(self, msg, info):
         """Decode the frame and hand it to the core (``info``: rclpy's message info)."""
@@ -67,7 +68,8 @@ class BeaconTrackerNode(Node):
             self.diagnostics.bad_input(str(exc))
             self.diagnostics.update(**self.input_counts.values())
             return
-        self.emit(self.core.on_image(stamp_to_ns(msg.header.stamp), bgr.copy(), msg.header))
+        # the core keeps the read-only view (and with it the message) in its frame buffer: no copy
+        self.emit(self.core.on_image(stamp_to_ns(msg.header.stamp), bgr, msg.header))
         self.input_counts.on_processed()
         self.diagnostics.update(**self.input_counts.values())
 
