@@ -3,7 +3,9 @@ The whole localization graph on a robot: ros2 launch omni_bringup omni_graph.lau
 
 Arguments: params_file (whole-graph parameters, default config/graph.yaml of this package),
 calibration (camera calibration YAML for rectifier, detector and localizer), with_rectifier,
-with_base_driver, with_navigation (pose_fusion and navigator). The nodes, their parameters and
+with_base_driver, with_navigation (pose_fusion and navigator), single_process (the perception
+nodes -- detector, trackers, localizer and the rectifier if asked -- in one perception_graph
+process sharing each frame, instead of a process each). The nodes, their parameters and
 remappings come from omni_bringup.graph, the one description of the graph that bag_eval and the
 closed loop start too. Needs a normal ROS 2 Jazzy install (launch is not available in the
 pip-only development environment; there the tools start the same nodes as processes).
@@ -13,8 +15,8 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.conditions import IfCondition, UnlessCondition
+from launch.substitutions import AndSubstitution, LaunchConfiguration, NotSubstitution
 from launch_ros.actions import Node
 from omni_bringup import graph
 
@@ -40,9 +42,23 @@ def generate_launch_description():
     actions += [DeclareLaunchArgument(option, default_value='false',
                                       description=OPTION_HELP[option])
                 for option in graph.OPTIONS]
+    actions.append(DeclareLaunchArgument(
+        graph.SINGLE_PROCESS, default_value='false',
+        description='run the perception nodes in one process (%s)' % graph.PERCEPTION_EXECUTABLE))
+    single = LaunchConfiguration(graph.SINGLE_PROCESS)
     for node in graph.NODES:
         condition = IfCondition(LaunchConfiguration(node.option)) if node.option else None
+        if node.component:    # in the single process instead, when single_process is true
+            condition = UnlessCondition(single) if not node.option else IfCondition(
+                AndSubstitution(LaunchConfiguration(node.option), NotSubstitution(single)))
         actions.append(Node(package=node.package, executable=node.executable, name=node.name,
                             parameters=graph.node_parameters(node, params, calibration),
                             remappings=list(node.remappings), condition=condition))
+    # No name= here: launch_ros would rename every node of the process. The parameter file's
+    # sections address the nodes by their graph names; the calibration goes to all ('/**').
+    actions.append(Node(package=graph.PACKAGE, executable=graph.PERCEPTION_EXECUTABLE,
+                        arguments=['--with-rectifier',
+                                   LaunchConfiguration(graph.WITH_RECTIFIER)],
+                        parameters=[params, {'calibration_file': calibration}],
+                        condition=IfCondition(single)))
     return LaunchDescription(actions)

@@ -33,7 +33,7 @@ def node_class(component):
 
 
 def node_arguments(node):
-    """The node's own ROS arguments: its graph name and remappings, as its process gets them."""
+    """Return the node's own ROS arguments: its graph name and remappings, as its process has."""
     args = ['--ros-args', '-r', '__node:=%s' % node.name]
     for source, target in node.remappings:
         args += ['-r', '%s:=%s' % (source, target)]
@@ -92,7 +92,7 @@ def build_nodes(graph_nodes, nodes):
 
 
 def parse_args(argv):
-    """Command line (the part before --ros-args)."""
+    """Parse the command line (the part outside --ros-args)."""
     parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.split('\n\n')[0])
     parser.add_argument('--with-rectifier', default='false', choices=('true', 'false'),
                         help='also run the rectifier in this process')

@@ -36,6 +36,15 @@ def fake_launch_modules():
     class IfCondition(Recorded):
         pass
 
+    class UnlessCondition(Recorded):
+        pass
+
+    class AndSubstitution(Recorded):
+        pass
+
+    class NotSubstitution(Recorded):
+        pass
+
     class LaunchConfiguration(Recorded):
         pass
 
@@ -44,14 +53,16 @@ def fake_launch_modules():
 
     module('launch', LaunchDescription=LaunchDescription)
     module('launch.actions', DeclareLaunchArgument=DeclareLaunchArgument)
-    module('launch.conditions', IfCondition=IfCondition)
-    module('launch.substitutions', LaunchConfiguration=LaunchConfiguration)
+    module('launch.conditions', IfCondition=IfCondition, UnlessCondition=UnlessCondition)
+    module('launch.substitutions', LaunchConfiguration=LaunchConfiguration,
+           AndSubstitution=AndSubstitution, NotSubstitution=NotSubstitution)
     module('launch_ros')
     module('launch_ros.actions', Node=Node)
     module('ament_index_python')
     module('ament_index_python.packages',
            get_package_share_directory=lambda package: '/share/%s' % package)
-    return modules, (DeclareLaunchArgument, Node, LaunchConfiguration)
+    return modules, (DeclareLaunchArgument, Node, LaunchConfiguration, UnlessCondition,
+                     AndSubstitution, NotSubstitution)
 
 
 @pytest.fixture
@@ -69,20 +80,25 @@ def launched(monkeypatch):
 
 def started(actions, kinds, arguments):
     """(package, executable, name) of every Node the launch would start with ``arguments``."""
-    declare, node_kind, configuration = kinds
+    declare, node_kind, configuration, unless, conjunction, negation = kinds
     values = {a.args[0]: a.kwargs.get('default_value') for a in actions
               if isinstance(a, declare)}
     values.update(arguments)
+
+    def true(substitution):
+        if isinstance(substitution, conjunction):
+            return all(true(part) for part in substitution.args)
+        if isinstance(substitution, negation):
+            return not true(substitution.args[0])
+        assert isinstance(substitution, configuration)
+        return values[substitution.args[0]] == 'true'
     nodes = []
     for action in actions:
         if not isinstance(action, node_kind):
             continue
         condition = action.kwargs.get('condition')
-        if condition is not None:
-            substitution = condition.args[0]
-            assert isinstance(substitution, configuration)
-            if values[substitution.args[0]] != 'true':
-                continue
+        if condition is not None and true(condition.args[0]) == isinstance(condition, unless):
+            continue
         nodes.append(action)
     return nodes
 
@@ -93,7 +109,7 @@ def started(actions, kinds, arguments):
 def test_the_launch_file_starts_exactly_the_graph_description(launched, options):
     actions, kinds = launched
     arguments = {option: 'true' if options.get(option) else 'false' for option in graph.OPTIONS}
-    nodes = started(actions, kinds, arguments)
+    nodes = started(actions, kinds, dict(arguments, single_process='false'))
     expected = graph.graph_nodes(**options)
     assert [(n.kwargs['package'], n.kwargs['executable'], n.kwargs['name']) for n in nodes] == \
         [(n.package, n.executable, n.name) for n in expected]
@@ -111,7 +127,41 @@ def test_the_launch_file_starts_exactly_the_graph_description(launched, options)
     declared = {a.args[0]: a.kwargs.get('default_value') for a in actions
                 if isinstance(a, kinds[0])}
     assert declared['params_file'] == '/share/omni_bringup/config/graph.yaml'
-    assert set(declared) == {'params_file', 'calibration'} | set(graph.OPTIONS)
+    assert set(declared) == {'params_file', 'calibration', 'single_process'} | set(graph.OPTIONS)
+    assert declared['single_process'] == 'false'
+
+
+@pytest.mark.parametrize('options', [{}, {graph.WITH_RECTIFIER: True},
+                                     {option: True for option in graph.OPTIONS}])
+def test_single_process_runs_the_perception_nodes_in_one_process(launched, options):
+    actions, kinds = launched
+    arguments = {option: 'true' if options.get(option) else 'false' for option in graph.OPTIONS}
+    nodes = started(actions, kinds, dict(arguments, single_process='true'))
+    separate = [n for n in graph.graph_nodes(**options) if not n.component]
+    assert [(n.kwargs['package'], n.kwargs['executable']) for n in nodes] == \
+        [(n.package, n.executable) for n in separate] + [('omni_bringup', 'perception_graph')]
+    single = nodes[-1].kwargs
+    # no name (it would rename every node of the process); the graph's files and calibration
+    assert 'name' not in single
+    flag, rectifier = single['arguments']
+    assert flag == '--with-rectifier' and rectifier.args == (graph.WITH_RECTIFIER,)
+    params, calibration = single['parameters']
+    assert params.args == ('params_file',)
+    assert calibration['calibration_file'].args == ('calibration',)
+    # the calibration reaches every node of the process ('/**'): all of them read the camera
+    assert all(n.takes_calibration for n in graph.perception_nodes(
+        **{option: True for option in graph.OPTIONS}))
+
+
+def test_the_perception_nodes_are_the_graph_nodes_with_a_component():
+    from omni_bringup.perception_graph import node_arguments, node_class
+    names = [n.name for n in graph.perception_nodes()]
+    assert names == ['beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b', 'localizer']
+    assert [n.name for n in graph.perception_nodes(with_rectifier=True)] == ['rectifier'] + names
+    for node in graph.perception_nodes(with_rectifier=True):
+        assert callable(node_class(node.component))
+    assert node_arguments(graph.graph_node('beacon_tracker_b')) == [
+        '--ros-args', '-r', '__node:=beacon_tracker_b']
 
 
 def test_the_description_has_the_perception_graph_and_its_options():

@@ -41,7 +41,7 @@ class Rectifier(Node):
     """Fisheye frames in; perspective, panorama and camera info out."""
 
     def __init__(self, image_source=None, **node_options):
-        """Start; ``image_source``: omni_common.shared_image.SharedImages of the process, if any."""
+        """Start; ``image_source``: the process's shared images (omni_common.shared_image)."""
         super().__init__('rectifier', **node_options)
         self.p = declare_parameters(self, PARAMS)
         if self.p.panorama_max_elevation_deg <= self.p.panorama_min_elevation_deg:

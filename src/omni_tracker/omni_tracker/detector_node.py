@@ -34,7 +34,7 @@ class BeaconDetectorNode(Node):
     """Wiring of DetectorCore: image, statuses and tracks in; detections out."""
 
     def __init__(self, image_source=None, **node_options):
-        """Start; ``image_source``: omni_common.shared_image.SharedImages of the process, if any."""
+        """Start; ``image_source``: the process's shared images (omni_common.shared_image)."""
         super().__init__('beacon_detector', **node_options)
         p = declare_parameters(self, PARAMS)
         self.core = DetectorCore(p)

@@ -30,7 +30,7 @@ class BeaconTrackerNode(Node):
     """Wiring of TrackerCore: image and detection in; track, status, particles out."""
 
     def __init__(self, image_source=None, **node_options):
-        """Start; ``image_source``: omni_common.shared_image.SharedImages of the process, if any."""
+        """Start; ``image_source``: the process's shared images (omni_common.shared_image)."""
         super().__init__('beacon_tracker', **node_options)
         p = declare_parameters(self, PARAMS)
         self.core = TrackerCore(p)
