@@ -24,9 +24,10 @@ def lockstep_poses(bag, node_processes, ros_node, single_process):
     collector = PoseCollector(ros_node)
     nodes = start_perception_graph(node_processes, single_process=single_process)
     assert spin_until(ros_node, collector.connected, 120), node_processes.dump_logs()
+    # one image subscription in the single process (shared by its nodes), three otherwise
     replay = node_processes.start('omni_bringup', 'replay', [
-        bag, '--topics', '/omni/image_raw', '--lockstep', '--wait-for-subscribers', '3',
-        '--wait-timeout', '120', '--quiet'])
+        bag, '--topics', '/omni/image_raw', '--lockstep', '--wait-for-subscribers',
+        '1' if single_process else '3', '--wait-timeout', '120', '--quiet'])
     finished = spin_until(ros_node, lambda: not replay.alive() and collector.complete(), 300)
     assert finished, node_processes.dump_logs()
     assert replay.popen.returncode == 0, replay.log()

@@ -1,17 +1,20 @@
 """
 throughput_bench: how fast the live perception graph keeps up (issue 13, benchmarks).
 
-    ros2 run omni_lab throughput_bench [BAG] [--rates 10 30 60] [--loads idle hog] [--json FILE]
+    ros2 run omni_lab throughput_bench [BAG] [--rates 10 30 60] [--loads idle hog]
+        [--graphs multi single] [--single-rates 120] [--json FILE]
 
-Starts the detector, both trackers and the localizer as separate processes, then replays the
-bag's images: once in lockstep (one frame in flight: the frames/s the graph sustains with no
-frame dropped, by construction) and at each rate on real time. For every run it reports the
-frames each node received and dropped (their own diagnostics counters), the CPU each node spent
-per replayed frame (utime + stime from /proc/<pid>/stat over the replay), and the latency from
-publishing an image to receiving its /agv/pose (mean, p95). ``hog`` runs the same with a busy
-loop taking one core. The tables go to stdout as Markdown (the README's "Throughput" section),
-with the SHA-256 of each lockstep run's /agv/pose messages (sorted), which must not depend on
-the load.
+Starts the detector, both trackers and the localizer as separate processes (``multi``) or in
+one ``perception_graph`` process (``single``), then replays the bag's images: once in lockstep
+(one frame in flight: the frames/s the graph sustains with no frame dropped, by construction)
+and at each rate on real time. For every run it reports the frames each node received and
+dropped (their own diagnostics counters), the CPU each node spent per replayed frame (utime +
+stime from /proc/<pid>/stat over the replay; in the single process a node's share is the thread
+time of its callbacks, its diagnostics' ``callback_cpu_ms``, and "all" is the whole process),
+the load average, and the latency from publishing an image to receiving its /agv/pose (mean,
+p95). ``hog`` runs the same with a busy loop taking one core. The tables go to stdout as
+Markdown (the README's "Throughput" section), with the SHA-256 of each lockstep run's /agv/pose
+messages (sorted), which must depend neither on the load nor on the graph's processes.
 """
 import argparse
 import hashlib
@@ -43,10 +46,13 @@ def cpu_hog():
     return subprocess.Popen([sys.executable, '-c', 'while True: pass'])
 
 
-class GraphBench:
-    """One perception graph in separate processes, watched from a node in this process."""
+GRAPHS = ('multi', 'single')
 
-    def __init__(self, log_dir):
+
+class GraphBench:
+    """One perception graph (a process per node, or one), watched from a node in this process."""
+
+    def __init__(self, log_dir, graph='multi', threads=None):
         """Start the nodes and the watching node; ``close()`` stops them."""
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -59,7 +65,11 @@ class GraphBench:
         from omni_lab.perception_graph import start_perception_graph
         from omni_testing.processes import NodeProcesses
         self.processes = NodeProcesses(log_dir)
-        self.nodes = start_perception_graph(self.processes)
+        self.single = graph == 'single'
+        self.nodes = start_perception_graph(
+            self.processes, single_process=self.single,
+            args=['--threads', str(threads)] if self.single and threads else ())
+        self.pids = sorted({process.pid for process in self.nodes.values()})
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node('throughput_bench', context=self.context)
@@ -113,6 +123,7 @@ class GraphBench:
             values = self.counters.get(name, (0.0, {}))[1]
             result[name] = {key: int(values.get('frames_' + key, -1))
                             for key in ('received', 'processed', 'dropped')}
+            result[name]['callback_cpu_ms'] = float(values.get('callback_cpu_ms', 0.0))
         return result
 
     def run(self, bag, stamps, rate_hz=None):
@@ -121,7 +132,9 @@ class GraphBench:
         lockstep = rate_hz is None
         replayer = Replayer(self.node, bag, ReplayOptions(
             rate=1.0 if lockstep else rate_hz / BAG_RATE_HZ, topics=(IMAGE_TOPIC,),
-            wait_for_subscribers=3, wait_timeout=120.0, lockstep=lockstep,
+            # the single process takes the images with one subscription for all its nodes
+            wait_for_subscribers=1 if self.single else 3, wait_timeout=120.0,
+            lockstep=lockstep,
             lockstep_trackers=('a', 'b')))
         deadline = time.monotonic() + 120.0
         while not all(s.get_publisher_count() >= 1 for s in self.watched):
@@ -134,7 +147,7 @@ class GraphBench:
         self.pose_times.clear()
         self.pose_bytes.clear()
         published_at = {}
-        cpu_before = {n: cpu_seconds(p.pid) for n, p in self.nodes.items()}
+        cpu_before = {pid: cpu_seconds(pid) for pid in self.pids}
 
         def on_published(_):
             published_at[stamps[len(published_at)]] = time.monotonic()
@@ -147,20 +160,25 @@ class GraphBench:
                 len(self.pose_times) < len(published_at) and \
                 time.monotonic() - max(self.outcome_time[0], start + wall) < DRAIN_QUIET_S:
             time.sleep(0.05)
-        cpu = {n: cpu_seconds(p.pid) - cpu_before[n] for n, p in self.nodes.items()}
+        cpu = {pid: cpu_seconds(pid) - cpu_before[pid] for pid in self.pids}
         after_counts = self.counts(time.monotonic())
         frames = len(published_at)
         latencies = np.array([arrival - published_at[stamp]
                               for stamp, arrival in self.pose_times.items()
                               if stamp in published_at])
         nodes = {}
-        for name in self.nodes:
+        for name, process in self.nodes.items():
             delta = {key: after_counts[name][key] - max(before_counts[name][key], 0)
                      for key in after_counts[name]}
-            delta['cpu_ms_per_frame'] = 1000.0 * cpu[name] / max(frames, 1)
+            node_cpu_ms = delta.pop('callback_cpu_ms') if self.single \
+                else 1000.0 * cpu[process.pid]
+            delta['cpu_ms_per_frame'] = node_cpu_ms / max(frames, 1)
             nodes[name] = delta
         digest = hashlib.sha256(b''.join(sorted(self.pose_bytes))).hexdigest()
-        return {'mode': 'lockstep' if lockstep else '%g Hz' % rate_hz, 'frames': frames,
+        return {'graph': 'single' if self.single else 'multi',
+                'mode': 'lockstep' if lockstep else '%g Hz' % rate_hz, 'frames': frames,
+                'cpu_ms_per_frame_all': 1000.0 * sum(cpu.values()) / max(frames, 1),
+                'load_average': os.getloadavg(),
                 'poses_sha256': digest,
                 'wall_s': wall, 'frames_per_s': frames / wall if wall > 0 else 0.0,
                 'poses': len(latencies), 'nodes': nodes,
@@ -180,31 +198,38 @@ class GraphBench:
 
 
 def measure(bag, rates=(10.0, 30.0, 60.0), loads=('idle', 'hog'), log_dir=None,
-            progress=print):
-    """Every run (lockstep, then each rate) under each load, one fresh graph per run."""
+            progress=print, graphs=('multi',), single_rates=(), threads=None):
+    """
+    Every run (lockstep, then each rate) under each load and graph, one fresh graph per run.
+
+    ``single_rates``: rates run by the single-process graph only, after ``rates``.
+    """
     import tempfile
 
     from omni_lab.bag_truth import read_ground_truth
     stamps = [int(s) for s in read_ground_truth(bag).frame_stamps]
     log_dir = log_dir or tempfile.mkdtemp(prefix='throughput-')
     results = []
-    for load in loads:
-        for rate in (None,) + tuple(rates):
-            hog = cpu_hog() if load == 'hog' else None
-            run_dir = os.path.join(log_dir, '%s-%s' % (load, rate or 'lockstep'))
-            os.makedirs(run_dir, exist_ok=True)
-            graph = GraphBench(run_dir)
-            try:
-                result = graph.run(bag, stamps, rate)
-            finally:
-                graph.close()
-                if hog is not None:
-                    hog.kill()
-                    hog.wait()
-            result['load'] = load
-            results.append(result)
-            progress('%s, %s: %d frames, %d poses'
-                     % (load, result['mode'], result['frames'], result['poses']))
+    runs = [(kind, load, rate) for kind in graphs for load in loads
+            for rate in (None,) + tuple(rates) + (tuple(single_rates) if kind == 'single'
+                                                  else ())]
+    for kind, load, rate in runs:
+        hog = cpu_hog() if load == 'hog' else None
+        run_dir = os.path.join(log_dir, '%s-%s-%s' % (kind, load, rate or 'lockstep'))
+        os.makedirs(run_dir, exist_ok=True)
+        graph = GraphBench(run_dir, kind, threads)
+        try:
+            result = graph.run(bag, stamps, rate)
+        finally:
+            graph.close()
+            if hog is not None:
+                hog.kill()
+                hog.wait()
+        result['load'] = load
+        results.append(result)
+        progress('%s graph, %s, %s: %d frames, %d poses, load average %.1f'
+                 % (kind, load, result['mode'], result['frames'], result['poses'],
+                    result['load_average'][0]))
     return results
 
 
@@ -214,23 +239,26 @@ def _ms(value):
 
 def markdown_tables(results):
     """Format the runs as two Markdown tables: frames and latency; CPU per frame per node."""
-    lines = ['| load | replay | frames/s | frames kept by the detector / trackers / localizer | '
-             'poses | latency mean / p95 (ms) |', '|---|---|---|---|---|---|']
+    lines = ['| graph | load | replay | frames/s | frames kept by the detector / trackers / '
+             'localizer | poses | latency mean / p95 (ms) | load average |',
+             '|---|---|---|---|---|---|---|---|']
     for r in results:
         kept = ' / '.join('%d' % r['nodes'][n]['received'] for n in NODES if n in r['nodes'])
         if r['lockstep_timeouts'] is not None:
             kept += ' (%d timed out)' % r['lockstep_timeouts']
-        lines.append('| %s | %s | %.1f | %s of %d | %d | %s / %s |' % (
-            r['load'], r['mode'], r['frames_per_s'], kept, r['frames'], r['poses'],
-            _ms(r['latency_mean_ms']), _ms(r['latency_p95_ms'])))
-    lines += ['', '| load | replay | CPU ms per frame: detector | tracker a | tracker b | '
-              'localizer | all |', '|---|---|---|---|---|---|---|']
+        lines.append('| %s | %s | %s | %.1f | %s of %d | %d | %s / %s | %.1f |' % (
+            r['graph'], r['load'], r['mode'], r['frames_per_s'], kept, r['frames'], r['poses'],
+            _ms(r['latency_mean_ms']), _ms(r['latency_p95_ms']), r['load_average'][0]))
+    lines += ['', '| graph | load | replay | CPU ms per frame: detector | tracker a | tracker b | '
+              'localizer | all |', '|---|---|---|---|---|---|---|---|']
     for r in results:
         cpu = [r['nodes'][n]['cpu_ms_per_frame'] for n in NODES if n in r['nodes']]
-        lines.append('| %s | %s | %s | %s |' % (
-            r['load'], r['mode'], ' | '.join(_ms(c) for c in cpu), _ms(sum(cpu))))
+        lines.append('| %s | %s | %s | %s | %s |' % (
+            r['graph'], r['load'], r['mode'], ' | '.join(_ms(c) for c in cpu),
+            _ms(r['cpu_ms_per_frame_all'])))
     lines.append('')
-    lines += ['lockstep %s: /agv/pose sha256 %s' % (r['load'], r['poses_sha256'])
+    lines += ['lockstep %s graph, %s: /agv/pose sha256 %s'
+              % (r['graph'], r['load'], r['poses_sha256'])
               for r in results if r['mode'] == 'lockstep']
     return '\n'.join(lines) + '\n'
 
@@ -242,10 +270,15 @@ def parse_args(argv):
     parser.add_argument('--rates', nargs='*', type=float, default=[10.0, 30.0, 60.0],
                         metavar='HZ', help='real-time replay rates (none: lockstep only)')
     parser.add_argument('--loads', nargs='+', choices=('idle', 'hog'), default=['idle', 'hog'])
+    parser.add_argument('--graphs', nargs='+', choices=GRAPHS, default=['multi', 'single'],
+                        help='a process per node (multi), or one perception_graph (single)')
+    parser.add_argument('--single-rates', nargs='*', type=float, default=[120.0], metavar='HZ',
+                        help='further rates for the single-process graph only')
+    parser.add_argument('--threads', type=int, help="the single process's executor threads")
     parser.add_argument('--json', help='write the runs here (JSON)')
     parser.add_argument('--log-dir', help='keep the node logs here')
     args = parser.parse_args(argv)
-    if any(not rate > 0 for rate in args.rates):
+    if any(not rate > 0 for rate in args.rates + args.single_rates):
         parser.error('rates must be positive')
     return args
 
@@ -259,7 +292,8 @@ def main(argv=None):
         if bag is None:
             from omni_sim.bag_library import ensure_bag
             bag = ensure_bag('experiment1')
-        results = measure(bag, args.rates, args.loads, args.log_dir)
+        results = measure(bag, args.rates, args.loads, args.log_dir, graphs=args.graphs,
+                          single_rates=args.single_rates, threads=args.threads)
     except (BagError, FileNotFoundError, RuntimeError) as exc:
         print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr)
         return 1
