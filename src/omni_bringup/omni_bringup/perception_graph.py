@@ -97,7 +97,8 @@ def parse_args(argv):
     parser.add_argument('--with-rectifier', default='false', choices=('true', 'false'),
                         help='also run the rectifier in this process')
     parser.add_argument('--threads', type=int, default=None,
-                        help='executor worker threads (default: one per core)')
+                        help='executor worker threads (default: one per node and one for the '
+                        'shared image subscription)')
     args = parser.parse_args(argv)
     if args.threads is not None and args.threads < 1:
         parser.error('--threads must be at least 1')
@@ -119,7 +120,10 @@ def main(args=None):
             own.append(arg)
     options = parse_args(own)
     nodes = graph.perception_nodes(**{graph.WITH_RECTIFIER: options.with_rectifier == 'true'})
-    return run_nodes(lambda built: build_nodes(nodes, built), argv, threads=options.threads)
+    # A thread per node: with one per core (rclpy's default) a node busy on a frame holds up
+    # the image subscription and the others, and at 30 Hz most frames were lost (README).
+    threads = options.threads or len(nodes) + 1
+    return run_nodes(lambda built: build_nodes(nodes, built), argv, threads=threads)
 
 
 if __name__ == '__main__':

@@ -14,6 +14,9 @@ The one main() of every node executable: arguments checked, clean stop, last out
 * stops on SIGINT or SIGTERM with exit code 0: the signals are taken by a thread (rclpy's own
   handlers would shut the context down first), the node's ``close()`` sends its last safe
   output (zero velocity) while the context still works, and its publishers are flushed.
+
+``run_nodes(factory)`` does the same for several nodes in one process (the single-process
+perception graph, omni_bringup.perception_graph) on a MultiThreadedExecutor.
 """
 import difflib
 import os
@@ -298,8 +301,13 @@ def run_nodes(nodes_factory, args=None, threads=None):
 
 def _stop(executor, nodes):
     if len(nodes) > 1:
-        # callbacks still running in the worker threads finish before the nodes close
         executor.shutdown(timeout_sec=FLUSH_TIMEOUT_S)
+        # Callbacks handed to the worker threads before the stop finish before the nodes are
+        # destroyed (rclpy's shutdown does not wait for them: they would fail on a destroyed
+        # node). The pool is the MultiThreadedExecutor's own, not public API: looked up.
+        pool = getattr(executor, '_executor', None)
+        if pool is not None:
+            pool.shutdown(wait=True)
     for node in nodes:
         close = getattr(node, 'close', None)
         if callable(close):
