@@ -52,4 +52,4 @@ def test_single_process_graph_gives_the_multi_process_poses(node_processes, ros_
     assert process.stop(signal.SIGINT) == 0, process.log()
     log = process.log()
     assert 'localizer stopping: %d poses published' % len(single.poses) in log, log
-    assert 'Traceback' not in log, log
+    assert 'Traceback' not in log and 'never retrieved' not in log, log

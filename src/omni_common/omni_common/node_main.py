@@ -301,13 +301,14 @@ def run_nodes(nodes_factory, args=None, threads=None):
 
 def _stop(executor, nodes):
     if len(nodes) > 1:
-        executor.shutdown(timeout_sec=FLUSH_TIMEOUT_S)
-        # Callbacks handed to the worker threads before the stop finish before the nodes are
-        # destroyed (rclpy's shutdown does not wait for them: they would fail on a destroyed
-        # node). The pool is the MultiThreadedExecutor's own, not public API: looked up.
+        # Callbacks handed to the worker threads before the stop finish first: rclpy's
+        # shutdown() does not wait for them, and one still running when it destroys the
+        # executor's guard condition fails on it ("exception was never retrieved"). The pool
+        # is the MultiThreadedExecutor's own, not public API: looked up.
         pool = getattr(executor, '_executor', None)
         if pool is not None:
             pool.shutdown(wait=True)
+        executor.shutdown(timeout_sec=FLUSH_TIMEOUT_S)
     for node in nodes:
         close = getattr(node, 'close', None)
         if callable(close):
