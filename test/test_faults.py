@@ -501,7 +501,7 @@ def test_a_bag_replayed_twice_into_one_graph_gives_its_poses_twice(node_processe
         first = len(collector.poses)
         replay = node_processes.start('omni_bringup', 'replay', [
             BAG, '--topics', '/omni/image_raw', '--lockstep', '--wait-for-subscribers', '3',
-            '--wait-timeout', '120', '--quiet'])
+            '--wait-timeout', '120', '--lockstep-timeout', '60', '--quiet'])
         assert spin_until(ros_node, lambda: not replay.alive() and collector.complete(), 300), \
             node_processes.dump_logs()
         assert replay.popen.returncode == 0 and '0 timed out' in replay.log(), replay.log()

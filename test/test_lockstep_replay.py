@@ -24,7 +24,7 @@ def lockstep_run(bag, node_processes, ros_node, passes=None):
     start_perception_graph(node_processes)
     assert spin_until(ros_node, collector.connected, 120), node_processes.dump_logs()
     args = [bag, '--topics', '/omni/image_raw', '--lockstep', '--wait-for-subscribers', '3',
-            '--wait-timeout', '120', '--quiet']
+            '--wait-timeout', '120', '--lockstep-timeout', '60', '--quiet']
     args += ['--loop', passes] if passes else []
     replay = node_processes.start('omni_bringup', 'replay', args)
     # the replay exits after the localizer reported on the last frame; then the last pose is due

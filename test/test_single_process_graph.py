@@ -27,7 +27,8 @@ def lockstep_poses(bag, node_processes, ros_node, single_process):
     # one image subscription in the single process (shared by its nodes), three otherwise
     replay = node_processes.start('omni_bringup', 'replay', [
         bag, '--topics', '/omni/image_raw', '--lockstep', '--wait-for-subscribers',
-        '1' if single_process else '3', '--wait-timeout', '120', '--quiet'])
+        '1' if single_process else '3', '--wait-timeout', '120', '--lockstep-timeout', '60',
+        '--quiet'])
     finished = spin_until(ros_node, lambda: not replay.alive() and collector.complete(), 300)
     assert finished, node_processes.dump_logs()
     assert replay.popen.returncode == 0, replay.log()
