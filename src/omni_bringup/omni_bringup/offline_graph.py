@@ -10,9 +10,11 @@ from dataclasses import dataclass
 
 from omni_bringup import graph
 from omni_common.params import values_from_parameters
+from omni_common.stamps import ns_to_stamp
 from omni_localizer.localizer_core import LocalizerCore, PARAMETERS as LOCALIZER_PARAMETERS
-from omni_localizer.localizer_messages import (status_confidence, status_state,
-                                               track_measurement, TrackError)
+from omni_localizer.localizer_messages import (pose_message, status_confidence, status_state,
+                                               track_measurement, track_pixel_speed,
+                                               TrackError)
 from omni_tracker import tracker_core
 from omni_tracker.detector_core import PARAMS as DETECTOR_PARAMS
 from omni_tracker.pipeline import TrackingGraph
@@ -66,8 +68,23 @@ class OfflineGraph:
         self.results = []           # localizer_core.FrameResult, in the order they came out
 
     def process(self, stamp_ns, bgr, frame_id=''):
-        """One frame through the whole graph."""
+        """
+        One frame through the whole graph.
+
+        The poses it gave go back to the detector and trackers (as agv/pose does live, before
+        the next frame in a lockstep replay): they predict the beacons' pixels from them.
+        """
+        first = len(self.results)
         self.tracking.process(stamp_ns, bgr, frame_id)
+        for frame_result in self.results[first:]:
+            if frame_result.ok:
+                self.tracking.on_robot_pose(pose_message(
+                    frame_result.result, ns_to_stamp(frame_result.stamp_ns),
+                    self.values.localizer.map_frame))
+
+    def on_odometry(self, msg):
+        """Take an odometry message (nav_msgs/Odometry), as the live nodes do from odom."""
+        self.tracking.on_odometry(msg)
 
     def finish(self):
         """Release what still waits (nothing does when every tracker answered every frame)."""
@@ -87,7 +104,8 @@ class OfflineGraph:
             except TrackError:
                 self.results += self.localizer.on_absent(name, event.stamp_ns, now)
                 return
-            self.results += self.localizer.on_track(name, stamp_ns, pixel, cov, now)
+            self.results += self.localizer.on_track(name, stamp_ns, pixel, cov, now,
+                                                    track_pixel_speed(msg))
         else:
             stamp_ns, state = status_state(msg, 'beacon_%s' % name)
             if state is not None:

@@ -32,6 +32,11 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
               'factor on the trackers\' pixel covariance: their centroid-noise estimate is about '
               '100 times the variance of the centre error measured on the integrity bags (NEES)',
               1e-4, 100.0),
+    ParamSpec('pixel_sigma_per_speed', 6e-5,
+              "pixel noise per px/s of the beacon's image speed, added in quadrature (motion blur "
+              'smears the blob the centre is measured on; fitted on the centre errors of the '
+              'integrity_medium and integrity_fast tracks, 0.02 px at rest, 0.06 px at 800 px/s), '
+              's', 0.0, 1.0),
     ParamSpec('default_pixel_sigma', 1.0,
               'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
@@ -134,8 +139,17 @@ class LocalizerCore:
         self.path_restarts = 0
         self._path_sync_restarts = 0
 
-    def on_track(self, name, stamp_ns, pixel, pixel_cov, now):
-        """Take a beacon's track for the frame ``stamp_ns``; FrameResults of frames now ready."""
+    def on_track(self, name, stamp_ns, pixel, pixel_cov, now, pixel_speed=0.0):
+        """
+        Take a beacon's track for the frame ``stamp_ns``; FrameResults of frames now ready.
+
+        The pixel covariance the solver gets is ``track_covariance_scale`` x the tracker's plus
+        (``pixel_sigma_per_speed`` x ``pixel_speed``)^2 (px/s, the track's image speed).
+        """
+        blur = self.values.pixel_sigma_per_speed * pixel_speed if math.isfinite(pixel_speed) \
+            else 0.0
+        pixel_cov = np.asarray(pixel_cov, dtype=float) * self.values.track_covariance_scale \
+            + np.eye(2) * blur ** 2
         if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
             return self.flush(now)
         return []
@@ -172,7 +186,7 @@ class LocalizerCore:
         """One synchronised frame -> FrameResult (rejections counted by reason)."""
         # the scalar one-frame path: the batch path's results at a tenth of its cost
         obs = observe_frame(self.camera_model, frame.pixels,
-                            frame.pixel_cov * self.values.track_covariance_scale, frame.valid,
+                            frame.pixel_cov, frame.valid,
                             self.values.pixel_sigma_floor, self.lens)
         result = self.solver.solve_frame(obs)
         key = self.rejected_frames.pop(frame.stamp_ns, None)

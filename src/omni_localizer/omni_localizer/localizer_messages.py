@@ -1,4 +1,6 @@
 """Standard-message conversions of the localizer: tracks in, poses out (no rclpy node here)."""
+import math
+
 import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from omni_common.angles import set_yaw
@@ -37,6 +39,12 @@ def track_measurement(odometry, default_sigma):
         raise TrackError('track pixel covariance is not positive definite: %s'
                          % np.array2string(cov.ravel(), precision=4))
     return stamp_to_ns(odometry.header.stamp), pixel, cov
+
+
+def track_pixel_speed(odometry):
+    """Return the image speed (px/s) of a track's twist, 0 when it carries none usable."""
+    speed = math.hypot(odometry.twist.twist.linear.x, odometry.twist.twist.linear.y)
+    return speed if math.isfinite(speed) else 0.0
 
 
 def status_state(array, status_name):

@@ -25,7 +25,8 @@ from omni_common.stamps import AbsurdStamps, NS_PER_S, ns_to_stamp, stamp_to_ns
 from omni_localizer import localizer_core
 from omni_localizer.localizer_core import LocalizerCore
 from omni_localizer.localizer_messages import (path_pose, pose_message, status_confidence,
-                                               status_state, track_measurement, TrackError)
+                                               status_state, track_measurement,
+                                               track_pixel_speed, TrackError)
 from rclpy.node import Node
 
 PARAMETERS = localizer_core.PARAMETERS
@@ -86,7 +87,7 @@ class LocalizerNode(Node):
             # the beacon has answered for this frame, with nothing usable: don't wait for it
             self.publish(self.core.on_absent(name, stamp_to_ns(msg.header.stamp), now))
             return
-        self.publish(self.core.on_track(name, stamp_ns, pixel, cov, now))
+        self.publish(self.core.on_track(name, stamp_ns, pixel, cov, now, track_pixel_speed(msg)))
 
     def on_status(self, name, msg):
         """Pass a tracker status (a beacon not tracking sends no track for that frame)."""

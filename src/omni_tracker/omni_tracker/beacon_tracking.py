@@ -126,8 +126,15 @@ class BeaconTracker:
         self.last_good = (stamp, u, v)
         return self.last_output
 
-    def update(self, bgr, stamp):
-        """Track into a new frame; returns TrackOutput (state WAITING/LOST carry no estimate)."""
+    def update(self, bgr, stamp, prediction=None):
+        """
+        Track into a new frame; returns TrackOutput (state WAITING/LOST carry no estimate).
+
+        ``prediction`` (Prediction) is where the robot's motion puts the beacon in this frame:
+        the beacon's colour blob nearest it within its gate (else the predicted pixel itself)
+        is where the particle cloud goes before it is weighted, and an estimate that ends up
+        outside the gate is a miss.
+        """
         cfg = self.config
         if self.state != TRACKING:
             return TrackOutput(state=self.state)
@@ -135,7 +142,10 @@ class BeaconTracker:
         if not (0 < dt <= cfg.max_dt):
             dt = cfg.nominal_dt
         self.last_stamp = stamp
-        est = self.filter.step(bgr, dt)
+        anchor, anchor_sigma = None, 0.0
+        if prediction is not None:
+            anchor, anchor_sigma = prediction.anchor(bgr, self.appearance)
+        est = self.filter.step(bgr, dt, anchor, anchor_sigma)
         u, v, du, dv, _ = est.state
         radius = est.radius
         covariance = est.covariance[0:2, 0:2]
@@ -156,7 +166,9 @@ class BeaconTracker:
         confidence = float(np.clip(est.rho, 0.0, 1.0)) if in_image else 0.0
         # A blob measured where the filter says vouches for a histogram that looks off (motion
         # blur smears the colour), down to half the threshold.
-        if confidence < (0.5 * cfg.lost_confidence if refined else cfg.lost_confidence):
+        off_prediction = prediction is not None and not prediction.contains(u, v)
+        if off_prediction or confidence < (0.5 * cfg.lost_confidence if refined
+                                           else cfg.lost_confidence):
             self.misses += 1
         else:
             self.misses = 0
@@ -177,7 +189,7 @@ class BeaconTracker:
                                        radius_variance=float(est.covariance[4, 4]
                                                              * self.filter.base_radius ** 2),
                                        confidence=confidence, ess=est.ess, refined=refined)
-        if confidence >= cfg.lost_confidence:
+        if confidence >= cfg.lost_confidence and not off_prediction:
             self.last_good = (stamp, float(u), float(v))
         return self.last_output
 

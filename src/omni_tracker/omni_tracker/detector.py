@@ -83,6 +83,7 @@ class BeaconDetector:
         self.geometry = geometry          # beacon_geometry.PairConsistency or None
         # names whose candidates the last choose() rejected by geometry
         self.geometry_rejections = []
+        self.full_frame_searches = 0      # 1 when the last detect() searched the whole frame
         if not 0 < self.config.min_radius < self.config.max_radius:
             raise ValueError('need 0 < min_radius < max_radius')
 
@@ -141,19 +142,50 @@ class BeaconDetector:
                     found.append(det)
         return found
 
-    def detect(self, bgr, priors=None, names=None, anchors=None):
+    def detect(self, bgr, priors=None, names=None, anchors=None, gates=None):
         """
         Best detection per beacon name -> Detection (names without one are absent).
 
         ``priors`` maps a name to a last-known (u, v): candidates near it are preferred, which is
         how a lost tracker is re-acquired on its own beacon rather than on a same-hue decoy.
         ``anchors`` maps names of beacons tracked right now to their current (u, v): with the
-        map known, a wanted beacon's candidates must be consistent with them.
+        map known, a wanted beacon's candidates must be consistent with them. ``gates`` maps
+        names to the pixel the robot's motion predicts (motion_prediction.Prediction): those
+        beacons are searched within its gate first (their prior is the prediction); only the
+        beacons not found there are searched in the full frame.
         """
         wanted = set(names) if names is not None else {a.name for a in self.appearances}
-        pool = [d for d in self.candidates(bgr) if d.name in wanted
-                and d.score >= self.config.min_score]
+        gates = {n: g for n, g in (gates or {}).items() if n in wanted}
+        priors = dict(priors or {})
+        priors.update({n: (g.u, g.v) for n, g in gates.items()})
+        pool = []
+        for name, gate in gates.items():
+            pool += [d for d in self.candidates_near(bgr, gate) if d.name == name
+                     and d.score >= self.config.min_score]
+        rest = wanted - {d.name for d in pool}
+        self.full_frame_searches = 0
+        if rest:
+            self.full_frame_searches = 1
+            pool += [d for d in self.candidates(bgr) if d.name in rest
+                     and d.score >= self.config.min_score]
         return self.choose(pool, priors, anchors)
+
+    def candidates_near(self, bgr, gate):
+        """Candidates (Detection, full-image px) within ``gate.gate`` px of (gate.u, gate.v)."""
+        height, width = bgr.shape[:2]
+        reach = gate.gate + 2.0 * self.config.max_radius + 4.0
+        x0, y0 = max(int(np.floor(gate.u - reach)), 0), max(int(np.floor(gate.v - reach)), 0)
+        x1 = min(int(np.ceil(gate.u + reach)) + 1, width)
+        y1 = min(int(np.ceil(gate.v + reach)) + 1, height)
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return []
+        found = []
+        for det in self.candidates(bgr[y0:y1, x0:x1]):
+            det.u += x0
+            det.v += y0
+            if gate.contains(det.u, det.v):
+                found.append(det)
+        return found
 
     def choose(self, candidates, priors=None, anchors=None):
         """Choose the best candidate per name (cost: see the module doc): {name: Detection}."""

@@ -22,6 +22,8 @@ from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_geometry import GEOMETRY_PARAMETERS, BeaconMap, PairConsistency
 from omni_tracker.detector import DETECTOR_PARAMETERS, BeaconDetector, DetectorConfig
+from omni_tracker.motion_prediction import (make_prediction, PREDICTION_PARAMETERS,
+                                            predictor_from_parameters)
 
 PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
@@ -38,7 +40,7 @@ PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
 ] + GEOMETRY_PARAMETERS + [
     ParamSpec('anchor_max_age', 0.5, 'a track older than this (s, image stamps) is not used to '
               "check another beacon's re-detection", 0.0, 60.0),
-]
+] + PREDICTION_PARAMETERS
 
 HISTORY = 16      # messages kept per beacon: enough for a detector a few frames behind
 
@@ -106,6 +108,9 @@ class DetectorCore:
                 self.initial_positions[n] = (-math.inf, float(start[0]), float(start[1]))
         self.last_image_ns = None
         self.detections_published = 0
+        self.predictor = predictor_from_parameters(p)
+        self.values = p
+        self.gated_searches = self.full_frame_searches = 0
         self.restart()
 
     def begin_frame(self, stamp_ns):
@@ -121,13 +126,32 @@ class DetectorCore:
         return restarted
 
     def restart(self):
-        """Forget what the trackers said (back to the initial pixels)."""
+        """Forget what the trackers said (back to the initial pixels) and the robot's poses."""
+        if self.predictor is not None:
+            self.predictor.restart()
         for name in self.names:
             self.statuses[name].clear()
             self.tracks[name].clear()
             self.positions[name].clear()
             if name in self.initial_positions:
                 self.positions[name].append(self.initial_positions[name])
+
+    def on_pose(self, stamp_ns, x, y, yaw):
+        """Take the robot's published pose (map frame) for the image stamped ``stamp_ns``."""
+        if self.predictor is not None:
+            self.predictor.on_pose(stamp_ns, x, y, yaw)
+
+    def on_odometry(self, stamp_ns, vx, vy, wz):
+        """Take odometry's body twist stamped ``stamp_ns``."""
+        if self.predictor is not None:
+            self.predictor.on_odometry(stamp_ns, vx, vy, wz)
+
+    def predictions(self, stamp_ns, names):
+        """{name: Prediction} of the beacons ``names`` in the frame ``stamp_ns``."""
+        if self.predictor is None:
+            return {}
+        pixels = self.predictor.pixels_at(stamp_ns)
+        return {n: make_prediction(pixels[n], self.values) for n in names if n in pixels}
 
     def on_status(self, name, stamp_ns, state, u, v, now):
         """Take a tracker's status for the frame ``stamp_ns`` (received at ``now``, s)."""
@@ -177,8 +201,11 @@ class DetectorCore:
 
     def detect(self, bgr, stamp_ns, wanted):
         """{name: Detection} for the wanted beacons on this frame (those found)."""
+        gates = self.predictions(stamp_ns, wanted)
         detections = self.detector.detect(bgr, priors=self.priors(stamp_ns), names=wanted,
-                                          anchors=self.anchors(stamp_ns, wanted))
+                                          anchors=self.anchors(stamp_ns, wanted), gates=gates)
+        self.gated_searches += bool(gates)
+        self.full_frame_searches += self.detector.full_frame_searches
         self.detections_published += len(detections)
         return detections
 

@@ -3,7 +3,8 @@ beacon_detector node: publishes a detection for every beacon whose tracker is no
 
 Subscribes /omni/image_raw and each tracker's status and track; the logic is
 omni_tracker.detector_core.DetectorCore, this node converts messages. Detections go to
-/omni/beacon_<name>/detection with the image's header.
+/omni/beacon_<name>/detection with the image's header. The localizer's poses (agv/pose) and
+odometry (odom) predict the beacons' pixels: a lost beacon is searched there first.
 """
 import copy
 import time
@@ -24,7 +25,8 @@ from omni_common.shared_image import subscribe_image
 from omni_common.stamps import stamp_to_ns
 from omni_tracker import detector_core
 from omni_tracker.detector_core import DetectorCore
-from omni_tracker.messages import detection_message, parse_status
+from omni_tracker.messages import (detection_message, ODOMETRY_TOPIC, parse_odometry_twist,
+                                   parse_robot_pose, parse_status, ROBOT_POSE_TOPIC)
 from rclpy.node import Node
 
 PARAMS = detector_core.PARAMS
@@ -55,6 +57,12 @@ class BeaconDetectorNode(Node):
                                      lambda msg, n=n: self.on_status(n, msg), RELIABLE_QOS)
             self.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
                                      lambda msg, n=n: self.on_track(n, msg), RELIABLE_QOS)
+        self.create_subscription(PoseWithCovarianceStamped, ROBOT_POSE_TOPIC,
+                                 lambda msg: self.core.on_pose(*parse_robot_pose(msg)),
+                                 RELIABLE_QOS)
+        self.create_subscription(Odometry, ODOMETRY_TOPIC,
+                                 lambda msg: self.core.on_odometry(*parse_odometry_twist(msg)),
+                                 RELIABLE_QOS)
         # Depth 1: when detection is slower than the camera, work on the newest frame, not a
         # backlog (a tracker can only initialise on a frame it still has buffered).
         newest_only = copy.copy(SENSOR_QOS)

@@ -5,12 +5,20 @@ Detection: geometry_msgs/PoseWithCovarianceStamped, position = (u, v, radius) px
 covariance[0, 1, 6, 7] = pixel covariance, [14] = radius variance.
 Track: nav_msgs/Odometry, child_frame_id beacon_<name>, same layout plus twist = px/s.
 Status: diagnostic_msgs/DiagnosticArray with one status named beacon_<name>.
+Robot pose (agv/pose, the localizer's) and odometry (odom) in: what the motion prediction takes.
 """
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
+from omni_common.angles import quaternion_to_yaw
+from omni_common.stamps import stamp_to_ns
+
+# Inputs of the motion prediction, relative names (the graph runs in the root namespace, where
+# they are the localizer's /agv/pose and the base driver's /odom).
+ROBOT_POSE_TOPIC = 'agv/pose'
+ODOMETRY_TOPIC = 'odom'
 
 
 def _fill_pixel_covariance(target, covariance, radius_variance):
@@ -95,3 +103,17 @@ def particles_message(header, particles, base_radius):
         poses.append(pose)
     msg.poses = poses
     return msg
+
+
+def parse_robot_pose(msg):
+    """-> (stamp_ns, x, y, yaw) of a geometry_msgs/PoseWithCovarianceStamped robot pose."""
+    pose = msg.pose.pose
+    return (stamp_to_ns(msg.header.stamp), float(pose.position.x), float(pose.position.y),
+            quaternion_to_yaw(pose.orientation))
+
+
+def parse_odometry_twist(msg):
+    """-> (stamp_ns, vx, vy, wz) body twist of a nav_msgs/Odometry (m/s, rad/s)."""
+    twist = msg.twist.twist
+    return (stamp_to_ns(msg.header.stamp), float(twist.linear.x), float(twist.linear.y),
+            float(twist.angular.z))

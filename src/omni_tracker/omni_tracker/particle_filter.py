@@ -209,12 +209,20 @@ class ColourParticleFilter:
         p[:, 4] = np.clip(p[:, 4] * np.exp(cfg.sigma_scale * self.rng.standard_normal(n)),
                           cfg.min_scale, cfg.max_scale)
 
-    def step(self, bgr, dt):
-        """Predict by dt seconds, weight against the frame, estimate, maybe resample and adapt."""
+    def step(self, bgr, dt, anchor=None, anchor_sigma=0.0):
+        """
+        Predict by dt seconds, weight against the frame, estimate, maybe resample and adapt.
+
+        ``anchor`` (u, v) px replaces the constant-velocity prediction of the cloud's mean (the
+        robot-motion prediction, motion_prediction): the cloud keeps its shape, moves there with
+        velocities that imply the move, and spreads by ``anchor_sigma`` px more.
+        """
         if not self.initialised:
             raise RuntimeError('particle filter used before initialise()')
         cfg = self.config
         self.predict(dt)
+        if anchor is not None:
+            self.move_to(anchor, dt, anchor_sigma)
         p = self.particles
         radii = p[:, 4] * self.base_radius
         disk, ring = self.region_histograms(bgr, p[:, 0:2], radii)
@@ -242,6 +250,15 @@ class ColourParticleFilter:
             self.reference = (1 - cfg.adapt_rate) * self.reference + cfg.adapt_rate * mean_disk[0]
         return FilterEstimate(state=mean, covariance=cov, radius=float(mean[4] * self.base_radius),
                               rho=rho, ess=ess, resampled=resampled)
+
+    def move_to(self, anchor, dt, sigma):
+        """Move the cloud's weighted mean to ``anchor`` (u, v), velocities by the move / dt."""
+        p = self.particles
+        offset = np.asarray(anchor, dtype=float) - self.weights @ p[:, 0:2]
+        p[:, 0:2] += offset + sigma * self.rng.standard_normal((p.shape[0], 2))
+        if dt > 0:
+            p[:, 2:4] = np.clip(p[:, 2:4] + offset / dt, -self.config.max_speed,
+                                self.config.max_speed)
 
     def resample(self):
         """Resample systematically: one uniform draw, N evenly spaced pointers into the CDF."""

@@ -15,8 +15,9 @@ from omni_tracker.beacon_geometry import paper_consistency
 from omni_tracker.beacon_tracking import TRACKING, BeaconTracker
 from omni_tracker.detector import BeaconDetector
 from omni_tracker.detector_core import DetectorCore
-from omni_tracker.messages import (detection_message, parse_detection, parse_status,
-                                   status_message, track_message)
+from omni_tracker.messages import (detection_message, parse_detection, parse_odometry_twist,
+                                   parse_robot_pose, parse_status, status_message,
+                                   track_message)
 from omni_tracker.tracker_core import STATUS, TRACK, TrackerCore
 
 
@@ -103,6 +104,20 @@ class TrackingGraph:
             events[name] += self._deliver(name, self.trackers[name].on_detection(
                 stamp_ns, u, v, radius))
         return events
+
+    def on_robot_pose(self, msg):
+        """Hand a published robot pose (PoseWithCovarianceStamped) to the detector and trackers."""
+        pose = parse_robot_pose(msg)
+        self.detector.on_pose(*pose)
+        for tracker in self.trackers.values():
+            tracker.on_pose(*pose)
+
+    def on_odometry(self, msg):
+        """Hand an odometry message (nav_msgs/Odometry) to the detector and trackers."""
+        twist = parse_odometry_twist(msg)
+        self.detector.on_odometry(*twist)
+        for tracker in self.trackers.values():
+            tracker.on_odometry(*twist)
 
     def _deliver(self, name, events):
         for event in events:

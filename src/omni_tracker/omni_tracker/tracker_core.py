@@ -14,12 +14,15 @@ from collections import deque
 from dataclasses import dataclass, replace
 
 from omni_calib.camera_params import CAMERA_PARAMETERS
+from omni_common.beacon_map import BEACON_MAP_PARAMETERS
 from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_common.stamps import STAMP_PARAMETERS
 from omni_tracker.appearance import (BeaconAppearance, MIN_RADIUS_PARAMETER,
                                      lacks_beacon_evidence)
 from omni_tracker.beacon_tracking import (TRACKER_PARAMETERS, TRACKING, BeaconTracker,
                                           TrackerConfig)
+from omni_tracker.motion_prediction import (make_prediction, PREDICTION_PARAMETERS,
+                                            predictor_from_parameters)
 from omni_tracker.particle_filter import PARTICLE_FILTER_PARAMETERS, ParticleFilterConfig
 
 # the camera parameters give the image size frames must have
@@ -34,7 +37,8 @@ PARAMS = STAMP_PARAMETERS + CAMERA_PARAMETERS + [MIN_RADIUS_PARAMETER] + [
     ParamSpec('buffer_frames', 20, 'frames kept to initialise on a late-arriving detection',
               1, 100),
     ParamSpec('seed', 0, 'random seed of the particle filter', 0, 2 ** 31 - 1),
-] + PARTICLE_FILTER_PARAMETERS + TRACKER_PARAMETERS
+] + PARTICLE_FILTER_PARAMETERS + TRACKER_PARAMETERS + BEACON_MAP_PARAMETERS \
+    + PREDICTION_PARAMETERS
 
 TRACK = 'track'
 STATUS = 'status'
@@ -95,7 +99,13 @@ class TrackerCore:
         self.last_tracked_ns = None       # newest frame a track was published for
         self.pending_detection = None     # (stamp_ns, u, v, radius) for a frame not yet seen
         self.counts = {'frames': 0, 'tracks': 0, 'initialisations': 0, 'losses': 0,
-                       'backfilled': 0, 'restarts': 0, 'refused_detections': 0}
+                       'backfilled': 0, 'restarts': 0, 'refused_detections': 0,
+                       'predicted_frames': 0}
+        try:
+            self.predictor = predictor_from_parameters(p)
+        except ParameterError as exc:
+            raise ParameterError('motion prediction: %s' % exc) from None
+        self.values = p
 
     @property
     def tracking(self):
@@ -116,9 +126,30 @@ class TrackerCore:
         self._process(stamp_ns, tag, bgr, events)
         return events
 
+    def on_pose(self, stamp_ns, x, y, yaw):
+        """Take the robot's published pose (map frame) for the image stamped ``stamp_ns``."""
+        if self.predictor is not None:
+            self.predictor.on_pose(stamp_ns, x, y, yaw)
+
+    def on_odometry(self, stamp_ns, vx, vy, wz):
+        """Take odometry's body twist stamped ``stamp_ns`` (replaces the poses' velocity)."""
+        if self.predictor is not None:
+            self.predictor.on_odometry(stamp_ns, vx, vy, wz)
+
+    def prediction(self, stamp_ns):
+        """Return the Prediction of this beacon for the frame ``stamp_ns``, or None."""
+        if self.predictor is None:
+            return None
+        pixel = self.predictor.pixels_at(stamp_ns).get(self.name)
+        if pixel is None:
+            return None
+        return make_prediction(pixel, self.values)
+
     def restart(self):
         """Start afresh: stamps went backwards (a bag replayed again), as on a clock jump."""
         self.tracker = self.make_tracker(self.seed)
+        if self.predictor is not None:
+            self.predictor.restart()
         self.frames.clear()
         self.last_tracked_ns = self.pending_detection = None
         self.counts['restarts'] += 1
@@ -138,7 +169,10 @@ class TrackerCore:
 
     def _process(self, stamp_ns, tag, bgr, events):
         was_tracking = self.tracking
-        out = self.tracker.update(bgr, stamp_ns * 1e-9)
+        prediction = self.prediction(stamp_ns) if was_tracking else None
+        if prediction is not None:
+            self.counts['predicted_frames'] += 1
+        out = self.tracker.update(bgr, stamp_ns * 1e-9, prediction)
         self.counts['frames'] += 1
         self._publish(stamp_ns, tag, out, events)
         if was_tracking and not out.tracking:

@@ -3,7 +3,8 @@ beacon_tracker node: one beacon's particle-filter tracker (run one process per b
 
 The logic is omni_tracker.tracker_core.TrackerCore; this node converts messages. Per frame:
 /omni/beacon_<name>/track (while tracking), /omni/beacon_<name>/status (always) and, if enabled,
-/omni/beacon_<name>/particles.
+/omni/beacon_<name>/particles. The localizer's poses (agv/pose) and odometry (odom) predict
+where the beacon is in the next frame (omni_tracker.motion_prediction).
 """
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
@@ -18,8 +19,9 @@ from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.shared_image import subscribe_image
 from omni_common.stamps import AbsurdStamps, stamp_to_ns
 from omni_tracker import tracker_core
-from omni_tracker.messages import (parse_detection, particles_message, status_message,
-                                   track_message)
+from omni_tracker.messages import (ODOMETRY_TOPIC, parse_detection, parse_odometry_twist,
+                                   parse_robot_pose, particles_message, ROBOT_POSE_TOPIC,
+                                   status_message, track_message)
 from omni_tracker.tracker_core import TrackerCore
 from rclpy.node import Node
 
@@ -46,9 +48,22 @@ class BeaconTrackerNode(Node):
             if p.publish_particles else None
         self.diagnostics = DiagnosticsReporter(self, 'beacon_tracker_%s' % self.name)
         self.diagnostics.set(WARN, 'waiting for a detection')
+        # Created before the image subscription: a pose and an image ready at once are taken in
+        # this order, so a frame is predicted from the poses of the frames before it.
+        self.create_subscription(PoseWithCovarianceStamped, ROBOT_POSE_TOPIC, self.on_robot_pose,
+                                 RELIABLE_QOS)
+        self.create_subscription(Odometry, ODOMETRY_TOPIC, self.on_odometry, RELIABLE_QOS)
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
                                  self.on_detection, RELIABLE_QOS)
         subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)
+
+    def on_robot_pose(self, msg):
+        """Take the localizer's pose: the motion prediction's input."""
+        self.core.on_pose(*parse_robot_pose(msg))
+
+    def on_odometry(self, msg):
+        """Take odometry's twist: the motion prediction's velocity when recent."""
+        self.core.on_odometry(*parse_odometry_twist(msg))
 
     def on_image(self, msg, info):
         """Decode the frame and hand it to the core (``info``: rclpy's message info)."""

@@ -1,0 +1,188 @@
+"""
+Where the beacons are in the next frame: one rigid robot motion predicts both (issue 11, item 1).
+
+The localizer's published poses (``/agv/pose``: x, y, yaw at image stamps) give the robot's
+velocity by finite differences of the two newest (or ``/odom``'s body twist, when published and
+recent, replaces it). The newest pose is extrapolated to a frame's stamp at constant body
+velocity and turn rate (the chord of a constant-curvature arc points along the mid heading), and
+each beacon of the map is projected through the calibrated camera model: a beacon on a turning
+robot moves on a curve in the image, which the trackers' own constant pixel-velocity model
+cannot follow at 6 rad/s. The trackers re-centre their particles on the prediction, the detector
+searches a gate around it before the full frame.
+
+Only information older than the frame is used (poses and odometry stamped before it), so a
+frame gets the same prediction however the messages interleave. No rclpy here.
+"""
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from omni_common.angles import wrap_angle
+from omni_common.params import ParamSpec
+
+# The trackers and the detector declare these.
+PREDICTION_PARAMETERS = [
+    ParamSpec('use_prediction', True, "predict the beacons' pixels from the robot's published "
+              'poses (agv/pose) and odometry (odom); false: pixel motion only'),
+    ParamSpec('prediction_max_age', 0.35, 'a pose older than this before the frame predicts '
+              'nothing, and two poses further apart give no velocity, s', 0.0, 10.0),
+    ParamSpec('prediction_sigma', 3.0, 'spread of the particles around the predicted pixel '
+              '(prediction error from the unmodelled acceleration), px', 0.0, 100.0),
+    ParamSpec('prediction_gate', 20.0, 'a beacon measured farther than this from its predicted '
+              'pixel (plus prediction_gate_growth of the predicted move) is not it; the detector '
+              'searches this far around the prediction first, px', 1.0, 1000.0),
+    ParamSpec('prediction_gate_growth', 0.5, "fraction of the beacon's predicted move since the "
+              'newest pose added to the gate (the unmodelled acceleration grows with the motion)',
+              0.0, 10.0),
+]
+
+
+def beacon_pixels(camera_model, beacons, lens_height, pose):
+    """Return the (N, 2) pixels of the (N, 3) map points ``beacons`` seen from (x, y, yaw)."""
+    x, y, yaw = pose
+    beacons = np.asarray(beacons, dtype=float).reshape(-1, 3)
+    dx, dy = beacons[:, 0] - x, beacons[:, 1] - y
+    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+    forward = cos_yaw * dx + sin_yaw * dy         # base_link x
+    left = -sin_yaw * dx + cos_yaw * dy           # base_link y
+    # optical frame: x = base +y (image right), y = base -x (image down), z up
+    rays = np.stack([left, -forward, beacons[:, 2] - lens_height], axis=1)
+    return camera_model.ray_to_pixel(rays)
+
+
+class MotionPredictor:
+    """Poses and odometry in; the robot pose and the beacons' pixels at a frame's stamp out."""
+
+    def __init__(self, camera_model, names, positions, lens_height, max_age):
+        self.model = camera_model
+        self.names = list(names)
+        self.positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+        self.lens_height = float(lens_height)
+        self.max_age_ns = int(round(max_age * 1e9))
+        self.poses = deque(maxlen=8)       # (stamp ns, x, y, yaw), stamps increasing
+        self.odometry = deque(maxlen=8)    # (stamp ns, vx, vy, wz) body frame
+
+    def restart(self):
+        """Forget every pose and twist (stamps went back)."""
+        self.poses.clear()
+        self.odometry.clear()
+
+    def on_pose(self, stamp_ns, x, y, yaw):
+        """Take a published pose (map frame) for the image stamped ``stamp_ns``."""
+        if not all(math.isfinite(c) for c in (x, y, yaw)):
+            return
+        if self.poses and stamp_ns < self.poses[-1][0]:
+            if stamp_ns < self.poses[-1][0] - self.max_age_ns:
+                self.poses.clear()            # stamps jumped back: a new run
+            else:
+                return                        # a frame solved out of order: too old to matter
+        self.poses.append((int(stamp_ns), float(x), float(y), float(yaw)))
+
+    def on_odometry(self, stamp_ns, vx, vy, wz):
+        """Take odometry's body twist (m/s, m/s, rad/s) stamped ``stamp_ns``."""
+        if not all(math.isfinite(c) for c in (vx, vy, wz)):
+            return
+        if self.odometry and stamp_ns < self.odometry[-1][0]:
+            self.odometry.clear()
+        self.odometry.append((int(stamp_ns), float(vx), float(vy), float(wz)))
+
+    def _before(self, entries, stamp_ns):
+        return [e for e in entries if e[0] < stamp_ns]
+
+    def _recent(self, entries, stamp_ns):
+        return [e for e in self._before(entries, stamp_ns) if stamp_ns - e[0] <= self.max_age_ns]
+
+    def velocity(self, stamp_ns):
+        """Body velocity (vx, vy, wz) the robot has before ``stamp_ns``, or None."""
+        twists = self._recent(self.odometry, stamp_ns)
+        if twists:
+            return twists[-1][1:]
+        poses = self._before(self.poses, stamp_ns)
+        if len(poses) < 2 or poses[-1][0] - poses[-2][0] > self.max_age_ns:
+            return None
+        (t0, x0, y0, yaw0), (t1, x1, y1, yaw1) = poses[-2], poses[-1]
+        dt = (t1 - t0) * 1e-9
+        turn = wrap_angle(yaw1 - yaw0)
+        mid = yaw0 + 0.5 * turn
+        vx_map, vy_map = (x1 - x0) / dt, (y1 - y0) / dt
+        return (math.cos(mid) * vx_map + math.sin(mid) * vy_map,
+                -math.sin(mid) * vx_map + math.cos(mid) * vy_map, turn / dt)
+
+    def pose_at(self, stamp_ns):
+        """Return the (x, y, yaw) predicted for the frame ``stamp_ns``, or None."""
+        poses = self._recent(self.poses, stamp_ns)
+        velocity = self.velocity(stamp_ns) if poses else None
+        if velocity is None:
+            return None
+        t1, x1, y1, yaw1 = poses[-1]
+        dt = (stamp_ns - t1) * 1e-9
+        vx, vy, wz = velocity
+        mid = yaw1 + 0.5 * wz * dt
+        return (x1 + (math.cos(mid) * vx - math.sin(mid) * vy) * dt,
+                y1 + (math.sin(mid) * vx + math.cos(mid) * vy) * dt,
+                wrap_angle(yaw1 + wz * dt))
+
+    def pixels_at(self, stamp_ns):
+        """
+        {name: (u, v, move)} predicted for the frame ``stamp_ns`` ({} when nothing predicts).
+
+        ``move`` is how far (px) the prediction moved the beacon from where the newest pose saw it.
+        """
+        pose = self.pose_at(stamp_ns)
+        if pose is None:
+            return {}
+        newest = self._recent(self.poses, stamp_ns)[-1][1:]
+        pixels = beacon_pixels(self.model, self.positions, self.lens_height, pose)
+        before = beacon_pixels(self.model, self.positions, self.lens_height, newest)
+        moves = np.hypot(*(pixels - before).T)
+        return {name: (float(u), float(v), float(move))
+                for name, (u, v), move in zip(self.names, pixels, moves)
+                if math.isfinite(u) and math.isfinite(v) and math.isfinite(move)}
+
+
+def predictor_from_parameters(p):
+    """Build the MotionPredictor of a node's parameters, or None when use_prediction is off."""
+    if not p.use_prediction:
+        return None
+    from omni_calib.camera_params import camera_model_from_parameters
+    from omni_common.beacon_map import beacon_map_from_parameters
+    names, positions = beacon_map_from_parameters(p)
+    return MotionPredictor(camera_model_from_parameters(p), names, positions, p.lens_height,
+                           p.prediction_max_age)
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """One beacon's predicted pixel in one frame, with the particle spread and the search gate."""
+
+    u: float
+    v: float
+    sigma: float       # px, spread of the cloud around the anchor
+    gate: float        # px, farthest a measurement may be from (u, v)
+
+    def contains(self, u, v):
+        """Whether (u, v) lies inside the gate."""
+        return math.hypot(u - self.u, v - self.v) <= self.gate
+
+    def anchor(self, bgr, appearance):
+        """
+        Return ((u, v), sigma): where the particle cloud goes in this frame.
+
+        The beacon's colour blob nearest the predicted pixel within the gate (what the robot's
+        motion could not predict, its acceleration, is measured), else the predicted pixel with
+        the spread widened to the gate's third.
+        """
+        from omni_tracker.appearance import measure_centre
+        m = measure_centre(bgr, appearance, self.u, self.v, search_radius=self.gate)
+        if m is not None and self.contains(m.u, m.v):
+            return (m.u, m.v), self.sigma
+        return (self.u, self.v), max(self.sigma, self.gate / 3.0)
+
+
+def make_prediction(pixel, p):
+    """Return the Prediction of a pixels_at entry (u, v, move) under the parameters ``p``."""
+    u, v, move = pixel
+    return Prediction(u, v, p.prediction_sigma,
+                      p.prediction_gate + p.prediction_gate_growth * move)
