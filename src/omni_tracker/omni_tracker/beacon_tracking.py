@@ -133,7 +133,9 @@ class BeaconTracker:
         ``prediction`` (Prediction) is where the robot's motion puts the beacon in this frame:
         the beacon's colour blob nearest it within its gate (else the predicted pixel itself)
         is where the particle cloud goes before it is weighted, and an estimate that ends up
-        outside the gate is a miss.
+        outside the gate is a miss. When neither the gate nor the refinement finds the beacon's
+        blob the beacon is lost at once: the prediction says where it must be, and a track of
+        the particles alone would be a guess the localizer would trust.
         """
         cfg = self.config
         if self.state != TRACKING:
@@ -142,9 +144,9 @@ class BeaconTracker:
         if not (0 < dt <= cfg.max_dt):
             dt = cfg.nominal_dt
         self.last_stamp = stamp
-        anchor, anchor_sigma = None, 0.0
+        anchor, anchor_sigma, anchored = None, 0.0, False
         if prediction is not None:
-            anchor, anchor_sigma = prediction.anchor(bgr, self.appearance)
+            anchor, anchor_sigma, anchored = prediction.anchor(bgr, self.appearance)
         est = self.filter.step(bgr, dt, anchor, anchor_sigma)
         u, v, du, dv, _ = est.state
         radius = est.radius
@@ -172,7 +174,8 @@ class BeaconTracker:
             self.misses += 1
         else:
             self.misses = 0
-        if self.misses >= cfg.lost_after_frames or not in_image:
+        unseen = prediction is not None and not (anchored or refined)
+        if self.misses >= cfg.lost_after_frames or not in_image or unseen:
             self.state = LOST
             self.last_output = TrackOutput(state=LOST, u=u, v=v, radius=radius,
                                            confidence=confidence,

@@ -168,17 +168,17 @@ class Prediction:
 
     def anchor(self, bgr, appearance):
         """
-        Return ((u, v), sigma): where the particle cloud goes in this frame.
+        Return ((u, v), sigma, found): where the particle cloud goes in this frame.
 
         The beacon's colour blob nearest the predicted pixel within the gate (what the robot's
-        motion could not predict, its acceleration, is measured), else the predicted pixel with
-        the spread widened to the gate's third.
+        motion could not predict, its acceleration, is measured; ``found`` True), else the
+        predicted pixel with the spread widened to the gate's third.
         """
         from omni_tracker.appearance import measure_centre
         m = measure_centre(bgr, appearance, self.u, self.v, search_radius=self.gate)
         if m is not None and self.contains(m.u, m.v):
-            return (m.u, m.v), self.sigma
-        return (self.u, self.v), max(self.sigma, self.gate / 3.0)
+            return (m.u, m.v), self.sigma, True
+        return (self.u, self.v), max(self.sigma, self.gate / 3.0), False
 
 
 def make_prediction(pixel, p):
