@@ -152,7 +152,7 @@ class BeaconDetector:
         map known, a wanted beacon's candidates must be consistent with them. ``gates`` maps
         names to the pixel the robot's motion predicts (motion_prediction.Prediction): those
         beacons are searched within its gate first (their prior is the prediction); only the
-        beacons not found there are searched in the full frame.
+        beacons not found there are searched in the full frame (and checked against the anchors).
         """
         wanted = set(names) if names is not None else {a.name for a in self.appearances}
         gates = {n: g for n, g in (gates or {}).items() if n in wanted}
@@ -168,6 +168,11 @@ class BeaconDetector:
             self.full_frame_searches = 1
             pool += [d for d in self.candidates(bgr) if d.name in rest
                      and d.score >= self.config.min_score]
+        elif gates:
+            # Every wanted beacon found where the map and a checked pose put it: that is the
+            # geometry check. Another beacon's track extrapolated along its pixel velocity (the
+            # anchor) is tens of px off in a fast turn and would veto the right candidate.
+            anchors = {}
         return self.choose(pool, priors, anchors)
 
     def candidates_near(self, bgr, gate):
