@@ -13,7 +13,7 @@ from omni_common.params import values_from_parameters
 from omni_common.stamps import ns_to_stamp
 from omni_localizer.localizer_core import LocalizerCore, PARAMETERS as LOCALIZER_PARAMETERS
 from omni_localizer.localizer_messages import (pose_message, status_confidence, status_state,
-                                               track_measurement, track_pixel_speed,
+                                               track_measurement, track_pixel_velocity,
                                                TrackError)
 from omni_tracker import tracker_core
 from omni_tracker.detector_core import PARAMS as DETECTOR_PARAMS
@@ -105,7 +105,7 @@ class OfflineGraph:
                 self.results += self.localizer.on_absent(name, event.stamp_ns, now)
                 return
             self.results += self.localizer.on_track(name, stamp_ns, pixel, cov, now,
-                                                    track_pixel_speed(msg))
+                                                    track_pixel_velocity(msg))
         else:
             stamp_ns, state = status_state(msg, 'beacon_%s' % name)
             if state is not None:

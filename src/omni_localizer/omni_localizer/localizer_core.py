@@ -32,11 +32,12 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
               'factor on the trackers\' pixel covariance: their centroid-noise estimate is about '
               '100 times the variance of the centre error measured on the integrity bags (NEES)',
               1e-4, 100.0),
-    ParamSpec('pixel_sigma_per_speed', 6e-5,
-              "pixel noise per px/s of the beacon's image speed, added in quadrature (motion blur "
-              'smears the blob the centre is measured on; fitted on the centre errors of the '
-              'integrity_medium and integrity_fast tracks, 0.02 px at rest, 0.06 px at 800 px/s), '
-              's', 0.0, 1.0),
+    ParamSpec('pixel_sigma_per_acceleration', 1.6e-5,
+              "pixel noise per px/s^2 of the beacon's image acceleration, added in quadrature: "
+              'the blob a beacon on a curved image path smears during the exposure has its '
+              'centroid off the path by about the sagitta a T^2 / 8 (T^2 / 8 = 1.25e-5 s^2 for '
+              "the simulator's 10 ms); fitted with the NEES of integrity_medium and "
+              'integrity_fast, s^2', 0.0, 1.0),
     ParamSpec('default_pixel_sigma', 1.0,
               'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
@@ -54,6 +55,10 @@ PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
     ParamSpec('publish_rejected', False,
               'also publish poses the integrity monitor rejects on agv/pose_rejected (debugging)'),
 ]
+
+
+# Two tracks of a beacon further apart than this give no image acceleration (ns).
+ACCELERATION_MAX_GAP_NS = 250_000_000
 
 
 def build_solver(values):
@@ -136,23 +141,40 @@ class LocalizerCore:
         # longer counted as rejected
         self.rejected_frames = OrderedDict()
         self.last_path_stamp = -1
+        self.last_velocity = {}           # beacon -> (stamp ns, du, dv) of its newest track
         self.path_restarts = 0
         self._path_sync_restarts = 0
 
-    def on_track(self, name, stamp_ns, pixel, pixel_cov, now, pixel_speed=0.0):
+    def on_track(self, name, stamp_ns, pixel, pixel_cov, now, pixel_velocity=None):
         """
         Take a beacon's track for the frame ``stamp_ns``; FrameResults of frames now ready.
 
         The pixel covariance the solver gets is ``track_covariance_scale`` x the tracker's plus
-        (``pixel_sigma_per_speed`` x ``pixel_speed``)^2 (px/s, the track's image speed).
+        (``pixel_sigma_per_acceleration`` x a)^2, a the beacon's image acceleration (px/s^2)
+        from this track's ``pixel_velocity`` (px/s) and the beacon's previous track.
         """
-        blur = self.values.pixel_sigma_per_speed * pixel_speed if math.isfinite(pixel_speed) \
-            else 0.0
+        blur = self.values.pixel_sigma_per_acceleration * self._acceleration(
+            name, stamp_ns, pixel_velocity)
         pixel_cov = np.asarray(pixel_cov, dtype=float) * self.values.track_covariance_scale \
             + np.eye(2) * blur ** 2
         if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
             return self.flush(now)
         return []
+
+    def _acceleration(self, name, stamp_ns, velocity):
+        """Return |change of the beacon's pixel velocity| / dt since its previous track, or 0."""
+        if velocity is None or not all(math.isfinite(c) for c in velocity):
+            return 0.0
+        previous = self.last_velocity.get(name)
+        if previous is not None and stamp_ns <= previous[0]:
+            if stamp_ns >= previous[0] - ACCELERATION_MAX_GAP_NS:
+                return 0.0            # a backfilled (older) track: keep the newest
+            previous = None           # stamps went back: a new run
+        self.last_velocity[name] = (stamp_ns, velocity[0], velocity[1])
+        if previous is None or stamp_ns - previous[0] > ACCELERATION_MAX_GAP_NS:
+            return 0.0
+        return math.hypot(velocity[0] - previous[1], velocity[1] - previous[2]) / (
+            (stamp_ns - previous[0]) / NS_PER_S)
 
     def on_absent(self, name, stamp_ns, now):
         """Note that the beacon answered this frame with nothing usable: do not wait for it."""

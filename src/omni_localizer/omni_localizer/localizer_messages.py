@@ -41,10 +41,10 @@ def track_measurement(odometry, default_sigma):
     return stamp_to_ns(odometry.header.stamp), pixel, cov
 
 
-def track_pixel_speed(odometry):
-    """Return the image speed (px/s) of a track's twist, 0 when it carries none usable."""
-    speed = math.hypot(odometry.twist.twist.linear.x, odometry.twist.twist.linear.y)
-    return speed if math.isfinite(speed) else 0.0
+def track_pixel_velocity(odometry):
+    """Return the image velocity (du, dv) px/s of a track's twist, None when not finite."""
+    velocity = (float(odometry.twist.twist.linear.x), float(odometry.twist.twist.linear.y))
+    return velocity if all(math.isfinite(c) for c in velocity) else None
 
 
 def status_state(array, status_name):

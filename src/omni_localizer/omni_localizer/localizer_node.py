@@ -26,7 +26,7 @@ from omni_localizer import localizer_core
 from omni_localizer.localizer_core import LocalizerCore
 from omni_localizer.localizer_messages import (path_pose, pose_message, status_confidence,
                                                status_state, track_measurement,
-                                               track_pixel_speed, TrackError)
+                                               track_pixel_velocity, TrackError)
 from rclpy.node import Node
 
 PARAMETERS = localizer_core.PARAMETERS
@@ -87,7 +87,8 @@ class LocalizerNode(Node):
             # the beacon has answered for this frame, with nothing usable: don't wait for it
             self.publish(self.core.on_absent(name, stamp_to_ns(msg.header.stamp), now))
             return
-        self.publish(self.core.on_track(name, stamp_ns, pixel, cov, now, track_pixel_speed(msg)))
+        self.publish(self.core.on_track(name, stamp_ns, pixel, cov, now,
+                                        track_pixel_velocity(msg)))
 
     def on_status(self, name, msg):
         """Pass a tracker status (a beacon not tracking sends no track for that frame)."""
