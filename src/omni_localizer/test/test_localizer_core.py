@@ -81,3 +81,23 @@ def test_the_integrity_monitor_confirms_the_first_pose_and_rejects_impossible_mo
     assert not moved.ok and moved.reason_key == 'motion' and moved.reason
     assert localizer.rejection_values() == {'rejected_unconfirmed': 1, 'rejected_motion': 1}
     assert localizer.poses_published == 1
+
+
+def test_a_beacons_image_acceleration_widens_its_pixel_covariance():
+    localizer = core(pixel_sigma_per_acceleration=1e-5, track_covariance_scale=1.0,
+                     motion_gap=0.0)
+    pixels = render_pixels(lens_model(), POSES[:1])[0]
+    step = 100_000_000                                  # 10 Hz
+    variances = []
+    # b turns from (0, 0) px/s to (300, 400) px/s in one frame: 5000 px/s^2; a keeps still
+    for k, velocity in enumerate([(0.0, 0.0), (300.0, 400.0), (300.0, 400.0)]):
+        localizer.on_track('a', k * step, pixels[0], COV, 0.0, (0.0, 0.0))
+        (result,) = localizer.on_track('b', k * step, pixels[1], COV, 0.0, velocity)
+        variances.append(result.frame.pixel_cov[:, 0, 0])
+    assert np.allclose(variances[0], 0.04)              # no previous track: no acceleration
+    assert np.allclose(variances[1], [0.04, 0.04 + (1e-5 * 5000.0) ** 2])
+    assert np.allclose(variances[2], 0.04)              # constant velocity: no blur term
+    # an older (backfilled) track and a missing velocity add nothing
+    assert localizer.on_track('b', step // 2, pixels[1], COV, 0.0, (900.0, 0.0)) == []
+    (older,) = localizer.on_track('a', step // 2, pixels[0], COV, 0.0, None)
+    assert np.allclose(older.frame.pixel_cov[:, 0, 0], 0.04)
