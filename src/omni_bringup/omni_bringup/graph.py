@@ -6,6 +6,12 @@ Every way of starting the graph reads this table: the launch file
 ``omni_lab``. A node's parameters are the whole-graph parameter file (``config/graph.yaml`` of
 this package unless another is given), then the calibration file when one is given, then any
 per-node overrides; later entries win, as in launch_ros. No rclpy here.
+
+One feedback edge closes the perception loop: the detector and both trackers subscribe to the
+localizer's poses (``agv/pose``, relative, i.e. ``/agv/pose`` in the root namespace the graph runs
+in) and to the base driver's ``odom`` when it runs, and predict both beacons' pixels from them
+(omni_tracker.motion_prediction). FEEDBACK lists these edges; the offline graph
+(omni_bringup.offline_graph) hands its poses back the same way before the next frame.
 """
 import os
 from dataclasses import dataclass
@@ -61,6 +67,13 @@ NODES = (
               takes_calibration=False),
     GraphNode('omni_navigation', 'navigator', 'navigator', option=WITH_NAVIGATION,
               takes_calibration=False),
+)
+
+
+# (publisher node, topic relative to the graph's namespace, subscriber nodes): the feedback edges
+FEEDBACK = (
+    ('localizer', 'agv/pose', ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b')),
+    ('base_driver', 'odom', ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b')),
 )
 
 

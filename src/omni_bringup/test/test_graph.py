@@ -188,3 +188,14 @@ def test_node_parameters_are_file_then_calibration_then_overrides(tmp_path):
     assert os.path.isfile(graph.default_params_file())
     with pytest.raises(graph.GraphParamsError, match='cannot read'):
         graph.load_params_file(str(tmp_path / 'missing.yaml'))
+
+
+def test_the_feedback_edges_are_the_topics_the_predicting_nodes_subscribe():
+    from omni_tracker.messages import ODOMETRY_TOPIC, ROBOT_POSE_TOPIC
+    everything = {n.name for n in graph.graph_nodes(**{o: True for o in graph.OPTIONS})}
+    topics = {}
+    for publisher, topic, subscribers in graph.FEEDBACK:
+        assert publisher in everything and set(subscribers) <= everything
+        assert not topic.startswith('/')           # relative: follows a namespaced graph
+        topics[publisher] = topic
+    assert topics == {'localizer': ROBOT_POSE_TOPIC, 'base_driver': ODOMETRY_TOPIC}

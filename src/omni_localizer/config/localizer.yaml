@@ -17,6 +17,7 @@ localizer:
     camera_max_incidence_deg: 92.5
     pixel_sigma_floor: 0.015
     track_covariance_scale: 0.01
+    pixel_sigma_per_acceleration: 1.6e-5   # s^2: motion-blur sagitta a T^2 / 8
     default_pixel_sigma: 1.0
     min_incidence_deg: 2.0
     max_incidence_deg: 80.0

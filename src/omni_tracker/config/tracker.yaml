@@ -31,6 +31,11 @@ beacon_detector:
     geometry_distance_sigma: 0.05
     geometry_gate: 3.0
     anchor_max_age: 0.5
+    use_prediction: true               # beacons' pixels from agv/pose (and odom)
+    prediction_max_age: 0.35
+    prediction_sigma: 3.0
+    prediction_gate: 20.0
+    prediction_gate_growth: 0.5
 
 beacon_tracker_a:
   ros__parameters:
@@ -59,6 +64,14 @@ beacon_tracker_a:
     nominal_dt: 0.1
     max_dt: 1.0
     max_stamp_future: 60.0
+    beacon_names: [a, b]               # the beacon map, for the motion prediction
+    beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]
+    lens_height: 0.88
+    use_prediction: true               # beacons' pixels from agv/pose (and odom)
+    prediction_max_age: 0.35
+    prediction_sigma: 3.0
+    prediction_gate: 20.0
+    prediction_gate_growth: 0.5
 
 beacon_tracker_b:
   ros__parameters:
@@ -87,3 +100,11 @@ beacon_tracker_b:
     nominal_dt: 0.1
     max_dt: 1.0
     max_stamp_future: 60.0
+    beacon_names: [a, b]               # the beacon map, for the motion prediction
+    beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]
+    lens_height: 0.88
+    use_prediction: true               # beacons' pixels from agv/pose (and odom)
+    prediction_max_age: 0.35
+    prediction_sigma: 3.0
+    prediction_gate: 20.0
+    prediction_gate_growth: 0.5
