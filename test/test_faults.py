@@ -477,7 +477,8 @@ def test_tracker_starts_only_on_beacon_evidence_not_on_noise(node_processes, ros
         if image is noise:
             assert spin_until(ros_node, lambda: int(values.get('refused_detections', 0)) >= 1,
                               15), (states, values, tracker.log())
-            assert states[stamp_ns] == 'waiting' and 'detection refused' in tracker.log(), states
+            # answered with a 'refused' status (the lockstep replay waits for an answer)
+            assert states[stamp_ns] == 'refused' and 'detection refused' in tracker.log(), states
         else:
             spin_until(ros_node, lambda: states[stamp_ns] == 'tracking', 15)
     assert claimed.radius < 2.0

@@ -3,7 +3,7 @@ Lockstep replay: the next frame goes out only when the graph has finished the pr
 
 A frame is finished when every tracker has sent its status for it, the detector (when there is
 one) has said which beacons it detected in it, every tracker the detector initialised on it has
-said it is tracking, and the localizer (when there is one) has reported the frame solved or
+said it is tracking (or refused the detection), and the localizer (when there is one) has reported the frame solved or
 rejected with as many beacons as the trackers are tracking. ``FrameGate`` is that rule without
 rclpy; ``GraphGate`` subscribes to the per-frame status topics (omni_common.frame_status) and
 blocks on a condition variable until the rule holds or the per-frame timeout passes.
@@ -16,6 +16,9 @@ from omni_common.frame_status import (DETECTOR_STATUS_NAME, DETECTOR_STATUS_TOPI
                                       status_values)
 
 TRACKING = 'tracking'
+# the state a tracker reports for a frame whose detection it could not start on (no beacon
+# evidence there, or a bad detection): it has answered the detection
+REFUSED = 'refused'
 
 
 @dataclass
@@ -75,7 +78,8 @@ class FrameGate:
             states = frame.states.get(name)
             if not states:
                 missing.append('beacon_tracker_%s' % name)
-            elif frame.detected and name in frame.detected and TRACKING not in states:
+            elif frame.detected and name in frame.detected and TRACKING not in states \
+                    and REFUSED not in states:
                 missing.append('beacon_tracker_%s initialisation' % name)
         if self.localizer and not missing:
             tracking = sum(TRACKING in frame.states[name] for name in self.trackers)

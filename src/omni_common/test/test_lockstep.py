@@ -54,3 +54,16 @@ def test_header_stamp_is_read_from_the_cdr_bytes(endian):
     encapsulation = b'\x00\x01\x00\x00' if endian == '<' else b'\x00\x00\x00\x00'
     cdr = encapsulation + struct.pack(endian + 'iI', 1_700_000_003, 250_000_000) + b'rest'
     assert header_stamp_ns(cdr) == 1_700_000_003_250_000_000
+
+
+def test_a_refused_detection_is_an_answer_too():
+    gate = FrameGate(['a', 'b'])
+    gate.expect(8)
+    gate.on_tracker('a', 8, 'waiting')
+    gate.on_tracker('b', 8, 'tracking')
+    gate.on_detector(8, ['a'])
+    assert gate.missing() == ['beacon_tracker_a initialisation']
+    gate.on_tracker('a', 8, 'refused')   # no beacon evidence at the detection: not started
+    assert gate.missing() == ['localizer']
+    gate.on_localizer(8, 1)
+    assert gate.missing() == []

@@ -155,8 +155,11 @@ class BeaconTracker:
         if cfg.refine:
             m = measure_centre(bgr, self.appearance, u, v,
                                search_radius=cfg.refine_window * radius + 2)
-            if m is not None \
-                    and np.hypot(m.u - u, m.v - v) <= cfg.refine_max_offset * radius + 1.0:
+            # the blob must be where the filter says: within its radius of the filter's mean,
+            # or contain the mean (a track started on a partly hidden beacon is small when the
+            # whole beacon shows again)
+            if m is not None and np.hypot(m.u - u, m.v - v) \
+                    <= cfg.refine_max_offset * max(radius, m.radius) + 1.0:
                 refined = True
                 self.filter.shift(cfg.refine_feedback * (m.u - u), cfg.refine_feedback * (m.v - v),
                                   cfg.velocity_feedback * (m.u - u) / dt,

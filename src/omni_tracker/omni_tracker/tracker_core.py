@@ -15,12 +15,13 @@ from dataclasses import dataclass, replace
 
 from omni_calib.camera_params import CAMERA_PARAMETERS
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS
+from omni_common.lockstep import REFUSED
 from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_common.stamps import STAMP_PARAMETERS
 from omni_tracker.appearance import (BeaconAppearance, MIN_RADIUS_PARAMETER,
                                      lacks_beacon_evidence)
 from omni_tracker.beacon_tracking import (TRACKER_PARAMETERS, TRACKING, BeaconTracker,
-                                          TrackerConfig)
+                                          TrackerConfig, TrackOutput)
 from omni_tracker.motion_prediction import (make_prediction, PREDICTION_PARAMETERS,
                                             predictor_from_parameters)
 from omni_tracker.particle_filter import PARTICLE_FILTER_PARAMETERS, ParticleFilterConfig
@@ -192,11 +193,13 @@ class TrackerCore:
         weak = lacks_beacon_evidence(bgr, self.appearance, u, v, radius, self.min_radius)
         if weak:
             self.counts['refused_detections'] += 1
-            return [TrackerEvent(REFUSED_DETECTION, stamp_ns, tag, detail=weak)]
+            return [TrackerEvent(REFUSED_DETECTION, stamp_ns, tag, detail=weak),
+                    self._refused_status(stamp_ns, tag)]
         try:
             out = self.tracker.initialise(bgr, stamp_ns * 1e-9, u, v, radius)
         except ValueError as exc:
-            return [TrackerEvent(BAD_DETECTION, stamp_ns, tag, detail=str(exc))]
+            return [TrackerEvent(BAD_DETECTION, stamp_ns, tag, detail=str(exc)),
+                    self._refused_status(stamp_ns, tag)]
         self.counts['initialisations'] += 1
         events = [TrackerEvent(INITIALISED, stamp_ns, tag, out)]
         previously_tracked_ns = self.last_tracked_ns
@@ -206,6 +209,11 @@ class TrackerCore:
         for later_ns, later_tag, later_bgr in list(self.frames)[index + 1:]:
             self._process(later_ns, later_tag, later_bgr, events)
         return events
+
+    @staticmethod
+    def _refused_status(stamp_ns, tag):
+        """A second status for the frame: its detection was answered, not started on."""
+        return TrackerEvent(STATUS, stamp_ns, tag, TrackOutput(state=REFUSED))
 
     def _backfill(self, index, u, v, radius, previously_tracked_ns, events):
         """

@@ -150,3 +150,12 @@ def test_the_detector_finds_both_beacons_and_restarts_on_backward_stamps():
     core.on_status('a', frame.stamp_ns, 'tracking', 5.0, 5.0, now=0.0)
     assert core.begin_frame(sequence[0].stamp_ns)          # stamps went back
     assert core.priors(10 ** 12) == {'a': (1.0, 2.0)}       # back to the initial pixels
+
+
+def test_a_refused_detection_is_answered_with_a_refused_status():
+    core = tracker()
+    noise = np.random.default_rng(0).integers(0, 256, (800, 800, 3), np.uint8)
+    core.on_image(100, noise)
+    events = core.on_detection(100, 400.0, 400.0, 1.0)
+    assert [e.kind for e in events] == [tracker_core.REFUSED_DETECTION, tracker_core.STATUS]
+    assert events[1].output.state == 'refused' and not core.tracking
