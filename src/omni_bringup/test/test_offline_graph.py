@@ -18,6 +18,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from omni_bringup import graph
 from omni_bringup.offline_graph import graph_values, OfflineGraph
+from omni_common.angles import quaternion_to_yaw
 from omni_common.bag_io import BagReader
 from omni_common.frame_status import DETECTOR_STATUS_TOPIC
 from omni_common.image_codec import image_to_bgr
@@ -98,7 +99,8 @@ def test_offline_and_live_give_identical_poses_on_the_occlusion_bag(node_process
     params_file = graph.default_params_file()
     values = graph_values(params_file)
     expected_poses, expected_tracks = run_offline(images, values)
-    assert len(expected_poses) >= 4, 'the offline run must localize part of the bag'
+    # frames 1, 2 and 9: the first pose and the one after the occlusion wait for a confirming one
+    assert len(expected_poses) >= 3, 'the offline run must localize part of the bag'
 
     names = [t.beacon_name for t in values.trackers]
     nodes = graph.graph_nodes()
@@ -110,8 +112,10 @@ def test_offline_and_live_give_identical_poses_on_the_occlusion_bag(node_process
     # every endpoint of the graph matched before the first frame (volatile messages are lost)
     assert spin_until(ros_node, lambda: probe.image_pub.get_subscription_count() >= 3
                       and ros_node.count_publishers('/agv/pose') >= 1
+                      # the pose feedback: detector, trackers and this probe
+                      and ros_node.count_subscribers('/agv/pose') >= 2 + len(names)
                       and all(ros_node.count_subscribers('/omni/beacon_%s/detection' % n) >= 1
-                              and ros_node.count_subscribers('/omni/beacon_%s/track' % n) >= 2
+                              and ros_node.count_subscribers('/omni/beacon_%s/track' % n) >= 3
                               and ros_node.count_subscribers('/omni/beacon_%s/status' % n) >= 3
                               for n in names), 30.0), node_processes.dump_logs()
 
