@@ -24,7 +24,6 @@ from omni_common.frame_status import DETECTOR_STATUS_TOPIC
 from omni_common.image_codec import image_to_bgr
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.stamps import stamp_to_ns
-from omni_common.angles import quaternion_to_yaw
 from omni_localizer.localizer_messages import pose_message
 from omni_testing.graph_probe import spin_until, wait_for_node
 from omni_tracker import tracker_core
