@@ -95,7 +95,7 @@ class MotionPredictor:
         return [e for e in self._before(entries, stamp_ns) if stamp_ns - e[0] <= self.max_age_ns]
 
     def velocity(self, stamp_ns):
-        """Body velocity (vx, vy, wz) the robot has before ``stamp_ns``, or None."""
+        """Return the body twist (vx, vy, wz) the robot has before ``stamp_ns``, or None."""
         twists = self._recent(self.odometry, stamp_ns)
         if twists:
             return twists[-1][1:]

@@ -212,7 +212,7 @@ class TrackerCore:
 
     @staticmethod
     def _refused_status(stamp_ns, tag):
-        """A second status for the frame: its detection was answered, not started on."""
+        """Return a second status for the frame: its detection was answered, not started on."""
         return TrackerEvent(STATUS, stamp_ns, tag, TrackOutput(state=REFUSED))
 
     def _backfill(self, index, u, v, radius, previously_tracked_ns, events):
