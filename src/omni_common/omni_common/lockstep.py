@@ -4,9 +4,10 @@ Lockstep replay: the next frame goes out only when the graph has finished the pr
 A frame is finished when every tracker has sent its status for it, the detector (when there is
 one) has said which beacons it detected in it, every tracker the detector initialised on it has
 said it is tracking (or refused the detection), and the localizer (when there is one) has
-reported the frame solved or rejected with as many beacons as the trackers are tracking. ``FrameGate`` is that rule without
-rclpy; ``GraphGate`` subscribes to the per-frame status topics (omni_common.frame_status) and
-blocks on a condition variable until the rule holds or the per-frame timeout passes.
+reported the frame solved or rejected with as many beacons as the trackers are tracking.
+``FrameGate`` is that rule without rclpy; ``GraphGate`` subscribes to the per-frame status topics
+(omni_common.frame_status) and blocks on a condition variable until the rule holds or the
+per-frame timeout passes.
 """
 import threading
 from dataclasses import dataclass, field
