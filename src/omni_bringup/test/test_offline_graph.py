@@ -20,10 +20,11 @@ from omni_bringup import graph
 from omni_bringup.offline_graph import graph_values, OfflineGraph
 from omni_common.angles import quaternion_to_yaw
 from omni_common.bag_io import BagReader
-from omni_common.frame_status import DETECTOR_STATUS_TOPIC
-from omni_common.image_codec import image_to_bgr
+from omni_common.frame_status import (DETECTOR_STATUS_TOPIC, POSE_STATUS_NAME,
+                                      POSE_STATUS_TOPIC, status_values)
+from omni_common.image_codec import bgr_to_image, image_to_bgr
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
-from omni_common.stamps import stamp_to_ns
+from omni_common.stamps import ns_to_stamp, stamp_to_ns
 from omni_localizer.localizer_messages import pose_message
 from omni_testing.graph_probe import spin_until, wait_for_node
 from omni_tracker import tracker_core
@@ -80,7 +81,12 @@ class LiveProbe:
         node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', lambda m: self.poses.
                                  setdefault(stamp_to_ns(m.header.stamp), pose_row(m)),
                                  RELIABLE_QOS)
-        self.detector_frames = set()
+        self.detector_frames, self.pose_statuses = set(), set()
+        # (stamp, beacons the localizer solved or rejected the frame with)
+        node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC, lambda m: self.
+                                 pose_statuses.add((stamp_to_ns(m.header.stamp), int(
+                                     status_values(m, POSE_STATUS_NAME)['beacons']))),
+                                 RELIABLE_QOS)
         node.create_subscription(DiagnosticArray, DETECTOR_STATUS_TOPIC, lambda m: self.
                                  detector_frames.add(stamp_to_ns(m.header.stamp)), RELIABLE_QOS)
         for name in names:
@@ -90,6 +96,26 @@ class LiveProbe:
             node.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % name,
                                      lambda m, n=name: self.statuses.add(
                                          (n, stamp_to_ns(m.header.stamp))), RELIABLE_QOS)
+
+
+def warm_up(ros_node, probe, first, attempts=30):
+    """
+    Send blank frames (stamped 10 s before the bag) until the localizer answers one.
+
+    A reliable message published before its subscriber matched is lost, and discovery is not
+    symmetric: the probe seeing every endpoint does not mean the trackers' publishers matched
+    the localizer. A blank frame the localizer answered went through every path of the graph.
+    Blank frames change no pose or track (no beacon; older than the bag, so no restart; the
+    backward start-up filter stops at them), so the offline run does without them.
+    """
+    blank = np.full((first.height, first.width, 3), 128, np.uint8)
+    start = stamp_to_ns(first.header.stamp) - 10 * 10 ** 9
+    for k in range(attempts):
+        stamp = start + k * 10 ** 6
+        probe.image_pub.publish(bgr_to_image(blank, ns_to_stamp(stamp), first.header.frame_id))
+        if spin_until(ros_node, lambda: (stamp, 0) in probe.pose_statuses, 2.0):
+            return
+    raise AssertionError('the live graph answered none of %d warm-up frames' % attempts)
 
 
 @pytest.mark.timeout(300) if hasattr(pytest.mark, 'timeout') else (lambda f: f)
@@ -118,13 +144,16 @@ def test_offline_and_live_give_identical_poses_on_the_occlusion_bag(node_process
                               and ros_node.count_subscribers('/omni/beacon_%s/status' % n) >= 3
                               for n in names), 30.0), node_processes.dump_logs()
 
+    warm_up(ros_node, probe, images[0])
     unanswered = []
     for msg in images:
         stamp = stamp_to_ns(msg.header.stamp)
         wanted_tracks = {(n, s) for n, s in expected_tracks if s == stamp}
 
         def answered():
+            # the localizer has had every track of the frame (as a lockstep replay waits)
             return (stamp in probe.detector_frames
+                    and (stamp, len(wanted_tracks)) in probe.pose_statuses
                     and all((n, stamp) in probe.statuses for n in names)
                     and wanted_tracks <= probe.tracks
                     and (stamp not in expected_poses or stamp in probe.poses))

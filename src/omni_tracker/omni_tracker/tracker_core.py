@@ -237,7 +237,11 @@ class TrackerCore:
             backward.initialise(bgr, -stamp_ns * 1e-9, u, v, radius)
         except ValueError:
             return
+        newer_ns = stamp_ns
         for older_ns, older_tag, older_bgr in reversed(older):
+            if (newer_ns - older_ns) * 1e-9 > backward.config.max_dt:
+                break          # frames from before a gap in the stream: another scene
+            newer_ns = older_ns
             out = backward.update(older_bgr, -older_ns * 1e-9)
             if not out.tracking:
                 break
