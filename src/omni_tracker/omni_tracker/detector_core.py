@@ -106,7 +106,7 @@ class DetectorCore:
             start = p.initial_pixels[2 * i:2 * i + 2]
             if len(p.initial_pixels) == 2 * len(self.names) and min(start) >= 0:
                 self.initial_positions[n] = (-math.inf, float(start[0]), float(start[1]))
-        self.last_image_ns = None
+        self.last_image_ns = self.previous_image_ns = None
         self.detections_published = 0
         self.predictor = predictor_from_parameters(p)
         self.values = p
@@ -122,6 +122,7 @@ class DetectorCore:
         restarted = self.last_image_ns is not None and stamp_ns < self.last_image_ns
         if restarted:
             self.restart()
+        self.previous_image_ns = None if restarted else self.last_image_ns
         self.last_image_ns = stamp_ns
         return restarted
 
@@ -150,7 +151,7 @@ class DetectorCore:
         """{name: Prediction} of the beacons ``names`` in the frame ``stamp_ns``."""
         if self.predictor is None:
             return {}
-        pixels = self.predictor.pixels_at(stamp_ns)
+        pixels = self.predictor.pixels_at(stamp_ns, self.previous_image_ns)
         return {n: make_prediction(pixels[n], self.values) for n in names if n in pixels}
 
     def on_status(self, name, stamp_ns, state, u, v, now):

@@ -63,6 +63,7 @@ class MotionPredictor:
         self.max_age_ns = int(round(max_age * 1e9))
         self.poses = deque(maxlen=8)       # (stamp ns, x, y, yaw), stamps increasing
         self.odometry = deque(maxlen=8)    # (stamp ns, vx, vy, wz) body frame
+        self.cutoff_ns = None              # pixels_at's before_ns while it runs
 
     def restart(self):
         """Forget every pose and twist (stamps went back)."""
@@ -89,7 +90,8 @@ class MotionPredictor:
         self.odometry.append((int(stamp_ns), float(vx), float(vy), float(wz)))
 
     def _before(self, entries, stamp_ns):
-        return [e for e in entries if e[0] < stamp_ns]
+        limit = stamp_ns if self.cutoff_ns is None else min(stamp_ns, self.cutoff_ns)
+        return [e for e in entries if e[0] < limit]
 
     def _recent(self, entries, stamp_ns):
         return [e for e in self._before(entries, stamp_ns) if stamp_ns - e[0] <= self.max_age_ns]
@@ -124,12 +126,22 @@ class MotionPredictor:
                 y1 + (math.sin(mid) * vx + math.cos(mid) * vy) * dt,
                 wrap_angle(yaw1 + wz * dt))
 
-    def pixels_at(self, stamp_ns):
+    def pixels_at(self, stamp_ns, before_ns=None):
         """
         {name: (u, v, move)} predicted for the frame ``stamp_ns`` ({} when nothing predicts).
 
         ``move`` is how far (px) the prediction moved the beacon from where the newest pose saw it.
+        ``before_ns``: only poses and twists stamped before it are used (the caller's previous
+        frame: in a lockstep replay that frame's pose and the next image come from two processes
+        and may arrive in either order, the poses of older frames have always arrived).
         """
+        self.cutoff_ns = before_ns
+        try:
+            return self._pixels_at(stamp_ns)
+        finally:
+            self.cutoff_ns = None
+
+    def _pixels_at(self, stamp_ns):
         pose = self.pose_at(stamp_ns)
         if pose is None:
             return {}

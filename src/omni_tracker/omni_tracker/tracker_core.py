@@ -141,7 +141,9 @@ class TrackerCore:
         """Return the Prediction of this beacon for the frame ``stamp_ns``, or None."""
         if self.predictor is None:
             return None
-        pixel = self.predictor.pixels_at(stamp_ns).get(self.name)
+        previous = [s for s, _, _ in self.frames if s < stamp_ns]
+        pixel = self.predictor.pixels_at(stamp_ns, max(previous) if previous else None).get(
+            self.name)
         if pixel is None:
             return None
         return make_prediction(pixel, self.values)

@@ -122,6 +122,8 @@ def test_a_constant_twist_is_predicted_exactly_from_two_poses():
     # the beacons really move far: a constant pixel-velocity guess would be tens of px off
     before = beacon_pixels(MODEL, POSITIONS, PAPER_LENS_HEIGHT, poses[1])
     assert np.hypot(*(expected - before).T).min() > 40.0
+    # poses from the caller's previous frame on are left out (lockstep-safe): one pose is left
+    assert predictor.pixels_at(stamps[2], before_ns=stamps[1]) == {}
     # too old: nothing predicted
     assert predictor.pixels_at(stamps[1] + int(0.4e9)) == {}
 
@@ -165,9 +167,17 @@ def test_a_beacon_that_reappears_is_reacquired_within_two_frames(hidden_frames):
     back = next(k for k in range(last + 1, len(tracked)) if 'a' in tracked[k])
     assert back - last <= 2
     assert back == last + 1                              # in fact at once
-    for k in range(back, len(tracked)):
+    assert errors(tracked[back], truths[back])['a'] < 0.5
+    if len(hidden_frames) == 1:
+        for k in range(back, len(tracked)):
+            assert set(tracked[k]) == set(NAMES)
+            assert max(errors(tracked[k], truths[k]).values()) < 0.5
+        for k in range(len(tracked)):
+            assert 'b' in tracked[k], 'frame %d: beacon b lost while a was hidden' % k
+        assert graph.trackers['a'].counts['losses'] == 1
+    # Longer: no pose while a is hidden, and a prediction uses only poses older than the
+    # previous frame (lockstep-safe), so it lapses for a frame or two after the return; the
+    # detector re-acquires both and the prediction holds again at the end.
+    for k in range(len(tracked) - 3, len(tracked)):
         assert set(tracked[k]) == set(NAMES)
         assert max(errors(tracked[k], truths[k]).values()) < 0.5
-    for k in range(len(tracked)):
-        assert 'b' in tracked[k], 'frame %d: beacon b lost while a was hidden' % k
-    assert graph.trackers['a'].counts['losses'] == 1
