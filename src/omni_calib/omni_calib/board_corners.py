@@ -59,6 +59,10 @@ class BoardView:
 
 def _find_grid(gray, board, min_pattern):
     """(corners (rows*cols, 2), rows, cols, partial) or a status string."""
+    # findChessboardCornersSB draws from OpenCV's process-wide RNG: without a reset a view's
+    # corners depended on every detection run before it in the process (seed 0 is the RNG's
+    # start state, so the first detection of a process is unchanged).
+    cv2.setRNGSeed(0)
     try:
         # The quick search first, the exhaustive one when it fails.
         for flags in (cv2.CALIB_CB_ACCURACY, DETECT_FLAGS & ~cv2.CALIB_CB_LARGER):

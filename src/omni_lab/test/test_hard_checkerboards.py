@@ -41,3 +41,20 @@ def test_ours_at_least_as_good_as_opencv_and_close_to_truth(hard_set):
     # Every dropped view has its reason.
     assert all(isinstance(r, str) and r for r in ours['dropped_views'].values())
     assert np.isfinite(ours['ray_truth_rms_px'])
+
+
+def test_a_views_corners_do_not_depend_on_what_ran_before(hard_set):
+    # OpenCV's SB detector draws from its process-wide RNG (seen: a partial board's corners
+    # changed after other detections in the same process); a view's corners must not
+    import cv2
+    from omni_calib.board_corners import detect_board
+    images, _, _, board, square = hard_set
+    for image in images:
+        first = detect_board(image, board, square)
+        for seed in (1, 12345):
+            cv2.setRNGSeed(seed)
+            again = detect_board(image, board, square)
+            assert (again.status, again.grid) == (first.status, first.grid)
+            if first.indices is not None:
+                np.testing.assert_array_equal(again.indices, first.indices)
+                np.testing.assert_array_equal(again.saddle_points, first.saddle_points)
