@@ -44,7 +44,7 @@ BAG = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'bags',
 # started by the test below (the perception graph: detector, trackers a and b, localizer)
 PARTICIPANTS = {'beacon_detector', 'beacon_tracker', 'localizer', 'rectifier', 'firmware_sim',
                 'base_driver', 'pose_fusion', 'navigator', 'camera_sim', 'replay', 'record',
-                'image_stream'}
+                'image_stream', 'perception_graph'}
 # start the executables above as separate processes plus an rclpy probe in their own process
 DRIVERS = {'bag_eval', 'demo', 'closed_loop', 'throughput_bench'}
 NO_DDS = {'calibrate', 'generate_bags', 'parameter_docs', 'bench_calibration', 'compare_trackers',
@@ -126,13 +126,17 @@ def test_a_talking_graph_binds_only_loopback_and_sends_nothing_out(node_processe
     started['record'] = node_processes.start('omni_bringup', 'record',
                                              [str(tmp_path / 'poses'), '--topics', '/agv/pose',
                                               '--quiet'])
+    # the one-process perception graph too, in a namespace of its own (no second /localizer)
+    started['perception_graph'] = node_processes.start(
+        'omni_bringup', 'perception_graph', ros_args=['-r', '__ns:=/dds_check_single'])
     started['replay'] = node_processes.start('omni_bringup', 'replay',
                                              [BAG, '--loop', '--quiet',
                                               '--topics', '/omni/image_raw'])
     # discovery across processes works, and data flows from every node to another process
     assert spin_until(ros_node, probe.talked, 180), (probe.counts, probe.diagnostics,
                                                      node_processes.dump_logs())
-    assert {'/omni_replay', '/omni_record', '/image_stream'} <= node_names(ros_node)
+    assert {'/omni_replay', '/omni_record', '/image_stream',
+            '/dds_check_single/localizer'} <= node_names(ros_node)
     sockets = {name: udp_sockets(proc.pid) for name, proc in started.items()}
     sockets['test process'] = udp_sockets(os.getpid())
     assert all(sockets.values()), sockets  # every participant has its sockets: not vacuous
