@@ -98,24 +98,27 @@ class LiveProbe:
                                          (n, stamp_to_ns(m.header.stamp))), RELIABLE_QOS)
 
 
-def warm_up(ros_node, probe, first, attempts=30):
+def warm_up(ros_node, probe, images, attempts=30):
     """
-    Send blank frames (stamped 10 s before the bag) until the localizer answers one.
+    Send the bag's first image, stamped after the bag, until the localizer solves one with both.
 
     A reliable message published before its subscriber matched is lost, and discovery is not
-    symmetric: the probe seeing every endpoint does not mean the trackers' publishers matched
-    the localizer. A blank frame the localizer answered went through every path of the graph.
-    Blank frames change no pose or track (no beacon; older than the bag, so no restart; the
-    backward start-up filter stops at them), so the offline run does without them.
+    symmetric: the probe seeing every endpoint does not mean the trackers' track publishers
+    matched the localizer (a frame whose first tracks were lost that way stayed unanswered).
+    A frame the localizer answered with both beacons went through every path of the graph:
+    image, detection, track and status. The bag's frames then jump back in time, so every node
+    starts afresh on them (the restart a replayed bag gets), as the offline run starts; the
+    warm-up frames' own poses and tracks are not compared.
     """
-    blank = np.full((first.height, first.width, 3), 128, np.uint8)
-    start = stamp_to_ns(first.header.stamp) - 10 * 10 ** 9
+    first = images[0]
+    start = max(stamp_to_ns(m.header.stamp) for m in images) + 100 * 10 ** 9
     for k in range(attempts):
-        stamp = start + k * 10 ** 6
-        probe.image_pub.publish(bgr_to_image(blank, ns_to_stamp(stamp), first.header.frame_id))
-        if spin_until(ros_node, lambda: (stamp, 0) in probe.pose_statuses, 2.0):
+        stamp = start + k * 10 ** 8
+        probe.image_pub.publish(bgr_to_image(image_to_bgr(first), ns_to_stamp(stamp),
+                                             first.header.frame_id))
+        if spin_until(ros_node, lambda: (stamp, 2) in probe.pose_statuses, 5.0):
             return
-    raise AssertionError('the live graph answered none of %d warm-up frames' % attempts)
+    raise AssertionError('the live graph solved none of %d warm-up frames' % attempts)
 
 
 @pytest.mark.timeout(300) if hasattr(pytest.mark, 'timeout') else (lambda f: f)
@@ -144,7 +147,7 @@ def test_offline_and_live_give_identical_poses_on_the_occlusion_bag(node_process
                               and ros_node.count_subscribers('/omni/beacon_%s/status' % n) >= 3
                               for n in names), 30.0), node_processes.dump_logs()
 
-    warm_up(ros_node, probe, images[0])
+    warm_up(ros_node, probe, images)
     unanswered = []
     for msg in images:
         stamp = stamp_to_ns(msg.header.stamp)
@@ -163,8 +166,11 @@ def test_offline_and_live_give_identical_poses_on_the_occlusion_bag(node_process
     # late answers (a pose offline did not give) have had every later frame's wait to arrive
     spin_until(ros_node, lambda: False, 0.5)
     context = 'unanswered frames %s\n%s' % (unanswered, node_processes.dump_logs())
-    assert sorted(probe.poses) == sorted(expected_poses), context
+    bag_stamps = {stamp_to_ns(m.header.stamp) for m in images}
+    live_poses = {s: p for s, p in probe.poses.items() if s in bag_stamps}
+    live_tracks = {(n, s) for n, s in probe.tracks if s in bag_stamps}
+    assert sorted(live_poses) == sorted(expected_poses), context
     for stamp, (pose, covariance) in expected_poses.items():
-        assert probe.poses[stamp][0] == pose, (stamp, probe.poses[stamp][0], pose)
-        assert np.array_equal(probe.poses[stamp][1], covariance), stamp
-    assert probe.tracks == expected_tracks, context
+        assert live_poses[stamp][0] == pose, (stamp, live_poses[stamp][0], pose)
+        assert np.array_equal(live_poses[stamp][1], covariance), stamp
+    assert live_tracks == expected_tracks, context
