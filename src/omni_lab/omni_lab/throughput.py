@@ -7,7 +7,8 @@ throughput_bench: how fast the live perception graph keeps up (issue 13, benchma
 Starts the detector, both trackers and the localizer as separate processes (``multi``) or in
 one ``perception_graph`` process (``single``), then replays the bag's images: once in lockstep
 (one frame in flight: the frames/s the graph sustains with no frame dropped, by construction)
-and at each rate on real time. For every run it reports the frames each node received and
+and at each rate on real time (after an unmeasured lockstep pass: a running graph is
+measured, not its start). For every run it reports the frames each node received and
 dropped (their own diagnostics counters), the CPU each node spent per replayed frame (utime +
 stime from /proc/<pid>/stat over the replay; in the single process a node's share is the thread
 time of its callbacks, its diagnostics' ``callback_cpu_ms``, and "all" is the whole process),
@@ -126,22 +127,52 @@ class GraphBench:
             result[name]['callback_cpu_ms'] = float(values.get('callback_cpu_ms', 0.0))
         return result
 
-    def run(self, bag, stamps, rate_hz=None):
-        """Replay ``bag`` once (lockstep when ``rate_hz`` is None); the run's figures."""
+    def _replayer(self, bag, rate_hz):
         from omni_common.replayer import IMAGE_TOPIC, ReplayOptions, Replayer
         lockstep = rate_hz is None
-        replayer = Replayer(self.node, bag, ReplayOptions(
+        return Replayer(self.node, bag, ReplayOptions(
             rate=1.0 if lockstep else rate_hz / BAG_RATE_HZ, topics=(IMAGE_TOPIC,),
             # the single process takes the images with one subscription for all its nodes
             wait_for_subscribers=1 if self.single else 3, wait_timeout=120.0,
             lockstep=lockstep,
             lockstep_trackers=('a', 'b')))
+
+    def _drain(self, expected, since):
+        """Wait for ``expected`` poses, or until no outcome came for DRAIN_QUIET_S."""
+        deadline = time.monotonic() + MAX_DRAIN_S
+        while time.monotonic() < deadline and len(self.pose_times) < expected and \
+                time.monotonic() - max(self.outcome_time[0], since) < DRAIN_QUIET_S:
+            time.sleep(0.05)
+
+    def warm_up(self, bag):
+        """
+        Play the bag once in lockstep, unmeasured, before a real-time run.
+
+        Real time measures a running graph, not its start: every edge discovered and every
+        code path run once (a graph a few frames old under load dropped a short bag's every
+        frame before its first pose). The measured pass then starts the bag again, which
+        every node takes as a restart.
+        """
+        replayer = self._replayer(bag, None)
+        replayer.wait_for_subscribers()
+        replayer.play()
+        replayer.close()
+        self._drain(replayer.published, time.monotonic())
+        for publisher in replayer.publishers.values():
+            self.node.destroy_publisher(publisher)
+
+    def run(self, bag, stamps, rate_hz=None):
+        """Replay ``bag`` once (lockstep when ``rate_hz`` is None); the run's figures."""
+        lockstep = rate_hz is None
         deadline = time.monotonic() + 120.0
         while not all(s.get_publisher_count() >= 1 for s in self.watched):
             if time.monotonic() > deadline:
                 raise RuntimeError('the graph did not come up (logs in %s)'
                                    % self.processes.log_dir)
             time.sleep(0.05)
+        if not lockstep:
+            self.warm_up(bag)
+        replayer = self._replayer(bag, rate_hz)
         replayer.wait_for_subscribers()
         before_counts = self.counts(time.monotonic())
         self.pose_times.clear()
@@ -155,11 +186,7 @@ class GraphBench:
         replayer.play(progress=on_published)
         wall = time.monotonic() - start
         replayer.close()
-        drain_deadline = time.monotonic() + MAX_DRAIN_S
-        while time.monotonic() < drain_deadline and \
-                len(self.pose_times) < len(published_at) and \
-                time.monotonic() - max(self.outcome_time[0], start + wall) < DRAIN_QUIET_S:
-            time.sleep(0.05)
+        self._drain(len(published_at), start + wall)
         cpu = {pid: cpu_seconds(pid) - cpu_before[pid] for pid in self.pids}
         after_counts = self.counts(time.monotonic())
         frames = len(published_at)
