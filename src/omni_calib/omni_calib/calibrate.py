@@ -241,7 +241,7 @@ def _checkerboard_figures(result):
     return {'checkerboard_rms_px': result.rms_px if result else None,
             'checkerboard_holdout_rms_px': result.holdout_rms_px if result else None,
             'model_selection': result.families if result else None,
-            'parameter_std': result.parameter_std if result else None}
+            'checkerboard_parameter_std': result.parameter_std if result else None}
 
 
 def run(args):
@@ -358,10 +358,12 @@ def run(args):
 
     if grid_result is not None:
         model, svr = grid_result.camera_model, grid_result.svr
+        covariance = grid_result.parameter_covariance
         summary['rms_px'] = grid_result.comparison['svr']['holdout_rms_px']
         summary['rms_source'] = 'grid hold-out, SVR'
     else:
         model, svr = checker_result.camera_model, None
+        covariance = checker_result.parameter_covariance
         summary['rms_px'] = checker_result.rms_px
         summary['rms_source'] = 'checkerboard reprojection'
     if checker_result is not None:
@@ -370,6 +372,11 @@ def run(args):
     summary['model'] = model.to_dict()['model']
     summary['camera_model'] = model.to_dict()
     print('\n== radius->angle model: %r' % model)
+    if covariance is not None:
+        from omni_calib.calibration_uncertainty import PixelUncertainty
+        std = PixelUncertainty(model, covariance).parameter_std
+        print('its parameter standard deviations (written with their covariance): %s'
+              % ', '.join('%s %.3g' % item for item in std.items()))
 
     from omni_common.plain_data import to_plain
     figures = to_plain({k: v for k, v in summary.items() if k not in ('views',)})
@@ -377,7 +384,7 @@ def run(args):
                      figures={'rms_px': figures['rms_px'], 'rms_source': figures['rms_source'],
                               'grid': figures.get('grid'), 'model': summary['model'],
                               **_checkerboard_figures(checker_result)},
-                     overwrite=args.force)
+                     overwrite=args.force, covariance=covariance)
     print('wrote %s' % args.out)
     if args.json:
         with open(args.json, 'w') as stream:

@@ -19,10 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from omni_calib.calibration_uncertainty import family_of, parameter_covariance
 from omni_calib.fisheye_model import MAX_INCIDENCE_RAD
 from omni_calib.grid_points import detect_grid_points
 from omni_calib.lens_centre import estimate_lens_centre
-from omni_calib.model_fit import fit_equidistant, fit_fisheye_model, fit_opencv_fisheye
+from omni_calib.model_fit import (fit_equidistant, fit_fisheye_model, fit_opencv_fisheye,
+                                  project_radial)
 from omni_calib.svr_mapping import fit_svr_mapping
 from omni_calib.targets import ideal_equidistant, incidence, rays_from_ideal
 
@@ -41,6 +43,7 @@ class GridCalibration:
     lens_centre: object = None      # LensCentre or None
     points: dict = field(default_factory=dict)
     comparison: dict = field(default_factory=dict)
+    parameter_covariance: object = None   # (7, 7) over camera_model's (f, cx, cy, k1..k4)
 
 
 def _progress(progress, message):
@@ -96,6 +99,9 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
     camera_model, _ = fit_fisheye_model(pixels[train], rays[train], n_k=4,
                                         initial=detection['guide_params'][:3], width=width,
                                         height=height, max_incidence=MAX_INCIDENCE_RAD)
+    covariance = parameter_covariance(
+        lambda params: (project_radial(params, rays[train]) - pixels[train]).ravel(),
+        family_of(camera_model).params_from_model(camera_model))
     if lens_centre is not None:
         centre = lens_centre.centre
     else:
@@ -168,7 +174,8 @@ def calibrate_grid(grid_image, cylinder_image=None, rig=None, holdout_fraction=0
     comparison['max_incidence_deg'] = float(np.degrees(incidence(rays).max()))
     points = {'image_points': pixels, 'target_points': targets, 'train': train, 'test': test,
               'holdout_errors': errors, 'exact_errors': exact_errors}
-    return GridCalibration(camera_model, svr, opencv, equidistant, lens_centre, points, comparison)
+    return GridCalibration(camera_model, svr, opencv, equidistant, lens_centre, points, comparison,
+                           covariance)
 
 
 def comparison_table(comparison):

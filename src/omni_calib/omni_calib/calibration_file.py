@@ -10,6 +10,8 @@ Layout (``schema_version: 3``; versions 1 and 2, odd-polynomial only, still load
                    max_incidence_deg}          # the radius->incidence model (FisheyeModel)
               or {model: double_sphere, fx, fy, cx, cy, xi, alpha, width, height,
                   max_incidence_deg}           # DoubleSphereModel (checkerboard calibration)
+    camera_model_covariance: {parameters: [...], matrix: [[...]]}  # optional, the fit's
+                                               # (omni_calib.calibration_uncertainty)
     lens_centre: {cx, cy, sigma_px: [sx, sy], n_lines, ...}     # optional, from the cylinder
     svr: {arrays: NAME.npz, f_ideal, ideal_centre: [x, y]}    # optional, SVR as plain arrays
     figures: {...}                                             # what the calibration measured
@@ -25,6 +27,8 @@ import os
 import numpy as np
 import yaml
 
+from omni_calib.calibration_uncertainty import SECTION as COVARIANCE_SECTION
+from omni_calib.calibration_uncertainty import covariance_section, validate_covariance_section
 from omni_calib.double_sphere import MODEL_NAME as DOUBLE_SPHERE, DoubleSphereModel
 from omni_calib.fisheye_model import FisheyeModel
 from omni_common.plain_data import to_plain
@@ -49,8 +53,12 @@ def npz_path_for(path):
 
 
 def save_calibration(path, camera_model, svr=None, lens_centre=None,
-                     figures=None, overwrite=False):
-    """Write the YAML (and the .npz when there is an SVR). Refuses to replace files unless told."""
+                     figures=None, overwrite=False, covariance=None):
+    """
+    Write the YAML (and the .npz when there is an SVR). Refuses to replace files unless told.
+
+    ``covariance``: the (n, n) covariance of ``camera_model``'s parameters, when the fit knows it.
+    """
     npz_path = npz_path_for(path) if svr is not None else None
     for target in filter(None, (path, npz_path)):
         if os.path.exists(target) and not overwrite:
@@ -59,6 +67,8 @@ def save_calibration(path, camera_model, svr=None, lens_centre=None,
     document = {'schema_version': SCHEMA_VERSION, 'kind': KIND,
                 'created': now.isoformat(timespec='seconds'),
                 'camera_model': camera_model.to_dict()}
+    if covariance is not None:
+        document[COVARIANCE_SECTION] = covariance_section(camera_model, covariance)
     if lens_centre is not None:
         document['lens_centre'] = lens_centre
     if svr is not None:
@@ -74,8 +84,10 @@ def save_calibration(path, camera_model, svr=None, lens_centre=None,
 
 
 class Calibration:
-    def __init__(self, camera_model, svr=None, lens_centre=None, figures=None, document=None):
+    def __init__(self, camera_model, svr=None, lens_centre=None, figures=None, document=None,
+                 uncertainty=None):
         self.camera_model = camera_model
+        self.uncertainty = uncertainty      # PixelUncertainty, or None when the file has none
         self.svr = svr
         self.lens_centre = lens_centre
         self.figures = figures or {}
@@ -223,12 +235,19 @@ def load_calibration(path, load_svr=True):
         raise CalibrationFileError('%s: missing section camera_model' % path)
     try:
         model = validate_camera_model(document['camera_model'])
+        uncertainty = None
+        if document.get(COVARIANCE_SECTION) is not None:
+            try:
+                uncertainty = validate_covariance_section(document[COVARIANCE_SECTION], model)
+            except ValueError as exc:
+                raise CalibrationFileError(str(exc)) from None
         svr = None
         if load_svr and document.get('svr') is not None:
             svr = _load_svr(document['svr'], path)
     except CalibrationFileError as exc:
         raise CalibrationFileError('%s: %s' % (path, exc)) from None
-    return Calibration(model, svr, document.get('lens_centre'), document.get('figures'), document)
+    return Calibration(model, svr, document.get('lens_centre'), document.get('figures'), document,
+                       uncertainty)
 
 
 def load_camera_model(path):

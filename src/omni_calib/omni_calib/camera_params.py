@@ -8,7 +8,7 @@ import math
 
 from omni_common.params import ParameterError, ParamSpec
 
-from omni_calib.calibration_file import load_camera_model
+from omni_calib.calibration_file import load_calibration, load_camera_model
 from omni_calib.fisheye_model import FULL_FIELD_DEG, NOMINAL_LENS, FisheyeModel
 
 CAMERA_PARAMETERS = [
@@ -40,6 +40,25 @@ def camera_model_from_parameters(values):
                             math.radians(values.camera_max_incidence_deg))
     except (OSError, ValueError) as exc:
         raise ParameterError('camera model: %s' % ' '.join(str(exc).split())) from None
+
+
+def calibration_uncertainty_from_parameters(values):
+    """
+    Return the CovarianceGrid of the calibration file's parameter covariance, or None.
+
+    None for the nominal lens and for a file that does not record a covariance.
+    """
+    from omni_calib.calibration_uncertainty import CovarianceGrid
+    if not values.calibration_file:
+        return None
+    try:
+        calibration = load_calibration(values.calibration_file, load_svr=False)
+    except (OSError, ValueError) as exc:
+        raise ParameterError('camera model: %s' % ' '.join(str(exc).split())) from None
+    if calibration.uncertainty is None:
+        return None
+    model = calibration.camera_model
+    return CovarianceGrid(calibration.uncertainty, model.width, model.height)
 
 
 def image_size_mismatch(model, width, height):

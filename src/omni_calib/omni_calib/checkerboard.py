@@ -169,6 +169,7 @@ class BundleFit:
     errors: np.ndarray       # (n,) px, per corner
     per_view: np.ndarray     # (V,) RMS px
     lens_std: np.ndarray = None
+    lens_covariance: np.ndarray = None   # (n_lens, n_lens), the board poses marginalised
 
     @property
     def rms(self):
@@ -222,7 +223,8 @@ def bundle(family, views, lens, poses, loss='soft_l1', f_scale=None, lens_std=Fa
         dof = max(len(fun) - len(x0), 1)
         variance = float(np.sum(fun ** 2)) / dof
         covariance = np.linalg.pinv(normal) * variance
-        fit.lens_std = np.sqrt(np.maximum(np.diag(covariance)[:n_lens], 0.0))
+        fit.lens_covariance = covariance[:n_lens, :n_lens]
+        fit.lens_std = np.sqrt(np.maximum(np.diag(fit.lens_covariance), 0.0))
     return fit
 
 
@@ -377,6 +379,7 @@ class CheckerboardCalibration:
     per_view_holdout_rms: dict = field(default_factory=dict)
     families: dict = field(default_factory=dict)   # family name -> figures
     parameter_std: dict = field(default_factory=dict)
+    parameter_covariance: np.ndarray = None         # over the chosen family's parameters
     corners: str = ''                               # which corner set: 'saddle' or 'detector'
 
     def summary(self):
@@ -566,4 +569,4 @@ def calibrate_views(views, width, height, centre=None, n_k=4,
         families={n: {'rms_px': r.fit.rms, 'holdout_rms_px': r.holdout_rms}
                   for n, r in results.items()},
         parameter_std=dict(zip(result.family.parameter_names, map(float, result.fit.lens_std))),
-        corners=corners)
+        parameter_covariance=result.fit.lens_covariance, corners=corners)

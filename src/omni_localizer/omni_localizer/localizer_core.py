@@ -12,7 +12,8 @@ from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
+from omni_calib.camera_params import (CAMERA_PARAMETERS, calibration_uncertainty_from_parameters,
+                                      camera_model_from_parameters)
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_common.stamps import NS_PER_S, STAMP_PARAMETERS
@@ -133,6 +134,7 @@ class LocalizerCore:
         # trackers' confidence by (beacon, image stamp), from their status messages
         self.confidence = OrderedDict()
         self.camera_model = camera_model_from_parameters(values)
+        self.calibration_uncertainty = calibration_uncertainty_from_parameters(values)
         self.lens = ScalarLens.for_model(self.camera_model)
         self.sync = TrackSynchronizer(self.names, values.sync_timeout, values.sync_max_pending)
         self.poses_published = 0
@@ -151,12 +153,15 @@ class LocalizerCore:
 
         The pixel covariance the solver gets is ``track_covariance_scale`` x the tracker's plus
         (``pixel_sigma_per_acceleration`` x a)^2, a the beacon's image acceleration (px/s^2)
-        from this track's ``pixel_velocity`` (px/s) and the beacon's previous track.
+        from this track's ``pixel_velocity`` (px/s) and the beacon's previous track, plus the
+        calibration's parameter uncertainty at the pixel when the calibration file records it.
         """
         blur = self.values.pixel_sigma_per_acceleration * self._acceleration(
             name, stamp_ns, pixel_velocity)
         pixel_cov = np.asarray(pixel_cov, dtype=float) * self.values.track_covariance_scale \
             + np.eye(2) * blur ** 2
+        if self.calibration_uncertainty is not None:
+            pixel_cov = pixel_cov + self.calibration_uncertainty.at(*map(float, pixel))
         if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
             return self.flush(now)
         return []

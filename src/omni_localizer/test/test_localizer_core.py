@@ -101,3 +101,29 @@ def test_a_beacons_image_acceleration_widens_its_pixel_covariance():
     assert localizer.on_track('b', step // 2, pixels[1], COV, 0.0, (900.0, 0.0)) == []
     (older,) = localizer.on_track('a', step // 2, pixels[0], COV, 0.0, None)
     assert np.allclose(older.frame.pixel_cov[:, 0, 0], 0.04)
+
+
+def test_the_calibrations_uncertainty_joins_the_pixel_covariance(tmp_path):
+    """A calibration file with a parameter covariance adds its pixel covariance to each track."""
+    from omni_calib.calibration_file import save_calibration
+    from omni_calib.calibration_uncertainty import PixelUncertainty
+    model = lens_model()
+    covariance = np.diag([0.03, 0.02, 0.02] + [4e-4] * len(model.k)) ** 2
+    path = str(tmp_path / 'lens.yaml')
+    save_calibration(path, model, covariance=covariance)
+    localizer = core(calibration_file=path, track_covariance_scale=1.0, motion_gap=0.0)
+    plain = core(track_covariance_scale=1.0, motion_gap=0.0)
+    pixels = render_pixels(model, POSES[:1])[0]
+    for node in (localizer, plain):
+        node.on_track('a', 0, pixels[0], COV, 0.0)
+    (with_calibration,) = localizer.on_track('b', 0, pixels[1], COV, 0.0)
+    (without,) = plain.on_track('b', 0, pixels[1], COV, 0.0)
+    added = with_calibration.frame.pixel_cov - without.frame.pixel_cov
+    expected = PixelUncertainty(model, covariance).covariance_at(pixels)
+    np.testing.assert_allclose(added, expected, rtol=0.02, atol=1e-3 * np.abs(expected).max())
+    assert np.all(np.linalg.eigvalsh(expected) > 0)
+    # the pose it gives is as before (exact pixels), only less sure
+    sure, unsure = without.result, with_calibration.result
+    assert sure.ok and unsure.ok
+    assert np.allclose([unsure.x, unsure.y, unsure.yaw], [sure.x, sure.y, sure.yaw], atol=1e-6)
+    assert np.all(np.diag(unsure.cov) > np.diag(sure.cov))
