@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from omni_calib.fisheye_model import MAX_INCIDENCE_RAD
+from omni_calib.fisheye_model import MAX_INCIDENCE_RAD, model_from_mapping
 
 MODEL_NAME = 'double_sphere'
 
@@ -131,18 +131,12 @@ class DoubleSphereModel:
     @classmethod
     def from_dict(cls, data):
         """Build from a plain mapping (as stored in YAML); raises ValueError on bad content."""
-        if not isinstance(data, dict):
-            raise ValueError('camera model must be a mapping, got %s' % type(data).__name__)
-        try:
-            return cls(float(data['fx']), float(data['fy']), float(data['cx']),
-                       float(data['cy']), float(data['xi']), float(data['alpha']),
-                       width=int(data.get('width', 800)), height=int(data.get('height', 800)),
-                       max_incidence=math.radians(float(
-                           data.get('max_incidence_deg', math.degrees(MAX_INCIDENCE_RAD)))))
-        except KeyError as exc:
-            raise ValueError('camera model lacks required field %s' % exc) from None
-        except (TypeError, ValueError) as exc:
-            raise ValueError('camera model has a malformed field: %s' % exc) from None
+        return model_from_mapping(data, lambda: cls(
+            float(data['fx']), float(data['fy']), float(data['cx']), float(data['cy']),
+            float(data['xi']), float(data['alpha']),
+            width=int(data.get('width', 800)), height=int(data.get('height', 800)),
+            max_incidence=math.radians(float(
+                data.get('max_incidence_deg', math.degrees(MAX_INCIDENCE_RAD))))))
 
     def __repr__(self):
         """Short parameter listing."""

@@ -38,6 +38,22 @@ def optical_to_base(vectors):
     return np.asarray(vectors, dtype=float) @ BASE_FROM_OPTICAL.T
 
 
+def model_from_mapping(data, build):
+    """
+    Return ``build()``, a camera model read from the plain mapping ``data``.
+
+    One ValueError wording for every model family: not a mapping, a missing or malformed field.
+    """
+    if not isinstance(data, dict):
+        raise ValueError('camera model must be a mapping, got %s' % type(data).__name__)
+    try:
+        return build()
+    except KeyError as exc:
+        raise ValueError('camera model lacks required field %s' % exc) from None
+    except (TypeError, ValueError) as exc:
+        raise ValueError('camera model has a malformed field: %s' % exc) from None
+
+
 class FisheyeModel:
     """
     Vectorised ray <-> pixel mapping for an upward fisheye lens.
@@ -143,18 +159,12 @@ class FisheyeModel:
     @classmethod
     def from_dict(cls, data):
         """Build from a plain mapping (as stored in YAML); raises ValueError on bad content."""
-        if not isinstance(data, dict):
-            raise ValueError('camera model must be a mapping, got %s' % type(data).__name__)
-        try:
-            return cls(f=float(data['f']), cx=float(data['cx']), cy=float(data['cy']),
-                       k=[float(c) for c in data.get('k', [])],
-                       width=int(data.get('width', 800)), height=int(data.get('height', 800)),
-                       max_incidence=math.radians(float(data.get('max_incidence_deg',
-                                                                 FULL_FIELD_DEG / 2))))
-        except KeyError as exc:
-            raise ValueError('camera model lacks required field %s' % exc) from None
-        except (TypeError, ValueError) as exc:
-            raise ValueError('camera model has a malformed field: %s' % exc) from None
+        return model_from_mapping(data, lambda: cls(
+            f=float(data['f']), cx=float(data['cx']), cy=float(data['cy']),
+            k=[float(c) for c in data.get('k', [])],
+            width=int(data.get('width', 800)), height=int(data.get('height', 800)),
+            max_incidence=math.radians(float(data.get('max_incidence_deg',
+                                                      FULL_FIELD_DEG / 2)))))
 
     def __repr__(self):
         return 'FisheyeModel(f=%.4f, cx=%.4f, cy=%.4f, k=%s, %dx%d)' % (
