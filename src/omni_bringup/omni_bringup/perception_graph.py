@@ -11,9 +11,15 @@ same parameter files apply: a file's section per node name, ``/**`` for all; ``-
 command line sets a parameter of every node that declares it. Each node behaves as in its own
 process (topics, QoS, diagnostics, SIGINT: exit 0 after every node's last output), with two
 differences: the image is taken and deserialised once per process and handed to every node
-that wants it (omni_common.shared_image), and a MultiThreadedExecutor runs the nodes in
-parallel, each node's callbacks one at a time. Each node's diagnostics also carry
-``callback_cpu_ms``, the CPU its callbacks used (thread time), for throughput_bench.
+that wants it (omni_common.shared_image: its subscription is on a node of its own,
+``perception_graph``), and each node runs on an executor of its own in a thread of its own
+(omni_common.node_main.run_nodes), so the nodes work in parallel, each node's callbacks one at
+a time, and no executor waits on another node's entities; the nodes' QoS event handlers wait
+on a node of their own, ``perception_graph_events`` (EventHandlerHost). Neither of those two has
+parameter services. ``--threads N``: one MultiThreadedExecutor of N workers
+for all the nodes instead, as before (for comparison).
+Each node's diagnostics also carry ``callback_cpu_ms``, the CPU its callbacks used (thread
+time), for throughput_bench.
 """
 import argparse
 import functools
@@ -24,6 +30,8 @@ import threading
 import time
 
 PROGRAM = 'perception_graph'
+EVENTS_NODE = PROGRAM + '_events'   # holds the nodes' QoS event handlers (EventHandlerHost)
+EVENTS_POLL_PERIOD_S = 0.5          # how often their incompatible QoS / type events are read
 
 
 def node_class(component):
@@ -76,10 +84,21 @@ class CallbackClock:
 
 
 def build_nodes(graph_nodes, nodes):
-    """Create ``graph_nodes`` in order, appending each to ``nodes``; one shared image source."""
+    """Create the image and event hosts, then ``graph_nodes`` in order, appending to ``nodes``."""
+    import rclpy
+    from omni_common.node_main import POLL_ATTRIBUTE
     from omni_common.qos import SENSOR_QOS
     from omni_common.shared_image import SharedImages
-    images = SharedImages(SENSOR_QOS)
+    host = rclpy.create_node(PROGRAM, start_parameter_services=False, enable_rosout=False)
+    nodes.append(host)
+    images = SharedImages(SENSOR_QOS, host)
+    events = rclpy.create_node(EVENTS_NODE, start_parameter_services=False,
+                               enable_rosout=False)
+    nodes.append(events)
+    handlers = EventHandlerHost(events)
+    events.close = handlers.give_back    # run_nodes closes it before the graph's nodes
+    # polled, not waited on: a wait on the handlers wakes on every message of their entities
+    setattr(events, POLL_ATTRIBUTE, EVENTS_POLL_PERIOD_S)
     for spec in graph_nodes:
         cls = node_class(spec.component)
         options = {'cli_args': node_arguments(spec)}
@@ -88,7 +107,48 @@ def build_nodes(graph_nodes, nodes):
         node = cls(**options)
         nodes.append(node)
         CallbackClock(node).wrap_all()
+        handlers.adopt(node)
     return images
+
+
+class EventHandlerHost:
+    """
+    The nodes' QoS event handlers (waitables), kept on a node of their own instead.
+
+    rclpy gives every publisher and subscription handlers for incompatible QoS and types
+    (they log a warning). They rarely fire, but a wait set that holds them wakes on every
+    message their publisher sends or subscription receives (Fast DDS status conditions), and
+    the executor then checks them all in Python: about two dozen per node, a dozen messages a
+    frame, more CPU than the nodes' own work. On a node of their own that run_nodes polls
+    every EVENTS_POLL_PERIOD_S (``poll_period_s``) they still log, under their node's logger,
+    at most that late, and cost next to nothing. ``give_back()`` returns them before the nodes
+    are destroyed (a node destroying a publisher removes its handlers from its own waitables).
+    """
+
+    def __init__(self, host):
+        """Keep the handlers on ``host``, in a callback group of their own."""
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        self.host = host
+        self.group = ReentrantCallbackGroup()
+        self.adopted = []          # (node, handler, its own callback group)
+
+    def adopt(self, node):
+        """Move ``node``'s event handlers to the host."""
+        from rclpy.event_handler import EventHandler
+        for handler in [w for w in node.waitables if isinstance(w, EventHandler)]:
+            node.remove_waitable(handler)
+            self.adopted.append((node, handler, handler.callback_group))
+            handler.callback_group = self.group
+            self.group.add_entity(handler)
+            self.host.add_waitable(handler)
+
+    def give_back(self):
+        """Return every handler to its node (once the executors have stopped)."""
+        for node, handler, group in self.adopted:
+            self.host.remove_waitable(handler)
+            handler.callback_group = group
+            node.add_waitable(handler)
+        self.adopted = []
 
 
 def parse_args(argv):
@@ -97,8 +157,8 @@ def parse_args(argv):
     parser.add_argument('--with-rectifier', default='false', choices=('true', 'false'),
                         help='also run the rectifier in this process')
     parser.add_argument('--threads', type=int, default=None,
-                        help='executor worker threads (default: one per node and one for the '
-                        'shared image subscription)')
+                        help='all nodes on one MultiThreadedExecutor with this many workers '
+                        '(default: an executor and a thread per node)')
     args = parser.parse_args(argv)
     if args.threads is not None and args.threads < 1:
         parser.error('--threads must be at least 1')
@@ -120,10 +180,9 @@ def main(args=None):
             own.append(arg)
     options = parse_args(own)
     nodes = graph.perception_nodes(**{graph.WITH_RECTIFIER: options.with_rectifier == 'true'})
-    # A thread per node: with one per core (rclpy's default) a node busy on a frame holds up
-    # the image subscription and the others, and at 30 Hz most frames were lost (README).
-    threads = options.threads or len(nodes) + 1
-    return run_nodes(lambda built: build_nodes(nodes, built), argv, threads=threads)
+    # An executor per node: one shared by all rebuilt its wait set over every node's entities
+    # for each callback, 15-20 ms a frame (README "Throughput").
+    return run_nodes(lambda built: build_nodes(nodes, built), argv, threads=options.threads)
 
 
 if __name__ == '__main__':

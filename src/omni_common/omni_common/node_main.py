@@ -16,7 +16,8 @@ The one main() of every node executable: arguments checked, clean stop, last out
   output (zero velocity) while the context still works, and its publishers are flushed.
 
 ``run_nodes(factory)`` does the same for several nodes in one process (the single-process
-perception graph, omni_bringup.perception_graph) on a MultiThreadedExecutor.
+perception graph, omni_bringup.perception_graph): each node on a SingleThreadedExecutor of its
+own in a thread of its own (or, with ``threads``, all on one MultiThreadedExecutor).
 """
 import difflib
 import os
@@ -191,7 +192,7 @@ class _SignalWatcher:
 
     def __init__(self):
         self.stop = threading.Event()
-        self._guard = None
+        self._guards = []
         read_end, write_end = os.pipe()
         os.set_blocking(write_end, False)
         for number in STOP_SIGNALS:
@@ -203,18 +204,24 @@ class _SignalWatcher:
                          daemon=True).start()
 
     def attach(self, node):
-        self._guard = node.create_guard_condition(lambda: None)
+        """Wake ``node``'s executor on the stop (a guard condition of the node's own)."""
+        guard = node.create_guard_condition(lambda: None)
+        self._guards.append(guard)
         if self.stop.is_set():
-            self._guard.trigger()
+            guard.trigger()
+
+    def wake(self):
+        """Set ``stop`` and wake every attached node's executor."""
+        self.stop.set()
+        for guard in list(self._guards):
+            guard.trigger()
 
     def _wait(self, read_end):
         while True:
             received = os.read(read_end, 1)
             if received and received[0] in STOP_SIGNALS:
                 break
-        self.stop.set()
-        if self._guard is not None:
-            self._guard.trigger()
+        self.wake()
 
 
 def _flush(node):
@@ -245,15 +252,16 @@ def run_nodes(nodes_factory, args=None, threads=None):
     """
     Run in one process the nodes ``nodes_factory(nodes)`` appends to ``nodes``; as run_node.
 
-    One node: a SingleThreadedExecutor (what every node executable runs). Several (the
-    single-process perception graph): a MultiThreadedExecutor with ``threads`` workers (None:
-    one per core); each node's callbacks stay in its own mutually exclusive group, so a node
-    sees one callback at a time while the nodes work in parallel. Every node is checked for
-    unmatched overrides and closed (``close()``, publishers flushed) at the stop, in order.
+    Each node runs on a SingleThreadedExecutor of its own, in a thread of its own (one node:
+    the main thread), so a node sees one callback at a time while the nodes work in parallel,
+    and each executor waits on its own node's entities only: an executor shared by several
+    nodes rebuilds its wait set over all their entities for every callback it hands out, which
+    in the single-process perception graph cost more CPU than the nodes' own work. With
+    ``threads`` the nodes share one MultiThreadedExecutor of that many workers instead (each
+    node's callbacks in its own mutually exclusive group). Every node is checked for unmatched
+    overrides and closed (``close()``, publishers flushed) at the stop, in order.
     """
     import rclpy
-    from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
-                                 SingleThreadedExecutor)
     from rclpy.signals import SignalHandlerOptions
 
     argv = list(sys.argv if args is None else args)
@@ -283,39 +291,99 @@ def run_nodes(nodes_factory, args=None, threads=None):
             node.destroy_node()
         rclpy.try_shutdown()
         return _fail(prog, exc)
-    executor = SingleThreadedExecutor() if len(nodes) == 1 \
-        else MultiThreadedExecutor(num_threads=threads)
+    executors = _executors(nodes, threads)
     for node in nodes:
-        executor.add_node(node)
-    watcher.attach(nodes[0])
+        watcher.attach(node)
+    failures = []
+    workers = [threading.Thread(target=_spin, args=(executor, watcher, failures),
+                                name='executor-%d' % i, daemon=True)
+               for i, executor in enumerate(executors[1:], 1)]
     try:
-        while not watcher.stop.is_set() and rclpy.ok():
-            executor.spin_once()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        for worker in workers:
+            worker.start()
+        _spin(executors[0], watcher, failures)
     finally:
-        _stop(executor, nodes)
+        watcher.wake()
+        for worker in workers:
+            worker.join()
+        _stop(executors, nodes)
         rclpy.try_shutdown()
+    if failures:
+        # a node's callback failed (its traceback follows): as a node process would, fail
+        raise failures[0]
     return 0
 
 
-def _stop(executor, nodes):
-    if len(nodes) > 1:
-        # Callbacks handed to the worker threads before the stop finish first: rclpy's
-        # shutdown() does not wait for them, and one still running when it destroys the
-        # executor's guard condition fails on it ("exception was never retrieved"). The pool
-        # is the MultiThreadedExecutor's own, not public API: looked up.
-        pool = getattr(executor, '_executor', None)
-        if pool is not None:
-            pool.shutdown(wait=True)
-        executor.shutdown(timeout_sec=FLUSH_TIMEOUT_S)
+def _executors(nodes, threads):
+    """Return the executors, the first for the main thread: one per node, or one shared."""
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    if threads is not None and len(nodes) > 1:
+        executors = [MultiThreadedExecutor(num_threads=threads)]
+        for node in nodes:
+            executors[0].add_node(node)
+        return executors
+    executors = []
+    for node in nodes:
+        executors.append(SingleThreadedExecutor())
+        executors[-1].add_node(node)
+    return executors
+
+
+POLL_ATTRIBUTE = 'poll_period_s'
+
+
+def _spin(executor, watcher, failures):
+    """
+    Spin ``executor`` until the stop (which wakes it), rclpy's shutdown or a failure.
+
+    A node with a ``poll_period_s`` attribute is polled that often instead of waited on: its
+    executor takes what is ready then, without waiting (perception_graph's QoS event handlers,
+    whose wait would wake on every message of their publishers and subscriptions).
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    periods = [getattr(node, POLL_ATTRIBUTE, None) for node in executor.get_nodes()]
+    period = periods[0] if len(periods) == 1 else None
+    try:
+        while not watcher.stop.is_set() and rclpy.ok():
+            if period is None:
+                executor.spin_once()
+            else:
+                executor.spin_once(timeout_sec=0)
+                watcher.stop.wait(period)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: B902 - a node's error stops every node of the process
+        failures.append(exc)
+    finally:
+        watcher.wake()
+
+
+def _stop(executors, nodes):
+    for executor in executors:
+        if isinstance(executor, _multi_threaded()):
+            # Callbacks handed to the worker threads before the stop finish first: rclpy's
+            # shutdown() does not wait for them, and one still running when it destroys the
+            # executor's guard condition fails on it ("exception was never retrieved"). The
+            # pool is the MultiThreadedExecutor's own, not public API: looked up.
+            pool = getattr(executor, '_executor', None)
+            if pool is not None:
+                pool.shutdown(wait=True)
+            executor.shutdown(timeout_sec=FLUSH_TIMEOUT_S)
     for node in nodes:
         close = getattr(node, 'close', None)
         if callable(close):
             close()
     for node in nodes:
         _flush(node)
+    for executor in executors:
+        if not isinstance(executor, _multi_threaded()):
+            for node in executor.get_nodes():
+                executor.remove_node(node)
     for node in nodes:
-        if len(nodes) == 1:
-            executor.remove_node(node)
         node.destroy_node()
+
+
+def _multi_threaded():
+    from rclpy.executors import MultiThreadedExecutor
+    return MultiThreadedExecutor

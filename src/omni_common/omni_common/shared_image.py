@@ -7,8 +7,10 @@ trackers and the rectifier would otherwise each take and deserialise their own c
 one subscription per topic; each message it takes is handed, as the same object, to a mailbox
 per node that behaves like that node's own subscription queue would (keep-last, the node's
 depth: the detector keeps only the newest frame), and the node's callback runs from a guard
-condition in the node's own callback group, so under a MultiThreadedExecutor the nodes work on
-the frame in parallel and each node still sees its callbacks one at a time. The message info
+condition of the node's own, so with an executor per node (omni_common.node_main.run_nodes)
+the nodes work on the frame in parallel and each node still sees its callbacks one at a time.
+The subscription lives on a host node of its own when one is given (the perception graph's,
+on an executor of its own: taking a frame never waits for a busy node). The message info
 (publisher sequence numbers) goes along, so the nodes' frame counters still see every frame a
 full mailbox pushed out.
 
@@ -57,10 +59,10 @@ class _Mailbox:
 class SharedImages:
     """Image subscriptions of one process, each fanned out to the nodes registered for it."""
 
-    def __init__(self, qos):
-        """Subscribe with ``qos`` on a topic's first use, from the first node that asks."""
+    def __init__(self, qos, node=None):
+        """Subscribe with ``qos`` on a topic's first use, on ``node`` (None: the first asking)."""
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-        self.node = None
+        self.node = node
         self.qos = qos
         # taking a frame never waits for a node that is busy with the previous one
         self.group = MutuallyExclusiveCallbackGroup()
