@@ -11,8 +11,9 @@ reference too (which is what makes the scale observable: a disk that is too smal
 pure). Reference adapts during stable tracking: q <- (1 - alpha) q + alpha p(estimate).
 Systematic resampling when the effective sample size falls below N/2.
 
-All particles' histograms come from one gather + one bincount over precomputed sample offsets;
-there is no Python loop over particles or pixels. No rclpy here.
+All particles' histograms (disks and rings) come from one gather + one bincount over
+precomputed sample offsets, with only the pixels the samples cover converted to bins; there is
+no Python loop over particles or pixels. No rclpy here.
 """
 from dataclasses import dataclass
 
@@ -92,6 +93,12 @@ def _disk_offsets(ring_radii, ring_counts):
 DISK_OFFSETS = _disk_offsets([0.0, 0.22, 0.44, 0.64, 0.82, 0.96], [1, 6, 12, 16, 22, 26])
 DISK_KERNEL = 1.0 - np.sum(DISK_OFFSETS ** 2, axis=1)           # Epanechnikov
 RING_OFFSETS = _disk_offsets([1.35, 1.6], [24, 28])
+# every sample of a region: its disk's, then its ring's, with their histogram weights
+SAMPLE_OFFSETS = np.concatenate([DISK_OFFSETS, RING_OFFSETS])
+SAMPLE_X = np.ascontiguousarray(SAMPLE_OFFSETS[:, 0])
+SAMPLE_Y = np.ascontiguousarray(SAMPLE_OFFSETS[:, 1])
+SAMPLE_WEIGHTS = np.concatenate([DISK_KERNEL, np.ones(len(RING_OFFSETS))])
+DISK_KERNEL_SUM = DISK_KERNEL.sum()
 
 
 @dataclass
@@ -114,6 +121,7 @@ class HsvHistogram:
         self.chromatic_bins = self.hue_bins * self.sat_bins
         self.n_bins = self.chromatic_bins + self.val_bins + 1
         self.outside_bin = self.n_bins - 1
+        self._slots, self._weights = {}, {}    # per region count: cached sample layout
 
     def bin_image(self, bgr):
         hsv = cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2HSV)
@@ -123,28 +131,60 @@ class HsvHistogram:
         chromatic = (hsv[..., 1] >= self.min_saturation) & (hsv[..., 2] >= self.min_value)
         return np.where(chromatic, h * self.sat_bins + s, self.chromatic_bins + v).astype(np.int32)
 
-    def histograms(self, bins, origin, centres, radii, offsets, kernel):
+    def region_histograms(self, bgr, centres, radii):
         """
-        (P, n_bins) normalised kernel-weighted histograms of P regions at once.
+        Disk and ring histograms (each (P, n_bins), normalised, kernel-weighted) of P regions.
 
-        ``bins``: bin image of a region of interest whose top-left pixel is ``origin`` (x, y) in
-        the full image; ``centres`` (P, 2) and ``radii`` (P,) in full-image px; samples falling
-        outside the region of interest count in the 'outside' bin.
+        ``centres`` (P, 2) and ``radii`` (P,) in full-image px. One gather and one bincount for
+        all of them: the sample points (DISK_OFFSETS then RING_OFFSETS, scaled by each radius)
+        are rounded to pixels, only the pixels they cover are converted to bins (a bin image
+        of their bounding box, the part off the image in the 'outside' bin), and each sample
+        adds its weight (DISK_KERNEL; 1 on the ring) to its region's histogram, in sample
+        order, so each bin sums the same terms in the same order as a histogram per region.
         """
         count = centres.shape[0]
-        xs = (np.rint(centres[:, None, 0] + radii[:, None] * offsets[None, :, 0]).astype(np.int64)
-              - origin[0])
-        ys = (np.rint(centres[:, None, 1] + radii[:, None] * offsets[None, :, 1]).astype(np.int64)
-              - origin[1])
-        height, width = bins.shape
-        inside = (xs >= 0) & (ys >= 0) & (xs < width) & (ys < height)
-        sample_bins = np.where(inside, bins[np.clip(ys, 0, height - 1), np.clip(xs, 0, width - 1)],
-                               self.outside_bin)
-        flat = (np.arange(count)[:, None] * self.n_bins + sample_bins).ravel()
-        weights = np.broadcast_to(kernel, sample_bins.shape).ravel()
-        hist = np.bincount(flat, weights=weights, minlength=count * self.n_bins).reshape(
-            count, self.n_bins)
-        return hist / kernel.sum()
+        height, width = bgr.shape[:2]
+        # samples off the image land one pixel beyond its border: all of them 'outside'
+        # contiguous columns: numpy broadcasts strided ones several times slower
+        radii = np.ascontiguousarray(radii, dtype=float)[:, None]
+        xs = np.ascontiguousarray(centres[:, 0], dtype=float)[:, None] + radii * SAMPLE_X
+        ys = np.ascontiguousarray(centres[:, 1], dtype=float)[:, None] + radii * SAMPLE_Y
+        np.rint(xs, out=xs)
+        np.rint(ys, out=ys)
+        xs = np.clip(xs, -1, width, out=xs).astype(np.intp)
+        ys = np.clip(ys, -1, height, out=ys).astype(np.intp)
+        x0, x1 = int(xs.min()), int(xs.max()) + 1
+        y0, y1 = int(ys.min()), int(ys.max()) + 1
+        bins = np.full((y1 - y0, x1 - x0), self.outside_bin, np.intp)
+        ix0, iy0, ix1, iy1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+        if ix1 > ix0 and iy1 > iy0:
+            bins[iy0 - y0:iy1 - y0, ix0 - x0:ix1 - x0] = self.bin_image(bgr[iy0:iy1, ix0:ix1])
+        xs -= x0
+        ys -= y0
+        ys *= x1 - x0
+        ys += xs
+        flat = bins.ravel()[ys]
+        flat += self._sample_slots(count)
+        hist = np.bincount(flat.ravel(), weights=self._sample_weights(count),
+                           minlength=count * 2 * self.n_bins).reshape(count, 2, self.n_bins)
+        return hist[:, 0] / DISK_KERNEL_SUM, hist[:, 1] / len(RING_OFFSETS)
+
+    def _sample_slots(self, count):
+        # (P, S): where each sample's bin goes in the flat (P, 2, n_bins) histograms
+        slots = self._slots.get(count)
+        if slots is None:
+            per_sample = np.where(np.arange(len(SAMPLE_OFFSETS)) < len(DISK_OFFSETS), 0,
+                                  self.n_bins)
+            slots = (np.arange(count)[:, None] * (2 * self.n_bins) + per_sample).astype(np.intp)
+            self._slots[count] = slots
+        return slots
+
+    def _sample_weights(self, count):
+        weights = self._weights.get(count)
+        if weights is None:
+            weights = np.tile(SAMPLE_WEIGHTS, count)
+            self._weights[count] = weights
+        return weights
 
 
 class ColourParticleFilter:
@@ -181,23 +221,8 @@ class ColourParticleFilter:
         self.reference = self.region_histograms(bgr, np.array([[u, v]]), np.array([radius]))[0][0]
 
     def region_histograms(self, bgr, centres, radii):
-        """Disk and ring histograms (each (P, n_bins)) for P regions, from one ROI conversion."""
-        height, width = bgr.shape[:2]
-        reach = float(np.max(radii)) * RING_OFFSETS[:, 0].max() + 2
-        x0 = int(np.clip(np.floor(centres[:, 0].min() - reach), 0, width))
-        x1 = int(np.clip(np.ceil(centres[:, 0].max() + reach) + 1, 0, width))
-        y0 = int(np.clip(np.floor(centres[:, 1].min() - reach), 0, height))
-        y1 = int(np.clip(np.ceil(centres[:, 1].max() + reach) + 1, 0, height))
-        if x1 - x0 < 1 or y1 - y0 < 1:
-            bins = np.full((1, 1), self.histogram.outside_bin, np.int32)
-            x0 = y0 = -10 ** 6  # everything lands outside
-        else:
-            bins = self.histogram.bin_image(bgr[y0:y1, x0:x1])
-        origin = (x0, y0)
-        disk = self.histogram.histograms(bins, origin, centres, radii, DISK_OFFSETS, DISK_KERNEL)
-        ring = self.histogram.histograms(bins, origin, centres, radii, RING_OFFSETS,
-                                         np.ones(len(RING_OFFSETS)))
-        return disk, ring
+        """Disk and ring histograms (each (P, n_bins)) for P regions (HsvHistogram)."""
+        return self.histogram.region_histograms(bgr, centres, radii)
 
     def predict(self, dt):
         cfg = self.config
