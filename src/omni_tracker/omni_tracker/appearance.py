@@ -71,6 +71,31 @@ class CentreMeasurement:
     covariance: np.ndarray  # 2x2 centre covariance estimate (px^2)
 
 
+PEAK_PERCENTILE = 99.5
+
+
+def high_percentile(values, percentile=PEAK_PERCENTILE):
+    """
+    Return ``float(np.percentile(values, percentile))`` (linear method) of a float32 array.
+
+    The same value, computed as numpy does it (the two order statistics around the virtual
+    index (n - 1) q, interpolated in float32 from the nearer one), without np.percentile's
+    generic machinery, which cost more than the rest of a centre measurement.
+    """
+    flat = np.asarray(values, dtype=np.float32).ravel()
+    virtual = (flat.size - 1) * (percentile / 100.0)
+    below = int(np.floor(virtual))
+    if below >= flat.size - 1:
+        return float(flat.max())
+    gamma = virtual - below
+    ordered = np.partition(flat, (below, below + 1))
+    low, high = ordered[below], ordered[below + 1]
+    difference = high - low
+    if gamma >= 0.5:
+        return float(high - difference * (1 - gamma))
+    return float(low + difference * gamma)
+
+
 def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5, min_area=3.0,
                    min_strength=0.25, _grow=2):
     """
@@ -93,7 +118,7 @@ def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5
     if x1c - x0c < 2 or y1c - y0c < 2:
         return None
     weights = appearance.membership(image[y0c:y1c, x0c:x1c])
-    peak = float(np.percentile(weights, 99.5)) if weights.size > 200 else float(weights.max())
+    peak = high_percentile(weights) if weights.size > 200 else float(weights.max())
     if peak < min_strength:
         return None
     core = (weights > gate_fraction * peak).astype(np.uint8)
@@ -103,8 +128,8 @@ def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5
     # Component nearest the guess: smallest distance from any of its pixels to (u, v).
     ys, xs = np.nonzero(labels)
     dist2 = (xs + x0c - u) ** 2 + (ys + y0c - v) ** 2
-    order = np.argsort(dist2, kind='stable')
-    chosen = labels[ys[order[0]], xs[order[0]]]
+    nearest = int(np.argmin(dist2))        # the first of the nearest, in row-major order
+    chosen = labels[ys[nearest], xs[nearest]]
     blob = (labels == chosen).astype(np.uint8)
     touches = ((blob[0].any() and y0c == y0) or (blob[-1].any() and y1c == y1)
                or (blob[:, 0].any() and x0c == x0) or (blob[:, -1].any() and x1c == x1))
@@ -117,7 +142,9 @@ def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5
     area = float(w.sum())
     if area < min_area:
         return None
-    grid_y, grid_x = np.mgrid[y0c:y1c, x0c:x1c]
+    # pixel coordinates as a row and a column: the products broadcast to the window
+    grid_x = np.arange(x0c, x1c)[None, :]
+    grid_y = np.arange(y0c, y1c)[:, None]
     cu = float((w * grid_x).sum() / area)
     cv = float((w * grid_y).sum() / area)
     du, dv = grid_x - cu, grid_y - cv
