@@ -15,6 +15,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
   <exec_depend>omni_calib</exec_depend>
   <exec_depend>omni_tracker</exec_depend>
   <exec_depend>omni_localizer</exec_depend>

@@ -17,7 +17,7 @@ that wants it (omni_common.shared_image: its subscription is on a node of its ow
 a time, and no executor waits on another node's entities; the nodes' QoS event handlers wait
 on a node of their own, ``perception_graph_events`` (EventHandlerHost). Neither of those two has
 parameter services. ``--threads N``: one MultiThreadedExecutor of N workers
-for all the nodes instead, as before (for comparison).
+for all the nodes instead, as before (for comparison). OpenCV runs without its thread pool.
 Each node's diagnostics also carry ``callback_cpu_ms``, the CPU its callbacks used (thread
 time), for throughput_bench.
 """
@@ -179,6 +179,11 @@ def main(args=None):
         elif not inside:
             own.append(arg)
     options = parse_args(own)
+    import cv2
+    # OpenCV's thread pool off: the nodes already work in parallel, each on small crops
+    # (blob labelling, dilation, colour conversion of a few hundred pixels), where waking the
+    # pool's threads cost more than the work (connectedComponents: 0.7 ms instead of 0.04)
+    cv2.setNumThreads(1)
     nodes = graph.perception_nodes(**{graph.WITH_RECTIFIER: options.with_rectifier == 'true'})
     # An executor per node: one shared by all rebuilt its wait set over every node's entities
     # for each callback, 15-20 ms a frame (README "Throughput").
