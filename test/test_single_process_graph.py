@@ -3,7 +3,7 @@ The single-process perception graph (issue 13.2) gives the multi-process graph's
 
 Both are started from omni_bringup.graph with the same parameter file: the detector, both
 trackers and the localizer once as a process each, once inside one ``perception_graph``
-process (one image subscription shared by the nodes, a MultiThreadedExecutor). The committed
+process (one image subscription shared by the nodes, an executor per node). The committed
 occlusion excerpt is replayed in lockstep into each; the /agv/pose messages must be
 byte-identical, every frame must get its outcome from the localizer, and the single process
 must stop on SIGINT with exit code 0.

@@ -84,3 +84,69 @@ def test_only_overrides_addressed_to_the_node_are_checked(tmp_path):
 def test_bad_arguments_are_refused_before_rcl(argv, message):
     with pytest.raises(ArgumentError, match=message):
         Overrides(['exe', '--ros-args'] + argv)
+
+
+def test_run_nodes_spins_each_node_on_its_own_thread_and_closes_them_all():
+    """Two nodes: each one's callbacks on a thread of its own; SIGTERM stops both, exit 0."""
+    import os
+    import signal
+    import threading
+
+    import rclpy
+    from omni_common.node_main import POLL_ATTRIBUTE, run_nodes
+
+    threads = {'first': set(), 'second': set(), 'polled': set()}
+    closed = []
+    stopping = threading.Event()
+
+    def factory(nodes):
+        for name in threads:
+            node = rclpy.create_node('run_nodes_' + name)
+            node.close = (lambda name=name: closed.append(name))
+            if name == 'polled':
+                setattr(node, POLL_ATTRIBUTE, 0.01)
+            node.create_timer(0.01, lambda name=name: tick(name))
+            nodes.append(node)
+
+    def tick(name):
+        threads[name].add(threading.get_ident())
+        if all(threads.values()) and not stopping.is_set():
+            stopping.set()
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        assert run_nodes(factory, ['run_nodes_test']) == 0
+    finally:
+        signal.set_wakeup_fd(-1)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    assert closed == list(threads)
+    (first,), (second,), (polled,) = threads.values()
+    assert len({first, second, polled}) == 3
+    assert first == threading.get_ident()      # the first node spins in the calling thread
+
+
+def test_a_failing_callback_stops_every_node_and_is_raised():
+    import signal
+    import rclpy
+    from omni_common.node_main import run_nodes
+
+    closed = []
+
+    def factory(nodes):
+        for name in ('quiet', 'failing'):
+            node = rclpy.create_node('run_nodes_' + name)
+            node.close = (lambda name=name: closed.append(name))
+            nodes.append(node)
+        nodes[1].create_timer(0.01, lambda: 1 / 0)
+
+    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with pytest.raises(ZeroDivisionError):
+            run_nodes(factory, ['run_nodes_test'])
+    finally:
+        signal.set_wakeup_fd(-1)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    assert closed == ['quiet', 'failing']

@@ -301,7 +301,8 @@ def parse_args(argv):
                         help='a process per node (multi), or one perception_graph (single)')
     parser.add_argument('--single-rates', nargs='*', type=float, default=[120.0], metavar='HZ',
                         help='further rates for the single-process graph only')
-    parser.add_argument('--threads', type=int, help="the single process's executor threads")
+    parser.add_argument('--threads', type=int, help='the single process on one shared '
+                        'MultiThreadedExecutor of N workers (default: an executor per node)')
     parser.add_argument('--json', help='write the runs here (JSON)')
     parser.add_argument('--log-dir', help='keep the node logs here')
     args = parser.parse_args(argv)
