@@ -135,8 +135,10 @@ def test_a_talking_graph_binds_only_loopback_and_sends_nothing_out(node_processe
     # discovery across processes works, and data flows from every node to another process
     assert spin_until(ros_node, probe.talked, 180), (probe.counts, probe.diagnostics,
                                                      node_processes.dump_logs())
-    assert {'/omni_replay', '/omni_record', '/image_stream',
-            '/dds_check_single/localizer'} <= node_names(ros_node)
+    # the one-process graph, started last, may still be starting its nodes: wait for them
+    expected = {'/omni_replay', '/omni_record', '/image_stream', '/dds_check_single/localizer'}
+    assert spin_until(ros_node, lambda: expected <= node_names(ros_node), 120), \
+        (sorted(node_names(ros_node)), node_processes.dump_logs())
     sockets = {name: udp_sockets(proc.pid) for name, proc in started.items()}
     sockets['test process'] = udp_sockets(os.getpid())
     assert all(sockets.values()), sockets  # every participant has its sockets: not vacuous
