@@ -513,6 +513,9 @@ def test_a_bag_replayed_twice_into_one_graph_gives_its_poses_twice(node_processe
 def test_a_tool_that_starts_the_graph_stops_it_on_sigint_with_exit_0(
         node_processes, ros_node, tmp_path):
     """bag_eval interrupted mid-replay: its nodes stop with it, exit 0, no traceback."""
+    # an earlier test's graph must have left, or its localizer would pass for this tool's
+    assert spin_until(ros_node, lambda: '/localizer' not in
+                      ros_node.get_fully_qualified_node_names(), 60), ros_node.get_node_names()
     tool = node_processes.start('omni_lab', 'bag_eval',
                                 [BAG, '--realtime', '--rate', '0.02', '--quiet',
                                  '--log-dir', str(tmp_path / 'logs')])
