@@ -9,9 +9,11 @@ per-node overrides; later entries win, as in launch_ros. No rclpy here.
 
 One feedback edge closes the perception loop: the detector and both trackers subscribe to the
 localizer's poses (``agv/pose``, relative, i.e. ``/agv/pose`` in the root namespace the graph runs
-in) and to the base driver's ``odom`` when it runs, and predict both beacons' pixels from them
-(omni_tracker.motion_prediction). FEEDBACK lists these edges; the offline graph
-(omni_bringup.offline_graph) hands its poses back the same way before the next frame.
+in), to its per-frame status (``/agv/pose_status``, with the frame's pose in it: a frame to
+predict waits for the previous frame's) and to the base driver's ``odom`` when it runs, and
+predict both beacons' pixels from them (omni_tracker.motion_prediction). FEEDBACK lists these
+edges; the offline graph (omni_bringup.offline_graph) hands its poses and statuses back the same
+way before the next frame.
 """
 import os
 from dataclasses import dataclass
@@ -73,6 +75,8 @@ NODES = (
 # (publisher node, topic relative to the graph's namespace, subscriber nodes): the feedback edges
 FEEDBACK = (
     ('localizer', 'agv/pose', ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b')),
+    ('localizer', '/agv/pose_status', ('beacon_detector', 'beacon_tracker_a',
+                                       'beacon_tracker_b')),
     ('base_driver', 'odom', ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b')),
 )
 

@@ -12,9 +12,9 @@ from omni_bringup import graph
 from omni_common.params import values_from_parameters
 from omni_common.stamps import ns_to_stamp
 from omni_localizer.localizer_core import LocalizerCore, PARAMETERS as LOCALIZER_PARAMETERS
-from omni_localizer.localizer_messages import (pose_message, status_confidence, status_state,
-                                               track_measurement, track_pixel_velocity,
-                                               TrackError)
+from omni_localizer.localizer_messages import (frame_status, pose_message, status_confidence,
+                                               status_state, track_measurement,
+                                               track_pixel_velocity, TrackError)
 from omni_tracker import tracker_core
 from omni_tracker.detector_core import PARAMS as DETECTOR_PARAMS
 from omni_tracker.pipeline import TrackingGraph
@@ -71,16 +71,21 @@ class OfflineGraph:
         """
         One frame through the whole graph.
 
-        The poses it gave go back to the detector and trackers (as agv/pose does live, before
-        the next frame in a lockstep replay): they predict the beacons' pixels from them.
+        What the localizer said goes back to the detector and trackers before the next frame,
+        as live: each pose (agv/pose) and each frame's status with the pose in it (what a live
+        node holds its next frame for, so it predicts from this frame's pose too), through the
+        same messages the localizer node publishes.
         """
         first = len(self.results)
         self.tracking.process(stamp_ns, bgr, frame_id)
+        map_frame = self.values.localizer.map_frame
         for frame_result in self.results[first:]:
+            pose = None
             if frame_result.ok:
-                self.tracking.on_robot_pose(pose_message(
-                    frame_result.result, ns_to_stamp(frame_result.stamp_ns),
-                    self.values.localizer.map_frame))
+                pose = pose_message(frame_result.result, ns_to_stamp(frame_result.stamp_ns),
+                                    map_frame)
+                self.tracking.on_robot_pose(pose)
+            self.tracking.on_localizer_status(frame_status(frame_result, map_frame, pose))
 
     def on_odometry(self, msg):
         """Take an odometry message (nav_msgs/Odometry), as the live nodes do from odom."""

@@ -191,11 +191,15 @@ def test_node_parameters_are_file_then_calibration_then_overrides(tmp_path):
 
 
 def test_the_feedback_edges_are_the_topics_the_predicting_nodes_subscribe():
+    from omni_common.frame_status import POSE_STATUS_TOPIC
     from omni_tracker.messages import ODOMETRY_TOPIC, ROBOT_POSE_TOPIC
     everything = {n.name for n in graph.graph_nodes(**{o: True for o in graph.OPTIONS})}
     topics = {}
     for publisher, topic, subscribers in graph.FEEDBACK:
         assert publisher in everything and set(subscribers) <= everything
-        assert not topic.startswith('/')           # relative: follows a namespaced graph
-        topics[publisher] = topic
-    assert topics == {'localizer': ROBOT_POSE_TOPIC, 'base_driver': ODOMETRY_TOPIC}
+        # relative: follows a namespaced graph; the per-frame statuses are absolute (the
+        # localizer publishes them there, the lockstep replay waits on them there)
+        assert not topic.startswith('/') or topic == POSE_STATUS_TOPIC
+        topics.setdefault(publisher, set()).add(topic)
+    assert topics == {'localizer': {ROBOT_POSE_TOPIC, POSE_STATUS_TOPIC},
+                      'base_driver': {ODOMETRY_TOPIC}}

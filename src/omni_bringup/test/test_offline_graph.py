@@ -142,6 +142,8 @@ def test_offline_and_live_give_identical_poses_on_the_occlusion_bag(node_process
                       and ros_node.count_publishers('/agv/pose') >= 1
                       # the pose feedback: detector, trackers and this probe
                       and ros_node.count_subscribers('/agv/pose') >= 2 + len(names)
+                      # their wait for the localizer's word: detector, trackers and this probe
+                      and ros_node.count_subscribers(POSE_STATUS_TOPIC) >= 2 + len(names)
                       and all(ros_node.count_subscribers('/omni/beacon_%s/detection' % n) >= 1
                               and ros_node.count_subscribers('/omni/beacon_%s/track' % n) >= 3
                               and ros_node.count_subscribers('/omni/beacon_%s/status' % n) >= 3

@@ -13,8 +13,8 @@ import threading
 from dataclasses import dataclass, field
 
 from omni_common.frame_status import (DETECTOR_STATUS_NAME, DETECTOR_STATUS_TOPIC,
-                                      POSE_STATUS_NAME, POSE_STATUS_TOPIC, TRACKER_STATUS_TOPIC,
-                                      status_values)
+                                      parse_pose_status, POSE_STATUS_TOPIC,
+                                      TRACKER_STATUS_TOPIC, status_values)
 
 TRACKING = 'tracking'
 # the state a tracker reports for a frame whose detection it could not start on (no beacon
@@ -140,13 +140,9 @@ class GraphGate:
         self._update(lambda: self.gate.on_detector(stamp_to_ns(msg.header.stamp), detected))
 
     def _on_localizer(self, msg):
-        from omni_common.stamps import stamp_to_ns
-        values = status_values(msg, POSE_STATUS_NAME) or {}
-        try:
-            beacons = int(values.get('beacons', '-1'))
-        except ValueError:
-            beacons = -1
-        self._update(lambda: self.gate.on_localizer(stamp_to_ns(msg.header.stamp), beacons))
+        parsed = parse_pose_status(msg)
+        if parsed is not None:
+            self._update(lambda: self.gate.on_localizer(parsed[0], parsed[2]))
 
     def expect(self, stamp_ns):
         """Call before publishing the frame stamped ``stamp_ns``."""

@@ -67,3 +67,21 @@ def test_a_refused_detection_is_an_answer_too():
     assert gate.missing() == ['localizer']
     gate.on_localizer(8, 1)
     assert gate.missing() == []
+
+
+def test_the_pose_status_round_trips_the_pose_and_refuses_garbage():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from omni_common.frame_status import (frame_status_message, parse_pose_status,
+                                          POSE_STATUS_NAME, pose_status_message)
+    from omni_common.stamps import ns_to_stamp
+    from std_msgs.msg import Header
+    header = Header(stamp=ns_to_stamp(5 * 10 ** 9 + 7))
+    pose = (0.1 + 0.2, -1.0 / 3.0, 3.141592653589793)
+    assert parse_pose_status(pose_status_message(header, 'ok', 2, pose)) == (
+        5 * 10 ** 9 + 7, 'ok', 2, pose)
+    assert parse_pose_status(pose_status_message(header, 'map', 2)) == (
+        5 * 10 ** 9 + 7, 'map', 2, None)
+    bad = frame_status_message(header, POSE_STATUS_NAME, DiagnosticStatus.OK, 'ok',
+                               result='ok', beacons='two', x='nan', y='1', yaw='0')
+    assert parse_pose_status(bad) == (5 * 10 ** 9 + 7, 'ok', -1, None)
+    assert parse_pose_status(DiagnosticArray()) is None

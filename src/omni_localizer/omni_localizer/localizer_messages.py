@@ -3,8 +3,9 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from omni_common.angles import set_yaw
-from omni_common.stamps import stamp_to_ns
+from omni_common.angles import quaternion_to_yaw, set_yaw
+from omni_common.frame_status import pose_status_message
+from omni_common.stamps import ns_to_stamp, stamp_to_ns
 
 
 # Variance published for the pose components the solver does not estimate (z, roll, pitch):
@@ -92,3 +93,20 @@ def path_pose(pose_msg):
     stamped.header = pose_msg.header
     stamped.pose = pose_msg.pose.pose
     return stamped
+
+
+def frame_status(frame_result, map_frame, pose_msg=None):
+    """
+    Build the localizer's per-frame status of a FrameResult (omni_common.frame_status).
+
+    ``pose_msg``: the /agv/pose message published for the frame; its (x, y, yaw) go in the
+    status exactly as a subscriber parses them from that message (yaw from the quaternion).
+    """
+    from std_msgs.msg import Header
+    header = Header(stamp=ns_to_stamp(frame_result.stamp_ns), frame_id=map_frame)
+    pose = None
+    if pose_msg is not None:
+        p = pose_msg.pose.pose
+        pose = (p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
+    return pose_status_message(header, frame_result.reason_key,
+                               int(frame_result.frame.valid.sum()), pose)

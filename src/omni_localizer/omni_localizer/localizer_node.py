@@ -17,16 +17,17 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 from omni_common.diagnostics import DiagnosticsReporter, OK, WARN
-from omni_common.frame_status import frame_status_message, POSE_STATUS_NAME, POSE_STATUS_TOPIC
+from omni_common.frame_status import POSE_STATUS_TOPIC
 from omni_common.node_main import run_node
 from omni_common.params import declare_parameters
 from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
 from omni_common.stamps import AbsurdStamps, NS_PER_S, ns_to_stamp, stamp_to_ns
 from omni_localizer import localizer_core
 from omni_localizer.localizer_core import LocalizerCore
-from omni_localizer.localizer_messages import (path_pose, pose_message, status_confidence,
-                                               status_state, track_measurement,
-                                               track_pixel_velocity, TrackError)
+from omni_localizer.localizer_messages import (frame_status, path_pose, pose_message,
+                                               status_confidence, status_state,
+                                               track_measurement, track_pixel_velocity,
+                                               TrackError)
 from rclpy.node import Node
 
 PARAMETERS = localizer_core.PARAMETERS
@@ -110,21 +111,24 @@ class LocalizerNode(Node):
     def publish(self, frame_results):
         """Pose (and path) for every solved frame; log and diagnose the rejected ones."""
         for frame_result in frame_results:
+            pose = None
             if frame_result.error:
                 self.diagnostics.bad_input(frame_result.error)
             elif frame_result.ok:
-                self.publish_pose(frame_result)
+                pose = self.publish_pose(frame_result)
             else:
                 self.report_rejection(frame_result)
-            self.publish_frame_status(frame_result.frame, frame_result.reason_key)
+            self.publish_frame_status(frame_result, pose)
 
-    def publish_frame_status(self, frame, outcome):
-        """Say what became of the frame (after its pose, if any) and update the counters."""
-        from std_msgs.msg import Header
-        header = Header(stamp=ns_to_stamp(frame.stamp_ns), frame_id=self.values.map_frame)
-        self.pose_status_publisher.publish(frame_status_message(
-            header, POSE_STATUS_NAME, OK if outcome == 'ok' else WARN, outcome,
-            result=outcome, beacons=int(frame.valid.sum())))
+    def publish_frame_status(self, frame_result, pose=None):
+        """
+        Say what became of the frame (after its pose, if any) and update the counters.
+
+        The status carries the pose published for the frame: the detector and the trackers
+        predict the next frame from it once it is in (omni_common.frame_status).
+        """
+        self.pose_status_publisher.publish(frame_status(frame_result, self.values.map_frame,
+                                                        pose))
         sync = self.core.sync
         self.diagnostics.update(frames_received=sync.frames_seen,
                                 frames_processed=sync.frames_released - sync.reopened,
@@ -146,7 +150,7 @@ class LocalizerNode(Node):
                              **self.core.rejection_values())
 
     def publish_pose(self, frame_result):
-        """Publish the pose, extend the path when it is the newest frame, update diagnostics."""
+        """Publish the pose, extend the path if it is the newest frame; return the message."""
         result = frame_result.result
         stamp = ns_to_stamp(frame_result.stamp_ns)
         pose = pose_message(result, stamp, self.values.map_frame)
@@ -173,6 +177,7 @@ class LocalizerNode(Node):
                              chi2=result.chi2, beacons_used=int(result.used.sum()),
                              late_messages=sync.late_messages, reopened_frames=sync.reopened,
                              **self.core.rejection_values())
+        return pose
 
     def close(self):
         """Log one line of what this run did (run_node calls this at shutdown)."""

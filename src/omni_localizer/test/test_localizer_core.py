@@ -127,3 +127,22 @@ def test_the_calibrations_uncertainty_joins_the_pixel_covariance(tmp_path):
     assert sure.ok and unsure.ok
     assert np.allclose([unsure.x, unsure.y, unsure.yaw], [sure.x, sure.y, sure.yaw], atol=1e-6)
     assert np.all(np.diag(unsure.cov) > np.diag(sure.cov))
+
+
+def test_the_frame_status_carries_the_published_pose_exactly():
+    from omni_common.angles import quaternion_to_yaw
+    from omni_common.frame_status import parse_pose_status
+    from omni_common.stamps import ns_to_stamp
+    from omni_localizer.localizer_messages import frame_status, pose_message
+    localizer = core(motion_gap=0.0)
+    pixels = render_pixels(lens_model(), POSES[:1])[0]
+    localizer.on_track('a', 2000, pixels[0], COV, now=0.0)
+    (solved,) = localizer.on_track('b', 2000, pixels[1], COV, now=0.0)
+    (alone,) = localizer.on_status('a', 2001, 'lost', 0.0) + localizer.on_track(
+        'b', 2001, pixels[1], COV, now=0.0)
+    pose = pose_message(solved.result, ns_to_stamp(solved.stamp_ns), 'map')
+    p = pose.pose.pose
+    # what a subscriber of agv/pose parses, to the last bit: the status and the pose agree
+    assert parse_pose_status(frame_status(solved, 'map', pose)) == (
+        2000, 'ok', 2, (p.position.x, p.position.y, quaternion_to_yaw(p.orientation)))
+    assert parse_pose_status(frame_status(alone, 'map')) == (2001, 'too_few_beacons', 1, None)

@@ -11,7 +11,9 @@ track (extrapolated to the image stamp with its pixel velocity) when one is re-d
 
 A frame is judged only by what the trackers said about earlier frames (older stamps): what
 arrives for this frame or later ones while it waits does not change its detections, so the same
-frames give the same detections however the messages interleave.
+frames give the same detections however the messages interleave. The predicted pixels use the
+previous frame's pose once the localizer's word on that frame is in (the node holds the frame
+until then, see omni_tracker.motion_prediction).
 """
 import math
 from collections import deque
@@ -147,11 +149,36 @@ class DetectorCore:
         if self.predictor is not None:
             self.predictor.on_odometry(stamp_ns, vx, vy, wz)
 
+    def on_feedback(self, stamp_ns, pose=None):
+        """Take the localizer's word on the frame ``stamp_ns``: its pose (x, y, yaw), or None."""
+        if self.predictor is not None:
+            self.predictor.on_answer(stamp_ns, pose)
+
+    def awaits_feedback(self, stamp_ns, now):
+        """
+        Return the previous frame whose localizer word the frame ``stamp_ns`` waits for, or None.
+
+        Call before begin_frame. A frame with beacons to detect (predicted, prediction on) waits
+        for the word on the frame before it when that word is not in yet.
+        """
+        previous = self.last_image_ns
+        if self.predictor is None or previous is None or stamp_ns <= previous \
+                or self.predictor.has_answer(previous) or not self.wanted(stamp_ns, now):
+            return None
+        return previous
+
     def predictions(self, stamp_ns, names):
-        """{name: Prediction} of the beacons ``names`` in the frame ``stamp_ns``."""
+        """
+        {name: Prediction} of the beacons ``names`` in the frame ``stamp_ns``.
+
+        From the poses older than the previous frame, and the previous frame's own once the
+        localizer's word on it is in.
+        """
         if self.predictor is None:
             return {}
-        pixels = self.predictor.pixels_at(stamp_ns, self.previous_image_ns)
+        previous = self.previous_image_ns
+        through = previous if self.predictor.has_answer(previous) else None
+        pixels = self.predictor.pixels_at(stamp_ns, previous, through)
         return {n: make_prediction(pixels[n], self.values) for n in names if n in pixels}
 
     def on_status(self, name, stamp_ns, state, u, v, now):

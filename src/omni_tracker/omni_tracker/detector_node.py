@@ -3,8 +3,10 @@ beacon_detector node: publishes a detection for every beacon whose tracker is no
 
 Subscribes /omni/image_raw and each tracker's status and track; the logic is
 omni_tracker.detector_core.DetectorCore, this node converts messages. Detections go to
-/omni/beacon_<name>/detection with the image's header. The localizer's poses (agv/pose) and
-odometry (odom) predict the beacons' pixels: a lost beacon is searched there first.
+/omni/beacon_<name>/detection with the image's header. The localizer's poses (agv/pose, and the
+pose in its per-frame status) and odometry (odom) predict the beacons' pixels: a lost beacon is
+searched there first; a frame to predict waits, bounded, for the localizer's word on the
+previous one (omni_tracker.localizer_feedback).
 """
 import copy
 import time
@@ -25,6 +27,7 @@ from omni_common.shared_image import subscribe_image
 from omni_common.stamps import stamp_to_ns
 from omni_tracker import detector_core
 from omni_tracker.detector_core import DetectorCore
+from omni_tracker.localizer_feedback import LocalizerFeedback
 from omni_tracker.messages import (detection_message, ODOMETRY_TOPIC, parse_odometry_twist,
                                    parse_robot_pose, parse_status, ROBOT_POSE_TOPIC)
 from rclpy.node import Node
@@ -67,6 +70,8 @@ class BeaconDetectorNode(Node):
         # backlog (a tracker can only initialise on a frame it still has buffered).
         newest_only = copy.copy(SENSOR_QOS)
         newest_only.depth = 1
+        self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.core.on_feedback,
+                                          self.process_frame, self.drop_frame)
         subscribe_image(self, image_source, p.image_topic, self.on_image, newest_only)
         self.diagnostics.set(OK, 'waiting for images')
 
@@ -92,6 +97,18 @@ class BeaconDetectorNode(Node):
             self.diagnostics.update(image_size_mismatches=self.image_size_mismatches)
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        # a frame to predict waits for the localizer's word on the previous one (not blocking)
+        self.feedback.frame(self.core.awaits_feedback(stamp_ns, time.monotonic()),
+                            (msg, stamp_ns))
+
+    def drop_frame(self, frame):
+        """Count a held frame a newer one replaced."""
+        self.input_counts.on_dropped()
+        self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
+
+    def process_frame(self, frame):
+        """Detect on a frame (now, or once the localizer's word on the previous one is in)."""
+        msg, stamp_ns = frame
         if self.core.begin_frame(stamp_ns):
             self.get_logger().info('image stamps jumped back to %d.%09d: detector restarted'
                                    % divmod(stamp_ns, 10**9))
@@ -102,7 +119,7 @@ class BeaconDetectorNode(Node):
         self.frame_status_pub.publish(frame_status_message(
             msg.header, DETECTOR_STATUS_NAME, OK if detected is not None else WARN, 'frame',
             searched=' '.join(wanted), detected=' '.join(sorted(detected or {}))))
-        self.diagnostics.update(**self.input_counts.values())
+        self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 
     def detect(self, msg, stamp_ns, wanted):
         """Detect the ``wanted`` beacons (the frame is decoded only then); None: undecodable."""
@@ -120,6 +137,14 @@ class BeaconDetectorNode(Node):
                              last_scores=' '.join('%s=%.2f' % (n, d.score)
                                                   for n, d in sorted(detections.items())))
         return detections
+
+    def close(self):
+        """Log what the wait for the localizer's word did (run_node calls this at shutdown)."""
+        counts = self.feedback.counts
+        self.get_logger().info(
+            '%s stopping: localizer feedback: %d frames held, %d timed out, %d replaced by a '
+            'newer one' % ('detector', counts['feedback_waits'], counts['feedback_timeouts'],
+                           counts['feedback_dropped']))
 
 
 def main(args=None):

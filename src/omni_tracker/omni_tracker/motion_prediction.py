@@ -10,8 +10,12 @@ robot moves on a curve in the image, which the trackers' own constant pixel-velo
 cannot follow at 6 rad/s. The trackers re-centre their particles on the prediction, the detector
 searches a gate around it before the full frame.
 
-Only information older than the frame is used (poses and odometry stamped before it), so a
-frame gets the same prediction however the messages interleave. No rclpy here.
+Only information older than the frame is used, and only what has surely arrived, so a frame
+gets the same prediction however the messages interleave: poses stamped before the node's
+previous frame, and the previous frame's own pose once the localizer's word on that frame (its
+per-frame status, which carries the pose it published: omni_common.frame_status) is in. A node
+holds a frame until that word arrives (``LocalizerFeedback``: bounded by ``feedback_timeout``),
+so it predicts one frame ahead, not two. No rclpy here.
 """
 import math
 from collections import deque
@@ -36,7 +40,16 @@ PREDICTION_PARAMETERS = [
     ParamSpec('prediction_gate_growth', 0.5, "fraction of the beacon's predicted move since the "
               'newest pose added to the gate (the unmodelled acceleration grows with the motion)',
               0.0, 10.0),
+    ParamSpec('feedback_timeout', 0.5, "a frame to predict waits at most this long (steady "
+              "clock) for the localizer's word on the node's previous frame (its pose status), "
+              'then is predicted from the older poses; after a timeout the node waits again only '
+              'once the localizer answers again; 0: never wait (predict two frames ahead), s',
+              0.0, 10.0),
 ]
+
+
+# frames whose localizer answer is remembered (a node needs its previous frame's)
+ANSWERS_KEPT = 32
 
 
 def beacon_pixels(camera_model, beacons, lens_height, pose):
@@ -63,22 +76,43 @@ class MotionPredictor:
         self.max_age_ns = int(round(max_age * 1e9))
         self.poses = deque(maxlen=8)       # (stamp ns, x, y, yaw), stamps increasing
         self.odometry = deque(maxlen=8)    # (stamp ns, vx, vy, wz) body frame
+        self.answered = deque(maxlen=ANSWERS_KEPT)   # frames the localizer has answered
         self.cutoff_ns = None              # pixels_at's before_ns while it runs
+        self.through_ns = None             # pixels_at's poses_through_ns while it runs
 
     def restart(self):
-        """Forget every pose and twist (stamps went back)."""
+        """Forget every pose, twist and answer (stamps went back)."""
         self.poses.clear()
         self.odometry.clear()
+        self.answered.clear()
+
+    def on_answer(self, stamp_ns, pose=None):
+        """
+        Take the localizer's word on the frame ``stamp_ns``: its pose (x, y, yaw), or None.
+
+        Every pose the localizer published up to that frame is then held (each came with its
+        frame's word, on one ordered topic), so that frame's pose may predict the next one.
+        """
+        if pose is not None:
+            self.on_pose(stamp_ns, *pose)
+        if int(stamp_ns) not in self.answered:
+            self.answered.append(int(stamp_ns))
+
+    def has_answer(self, stamp_ns):
+        """Whether the localizer's word on the frame ``stamp_ns`` is in."""
+        return stamp_ns is not None and int(stamp_ns) in self.answered
 
     def on_pose(self, stamp_ns, x, y, yaw):
         """Take a published pose (map frame) for the image stamped ``stamp_ns``."""
         if not all(math.isfinite(c) for c in (x, y, yaw)):
             return
-        if self.poses and stamp_ns < self.poses[-1][0]:
+        if self.poses and stamp_ns <= self.poses[-1][0]:
             if stamp_ns < self.poses[-1][0] - self.max_age_ns:
                 self.poses.clear()            # stamps jumped back: a new run
             else:
-                return                        # a frame solved out of order: too old to matter
+                # a frame solved out of order (too old to matter), or a pose already held (it
+                # comes on agv/pose and in the localizer's status)
+                return
         self.poses.append((int(stamp_ns), float(x), float(y), float(yaw)))
 
     def on_odometry(self, stamp_ns, vx, vy, wz):
@@ -89,19 +123,22 @@ class MotionPredictor:
             self.odometry.clear()
         self.odometry.append((int(stamp_ns), float(vx), float(vy), float(wz)))
 
-    def _before(self, entries, stamp_ns):
+    def _before(self, entries, stamp_ns, through_ns=None):
         limit = stamp_ns if self.cutoff_ns is None else min(stamp_ns, self.cutoff_ns)
+        if through_ns is not None:
+            limit = max(limit, min(stamp_ns, through_ns + 1))
         return [e for e in entries if e[0] < limit]
 
-    def _recent(self, entries, stamp_ns):
-        return [e for e in self._before(entries, stamp_ns) if stamp_ns - e[0] <= self.max_age_ns]
+    def _recent(self, entries, stamp_ns, through_ns=None):
+        return [e for e in self._before(entries, stamp_ns, through_ns)
+                if stamp_ns - e[0] <= self.max_age_ns]
 
     def velocity(self, stamp_ns):
         """Return the body twist (vx, vy, wz) the robot has before ``stamp_ns``, or None."""
         twists = self._recent(self.odometry, stamp_ns)
         if twists:
             return twists[-1][1:]
-        poses = self._before(self.poses, stamp_ns)
+        poses = self._before(self.poses, stamp_ns, self.through_ns)
         if len(poses) < 2 or poses[-1][0] - poses[-2][0] > self.max_age_ns:
             return None
         (t0, x0, y0, yaw0), (t1, x1, y1, yaw1) = poses[-2], poses[-1]
@@ -114,7 +151,7 @@ class MotionPredictor:
 
     def pose_at(self, stamp_ns):
         """Return the (x, y, yaw) predicted for the frame ``stamp_ns``, or None."""
-        poses = self._recent(self.poses, stamp_ns)
+        poses = self._recent(self.poses, stamp_ns, self.through_ns)
         velocity = self.velocity(stamp_ns) if poses else None
         if velocity is None:
             return None
@@ -126,7 +163,7 @@ class MotionPredictor:
                 y1 + (math.sin(mid) * vx + math.cos(mid) * vy) * dt,
                 wrap_angle(yaw1 + wz * dt))
 
-    def pixels_at(self, stamp_ns, before_ns=None):
+    def pixels_at(self, stamp_ns, before_ns=None, poses_through_ns=None):
         """
         {name: (u, v, move)} predicted for the frame ``stamp_ns`` ({} when nothing predicts).
 
@@ -134,24 +171,91 @@ class MotionPredictor:
         ``before_ns``: only poses and twists stamped before it are used (the caller's previous
         frame: in a lockstep replay that frame's pose and the next image come from two processes
         and may arrive in either order, the poses of older frames have always arrived).
+        ``poses_through_ns``: poses stamped up to it (included) are used too (the caller has the
+        localizer's word on that frame, with its pose if it gave one). Odometry keeps to
+        ``before_ns``: nothing says when a twist has arrived.
         """
-        self.cutoff_ns = before_ns
+        self.cutoff_ns, self.through_ns = before_ns, poses_through_ns
         try:
             return self._pixels_at(stamp_ns)
         finally:
-            self.cutoff_ns = None
+            self.cutoff_ns = self.through_ns = None
 
     def _pixels_at(self, stamp_ns):
         pose = self.pose_at(stamp_ns)
         if pose is None:
             return {}
-        newest = self._recent(self.poses, stamp_ns)[-1][1:]
+        newest = self._recent(self.poses, stamp_ns, self.through_ns)[-1][1:]
         pixels = beacon_pixels(self.model, self.positions, self.lens_height, pose)
         before = beacon_pixels(self.model, self.positions, self.lens_height, newest)
         moves = np.hypot(*(pixels - before).T)
         return {name: (float(u), float(v), float(move))
                 for name, (u, v), move in zip(self.names, pixels, moves)
                 if math.isfinite(u) and math.isfinite(v) and math.isfinite(move)}
+
+
+class FeedbackWait:
+    """
+    The one frame a node holds until the localizer's word on its previous frame (no rclpy).
+
+    The node asks ``should_hold`` for a new frame (the core says which frame's word it lacks);
+    a held frame is released by ``on_answer`` for that frame, or by ``time_out`` (the node's
+    timer, ``timeout`` s after the hold). A newer frame replaces a held one (the held one is
+    dropped, as a full queue drops it). After a timeout nothing is held until the localizer
+    answers again (a localizer that stopped answering costs one timeout, not one per frame).
+    """
+
+    def __init__(self, timeout):
+        """Hold frames at most ``timeout`` s (0: never hold)."""
+        self.timeout = float(timeout)
+        self.pending = None           # (awaited stamp ns, payload)
+        self.quiet = False
+        self.counts = {'feedback_waits': 0, 'feedback_timeouts': 0, 'feedback_dropped': 0}
+
+    def should_hold(self, awaited_ns, localizer_present):
+        """Whether to hold a frame that lacks the word on ``awaited_ns`` (None: lacks nothing)."""
+        return (awaited_ns is not None and self.timeout > 0.0 and bool(localizer_present)
+                and not self.quiet)
+
+    def hold(self, awaited_ns, payload):
+        """
+        Hold ``payload`` for the word on ``awaited_ns``; return the payload it replaces, or None.
+
+        None: the wait starts now (the node starts its timer); a replaced frame is dropped
+        (counted) and the wait goes on to its first deadline.
+        """
+        replaced = self.pending[1] if self.pending is not None else None
+        if self.pending is None:
+            self.counts['feedback_waits'] += 1
+        else:
+            self.counts['feedback_dropped'] += 1
+        self.pending = (int(awaited_ns), payload)
+        return replaced
+
+    def drop(self):
+        """Give up the held frame (a newer one came); return its payload, or None."""
+        if self.pending is None:
+            return None
+        self.counts['feedback_dropped'] += 1
+        payload, self.pending = self.pending[1], None
+        return payload
+
+    def on_answer(self, stamp_ns):
+        """The localizer answered ``stamp_ns``: return the payload it releases, or None."""
+        self.quiet = False
+        if self.pending is None or self.pending[0] != int(stamp_ns):
+            return None
+        payload, self.pending = self.pending[1], None
+        return payload
+
+    def time_out(self):
+        """The wait is over without the word: return the held payload (counted), or None."""
+        if self.pending is None:
+            return None
+        self.counts['feedback_timeouts'] += 1
+        self.quiet = True
+        payload, self.pending = self.pending[1], None
+        return payload
 
 
 def predictor_from_parameters(p):

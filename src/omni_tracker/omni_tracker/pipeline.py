@@ -9,6 +9,7 @@ from the detector on that frame, near its last known position and, when the dete
 beacon map, consistent with the beacons tracked on that same frame.
 """
 from omni_common.beacon_map import PAPER_BEACONS
+from omni_common.frame_status import parse_pose_status
 from omni_common.params import ParameterError
 from omni_common.stamps import ns_to_stamp, stamp_to_ns
 from omni_tracker.beacon_geometry import paper_consistency
@@ -111,6 +112,16 @@ class TrackingGraph:
         self.detector.on_pose(*pose)
         for tracker in self.trackers.values():
             tracker.on_pose(*pose)
+
+    def on_localizer_status(self, msg):
+        """Hand the localizer's per-frame status (DiagnosticArray) to the detector and trackers."""
+        parsed = parse_pose_status(msg)
+        if parsed is None:
+            return
+        stamp_ns, _, _, pose = parsed
+        self.detector.on_feedback(stamp_ns, pose)
+        for tracker in self.trackers.values():
+            tracker.on_feedback(stamp_ns, pose)
 
     def on_odometry(self, msg):
         """Hand an odometry message (nav_msgs/Odometry) to the detector and trackers."""

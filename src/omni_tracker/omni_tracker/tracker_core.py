@@ -137,13 +137,40 @@ class TrackerCore:
         if self.predictor is not None:
             self.predictor.on_odometry(stamp_ns, vx, vy, wz)
 
+    def on_feedback(self, stamp_ns, pose=None):
+        """Take the localizer's word on the frame ``stamp_ns``: its pose (x, y, yaw), or None."""
+        if self.predictor is not None:
+            self.predictor.on_answer(stamp_ns, pose)
+
+    def awaits_feedback(self, stamp_ns):
+        """
+        Return the previous frame whose localizer word the frame ``stamp_ns`` waits for, or None.
+
+        A frame that will be predicted (tracking, prediction on) waits for the word on the frame
+        before it, when that one gave a track (the localizer answers every frame it has tracks
+        for) and the word is not in yet.
+        """
+        if self.predictor is None or not self.tracking or not self.frames:
+            return None
+        previous = self.frames[-1][0]
+        if stamp_ns <= previous or self.last_tracked_ns != previous \
+                or self.predictor.has_answer(previous):
+            return None
+        return previous
+
     def prediction(self, stamp_ns):
-        """Return the Prediction of this beacon for the frame ``stamp_ns``, or None."""
+        """
+        Return the Prediction of this beacon for the frame ``stamp_ns``, or None.
+
+        From the poses older than the previous frame, and the previous frame's own once the
+        localizer's word on it is in (one frame ahead; else two).
+        """
         if self.predictor is None:
             return None
         previous = [s for s, _, _ in self.frames if s < stamp_ns]
-        pixel = self.predictor.pixels_at(stamp_ns, max(previous) if previous else None).get(
-            self.name)
+        previous = max(previous) if previous else None
+        through = previous if self.predictor.has_answer(previous) else None
+        pixel = self.predictor.pixels_at(stamp_ns, previous, through).get(self.name)
         if pixel is None:
             return None
         return make_prediction(pixel, self.values)

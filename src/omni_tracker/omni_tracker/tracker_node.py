@@ -3,8 +3,10 @@ beacon_tracker node: one beacon's particle-filter tracker (run one process per b
 
 The logic is omni_tracker.tracker_core.TrackerCore; this node converts messages. Per frame:
 /omni/beacon_<name>/track (while tracking), /omni/beacon_<name>/status (always) and, if enabled,
-/omni/beacon_<name>/particles. The localizer's poses (agv/pose) and odometry (odom) predict
-where the beacon is in the next frame (omni_tracker.motion_prediction).
+/omni/beacon_<name>/particles. The localizer's poses (agv/pose, and the pose in its per-frame
+status) and odometry (odom) predict where the beacon is in the next frame
+(omni_tracker.motion_prediction); a frame to predict waits, bounded, for the localizer's word on
+the previous one (omni_tracker.localizer_feedback).
 """
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
@@ -19,6 +21,7 @@ from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
 from omni_common.shared_image import subscribe_image
 from omni_common.stamps import AbsurdStamps, stamp_to_ns
 from omni_tracker import tracker_core
+from omni_tracker.localizer_feedback import LocalizerFeedback
 from omni_tracker.messages import (ODOMETRY_TOPIC, parse_detection, parse_odometry_twist,
                                    parse_robot_pose, particles_message, ROBOT_POSE_TOPIC,
                                    status_message, track_message)
@@ -55,6 +58,8 @@ class BeaconTrackerNode(Node):
         self.create_subscription(Odometry, ODOMETRY_TOPIC, self.on_odometry, RELIABLE_QOS)
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
                                  self.on_detection, RELIABLE_QOS)
+        self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.core.on_feedback,
+                                          self.process_frame, self.drop_frame)
         subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)
 
     def on_robot_pose(self, msg):
@@ -83,10 +88,26 @@ class BeaconTrackerNode(Node):
             self.diagnostics.bad_input(str(exc))
             self.diagnostics.update(**self.input_counts.values())
             return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        # a frame to predict waits for the localizer's word on the previous one (not blocking)
+        self.feedback.frame(self.core.awaits_feedback(stamp_ns), (stamp_ns, bgr, msg.header))
+
+    def process_frame(self, frame):
+        """Track a frame (now, or once the localizer's word on the previous one is in)."""
+        stamp_ns, bgr, header = frame
         # the core keeps the read-only view (and with it the message) in its frame buffer: no copy
-        self.emit(self.core.on_image(stamp_to_ns(msg.header.stamp), bgr, msg.header))
+        self.emit(self.core.on_image(stamp_ns, bgr, header))
         self.input_counts.on_processed()
-        self.diagnostics.update(**self.input_counts.values())
+        self.update_counts()
+
+    def drop_frame(self, frame):
+        """Count a held frame a newer one replaced."""
+        self.input_counts.on_dropped()
+        self.update_counts()
+
+    def update_counts(self):
+        """Frame and feedback counters into the diagnostics."""
+        self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 
     def on_detection(self, msg):
         """Pass a detection on: it (re)starts the track on its frame when not tracking."""
@@ -129,6 +150,14 @@ class BeaconTrackerNode(Node):
             elif event.kind == tracker_core.STALE_DETECTION:
                 self.get_logger().info('detection for a frame no longer buffered; waiting for '
                                        'the next', throttle_duration_sec=5.0)
+
+    def close(self):
+        """Log what the wait for the localizer's word did (run_node calls this at shutdown)."""
+        counts = self.feedback.counts
+        self.get_logger().info(
+            '%s stopping: localizer feedback: %d frames held, %d timed out, %d replaced by a '
+            'newer one' % ('tracker ' + self.name, counts['feedback_waits'],
+                           counts['feedback_timeouts'], counts['feedback_dropped']))
 
 
 def main(args=None):

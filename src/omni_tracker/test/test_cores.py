@@ -159,3 +159,72 @@ def test_a_refused_detection_is_answered_with_a_refused_status():
     events = core.on_detection(100, 400.0, 400.0, 1.0)
     assert [e.kind for e in events] == [tracker_core.REFUSED_DETECTION, tracker_core.STATUS]
     assert events[1].output.state == 'refused' and not core.tracking
+
+
+def test_a_frame_to_predict_waits_for_the_localizer_word_on_the_previous_frame():
+    sequence = frames()
+    core = tracker(backfill_frames=0)
+    first = sequence[0]
+    # not tracking: nothing to predict, nothing to wait for
+    assert core.awaits_feedback(first.stamp_ns) is None
+    core.on_image(first.stamp_ns, first.image)
+    assert core.awaits_feedback(sequence[1].stamp_ns) is None
+    u, v, _ = first.truth['a']
+    core.on_detection(first.stamp_ns, u, v, 8.0)
+    assert core.tracking
+    # tracking since frame 0: frame 1 waits for the word on frame 0, which the answer gives
+    assert core.awaits_feedback(sequence[1].stamp_ns) == first.stamp_ns
+    core.on_feedback(first.stamp_ns, (0.5, 0.5, 0.0))
+    assert core.awaits_feedback(sequence[1].stamp_ns) is None
+    # a frame older than the newest (stamps went back: the core restarts) never waits
+    assert core.awaits_feedback(first.stamp_ns) is None
+    # an answer without a pose is a word all the same
+    core.on_image(sequence[1].stamp_ns, sequence[1].image)
+    assert core.awaits_feedback(sequence[2].stamp_ns) == sequence[1].stamp_ns
+    core.on_feedback(sequence[1].stamp_ns)
+    assert core.awaits_feedback(sequence[2].stamp_ns) is None
+    # without prediction nothing waits
+    plain = tracker(use_prediction=False)
+    plain.on_image(first.stamp_ns, first.image)
+    plain.on_detection(first.stamp_ns, u, v, 8.0)
+    plain.on_feedback(first.stamp_ns, (0.5, 0.5, 0.0))
+    assert plain.tracking and plain.awaits_feedback(sequence[1].stamp_ns) is None
+
+
+def test_the_detector_waits_only_when_it_has_beacons_to_detect():
+    sequence = frames()
+    core = DetectorCore(values_from_parameters(detector_core.PARAMS, {}))
+    assert core.awaits_feedback(sequence[0].stamp_ns, 0.0) is None     # no previous frame
+    core.begin_frame(sequence[0].stamp_ns)
+    # nobody tracks yet: both beacons are wanted on frame 1, it waits for the word on frame 0
+    assert core.awaits_feedback(sequence[1].stamp_ns, 0.0) == sequence[0].stamp_ns
+    core.on_feedback(sequence[0].stamp_ns)
+    assert core.awaits_feedback(sequence[1].stamp_ns, 0.0) is None
+    core.begin_frame(sequence[1].stamp_ns)
+    for name in ('a', 'b'):
+        core.on_status(name, sequence[1].stamp_ns, 'tracking', 1.0, 10.0, 10.0)
+    # both tracking on frame 1: nothing to detect on frame 2, no wait
+    assert core.awaits_feedback(sequence[2].stamp_ns, 0.0) is None
+
+
+def test_a_held_frame_goes_on_with_the_answer_or_the_timeout_and_the_newest_wins():
+    from omni_tracker.motion_prediction import FeedbackWait
+    wait = FeedbackWait(0.5)
+    assert not wait.should_hold(None, True)            # the core lacks nothing
+    assert not wait.should_hold(10, False)             # no localizer publishes statuses
+    assert not FeedbackWait(0.0).should_hold(10, True)  # waiting switched off
+    assert wait.should_hold(10, True)
+    assert wait.hold(10, 'frame 11') is None           # the wait starts
+    assert wait.on_answer(9) is None                   # an older frame's word releases nothing
+    assert wait.hold(10, 'frame 12') == 'frame 11'     # a newer frame replaces the held one
+    assert wait.on_answer(10) == 'frame 12'
+    assert wait.pending is None and wait.time_out() is None
+    wait.hold(12, 'frame 13')
+    assert wait.time_out() == 'frame 13'
+    # after a timeout nothing is held until the localizer answers again
+    assert not wait.should_hold(13, True)
+    wait.on_answer(13)
+    assert wait.should_hold(14, True)
+    wait.hold(14, 'frame 15')
+    assert wait.drop() == 'frame 15' and wait.drop() is None
+    assert wait.counts == {'feedback_waits': 3, 'feedback_timeouts': 1, 'feedback_dropped': 2}

@@ -4,7 +4,8 @@ Prediction-gated tracking (issue 11, item 1): the robot's motion predicts both b
 A synthetic run at 2 m/s and 6 rad/s at 10 Hz (beacons move 60-120 px a frame, on curves): the
 beacons are drawn where the nominal lens images the paper's beacons from the true pose, and a
 stand-in localizer feeds the true pose of every frame both trackers tracked back to the detector
-and the trackers as agv/pose messages (what the live localizer publishes). Seeded, count-based.
+and the trackers as agv/pose messages and answers every frame on its status topic, the pose in
+it (what the live localizer publishes). Seeded, count-based.
 """
 import math
 
@@ -75,8 +76,27 @@ def pose_message(stamp_ns, pose):
     return msg
 
 
-def run(poses, use_prediction=True, hidden=()):
-    """Run detector + both trackers; return per frame {name: (u, v) tracked} and truth pixels."""
+def pose_status(stamp_ns, beacons, pose=None):
+    """Build the localizer's per-frame status (with the pose it published, if any)."""
+    from omni_common.frame_status import pose_status_message
+    from std_msgs.msg import Header
+    return pose_status_message(Header(stamp=ns_to_stamp(stamp_ns), frame_id='map'),
+                               'ok' if pose is not None else 'too_few_beacons', beacons, pose)
+
+
+def published(msg):
+    """Return (x, y, yaw) of an agv/pose message as a subscriber parses it."""
+    from omni_tracker.messages import parse_robot_pose
+    return parse_robot_pose(msg)[1:]
+
+
+def run(poses, use_prediction=True, hidden=(), statuses=True):
+    """
+    Run detector + both trackers; return per frame {name: (u, v) tracked} and truth pixels.
+
+    ``statuses``: the stand-in localizer also answers every frame on its status topic, the pose
+    in it (the nodes then predict from the previous frame's pose); else agv/pose only.
+    """
     common = dict(use_prediction=use_prediction)
     graph = TrackingGraph(
         values_from_parameters(detector_core.PARAMS, dict(common)),
@@ -93,9 +113,14 @@ def run(poses, use_prediction=True, hidden=()):
                     frame[name] = (event.output.u, event.output.v)
         tracked.append(frame)
         truths.append(truth)
+        pose = None
         if len(frame) == len(NAMES):
             # the localizer solves a frame both beacons were tracked in: its pose comes back
-            graph.on_robot_pose(pose_message(stamp_ns, poses[k]))
+            msg = pose_message(stamp_ns, poses[k])
+            graph.on_robot_pose(msg)
+            pose = published(msg)
+        if statuses:
+            graph.on_localizer_status(pose_status(stamp_ns, len(frame), pose))
     return tracked, truths, graph
 
 
@@ -124,6 +149,13 @@ def test_a_constant_twist_is_predicted_exactly_from_two_poses():
     assert np.hypot(*(expected - before).T).min() > 40.0
     # poses from the caller's previous frame on are left out (lockstep-safe): one pose is left
     assert predictor.pixels_at(stamps[2], before_ns=stamps[1]) == {}
+    # ... unless the localizer's word on that frame is in: then its pose predicts too
+    assert predictor.pixels_at(stamps[2], stamps[1], poses_through_ns=stamps[1]) == pixels
+    # the same pose again (agv/pose and the status both carry it) changes nothing
+    predictor.on_answer(stamps[1], tuple(poses[1]))
+    assert len(predictor.poses) == 2 and predictor.has_answer(stamps[1])
+    assert predictor.pixels_at(stamps[2]) == pixels
+    assert not predictor.has_answer(stamps[0]) and not predictor.has_answer(None)
     # too old: nothing predicted
     assert predictor.pixels_at(stamps[1] + int(0.4e9)) == {}
 
@@ -153,6 +185,23 @@ def test_prediction_gated_tracking_holds_2_m_s_and_6_rad_s():
     assert max(steps) > 90.0          # the beacons did move that far between frames
 
 
+def test_the_localizer_word_on_the_previous_frame_predicts_one_frame_ahead():
+    poses = twist_path(24)
+    hidden = {('a', 16), ('a', 17)}
+    ahead_one = run(poses, hidden=hidden)
+    ahead_two = run(poses, hidden=hidden, statuses=False)
+    for name in NAMES:
+        one = ahead_one[2].trackers[name].counts['predicted_frames']
+        two = ahead_two[2].trackers[name].counts['predicted_frames']
+        # from the previous frame's pose the prediction starts a frame sooner, and comes back
+        # a frame sooner after the two frames without a pose
+        assert one == two + 2, (name, one, two)
+    tracked, truths, _ = ahead_one
+    for k, (frame, truth) in enumerate(zip(tracked, truths)):
+        if frame:
+            assert max(errors(frame, truth).values()) < 0.5, k
+
+
 def test_without_prediction_the_same_run_loses_the_beacons():
     tracked, truths, graph = run(twist_path(30), use_prediction=False)
     assert sum(t.counts['losses'] for t in graph.trackers.values()) >= 3
@@ -175,9 +224,8 @@ def test_a_beacon_that_reappears_is_reacquired_within_two_frames(hidden_frames):
         for k in range(len(tracked)):
             assert 'b' in tracked[k], 'frame %d: beacon b lost while a was hidden' % k
         assert graph.trackers['a'].counts['losses'] == 1
-    # Longer: no pose while a is hidden, and a prediction uses only poses older than the
-    # previous frame (lockstep-safe), so it lapses for a frame or two after the return; the
-    # detector re-acquires both and the prediction holds again at the end.
+    # Longer: no pose while a is hidden, so the prediction lapses for a frame after the return;
+    # the detector re-acquires both and the prediction holds again at the end.
     for k in range(len(tracked) - 3, len(tracked)):
         assert set(tracked[k]) == set(NAMES)
         assert max(errors(tracked[k], truths[k]).values()) < 0.5
