@@ -241,7 +241,7 @@ class FeedbackWait:
         return payload
 
     def on_answer(self, stamp_ns):
-        """The localizer answered ``stamp_ns``: return the payload it releases, or None."""
+        """Take the localizer's answer on ``stamp_ns``; return the payload it releases, or None."""
         self.quiet = False
         if self.pending is None or self.pending[0] != int(stamp_ns):
             return None
@@ -249,7 +249,7 @@ class FeedbackWait:
         return payload
 
     def time_out(self):
-        """The wait is over without the word: return the held payload (counted), or None."""
+        """End the wait without the word; return the held payload (counted), or None."""
         if self.pending is None:
             return None
         self.counts['feedback_timeouts'] += 1
