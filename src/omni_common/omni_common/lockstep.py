@@ -7,7 +7,9 @@ said it is tracking (or refused the detection), and the localizer (when there is
 reported the frame solved or rejected with as many beacons as the trackers are tracking.
 ``FrameGate`` is that rule without rclpy; ``GraphGate`` subscribes to the per-frame status topics
 (omni_common.frame_status) and blocks on a condition variable until the rule holds or the
-per-frame timeout passes.
+per-frame timeout passes. ``FrameReports`` applies the same rule to the last few frames by stamp:
+the detector and the trackers wait on it for their previous frame before they predict from its
+pose (omni_tracker.localizer_feedback).
 """
 import threading
 from dataclasses import dataclass, field
@@ -69,24 +71,82 @@ class FrameGate:
 
     def missing(self):
         """List what the outstanding frame still waits for (empty: finished)."""
-        frame = self.frame
-        if frame is None:
+        if self.frame is None:
             return []
-        missing = []
-        if self.detector and frame.detected is None:
-            missing.append('beacon_detector')
-        for name in self.trackers:
-            states = frame.states.get(name)
-            if not states:
-                missing.append('beacon_tracker_%s' % name)
-            elif frame.detected and name in frame.detected and TRACKING not in states \
-                    and REFUSED not in states:
-                missing.append('beacon_tracker_%s initialisation' % name)
-        if self.localizer and not missing:
-            tracking = sum(TRACKING in frame.states[name] for name in self.trackers)
-            if tracking not in frame.solved_with:
-                missing.append('localizer')
-        return missing
+        return frame_missing(self.frame, self.trackers, self.detector, self.localizer)
+
+
+def frame_missing(frame, trackers, detector=True, localizer=True, detector_moved_on=False):
+    """
+    List what ``frame`` (a _Frame) still lacks under the lockstep rule (empty: finished).
+
+    ``detector_moved_on``: the detector has reported a later frame (it skipped this one, or no
+    detection for this one can come any more).
+    """
+    missing = []
+    detected = frame.detected
+    if detected is None and detector_moved_on:
+        detected = frozenset()
+    if detector and detected is None:
+        missing.append('beacon_detector')
+    for name in trackers:
+        states = frame.states.get(name)
+        if not states:
+            missing.append('beacon_tracker_%s' % name)
+        elif detected and name in detected and TRACKING not in states \
+                and REFUSED not in states:
+            missing.append('beacon_tracker_%s initialisation' % name)
+    if localizer and not missing:
+        tracking = sum(TRACKING in frame.states[name] for name in trackers)
+        if tracking not in frame.solved_with:
+            missing.append('localizer')
+    return missing
+
+
+class FrameReports:
+    """
+    The per-frame reports of the last few frames, by stamp: is a frame finished (no rclpy)?
+
+    What a node that predicts from the localizer's poses waits on for its previous frame: the
+    rule of FrameGate (detector, every tracker, the localizer with as many beacons as are
+    tracking), so the localizer's answer it finds is its final one for that frame (a tracker
+    initialised on the frame by a detection makes the localizer answer it twice).
+    """
+
+    def __init__(self, keep=64):
+        """Remember the reports of ``keep`` frames at most."""
+        from collections import OrderedDict
+        self.frames = OrderedDict()        # stamp ns -> _Frame
+        self.keep = int(keep)
+        self.detector_ns = None            # the detector's latest report (it goes in order)
+
+    def _frame(self, stamp_ns):
+        stamp_ns = int(stamp_ns)
+        frame = self.frames.get(stamp_ns)
+        if frame is None:
+            frame = self.frames[stamp_ns] = _Frame(stamp_ns)
+            while len(self.frames) > self.keep:
+                self.frames.popitem(last=False)
+        return frame
+
+    def on_tracker(self, name, stamp_ns, state):
+        """Record that tracker ``name`` reported ``state`` for the frame ``stamp_ns``."""
+        self._frame(stamp_ns).states.setdefault(name, set()).add(state)
+
+    def on_detector(self, stamp_ns, detected):
+        """Record that the detector handled the frame and found the beacons ``detected``."""
+        self._frame(stamp_ns).detected = frozenset(detected)
+        self.detector_ns = int(stamp_ns)
+
+    def on_localizer(self, stamp_ns, beacons):
+        """Record that the localizer solved or rejected the frame with ``beacons`` beacons."""
+        self._frame(stamp_ns).solved_with.add(int(beacons))
+
+    def missing(self, stamp_ns, trackers, detector=True, localizer=True):
+        """List what the frame ``stamp_ns`` still lacks (empty: finished)."""
+        frame = self.frames.get(int(stamp_ns)) or _Frame(int(stamp_ns))
+        moved_on = self.detector_ns is not None and self.detector_ns > stamp_ns
+        return frame_missing(frame, trackers, detector, localizer, moved_on)
 
 
 class GraphGate:

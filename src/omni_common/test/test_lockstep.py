@@ -85,3 +85,34 @@ def test_the_pose_status_round_trips_the_pose_and_refuses_garbage():
                                result='ok', beacons='two', x='nan', y='1', yaw='0')
     assert parse_pose_status(bad) == (5 * 10 ** 9 + 7, 'ok', -1, None)
     assert parse_pose_status(DiagnosticArray()) is None
+
+
+def test_frame_reports_apply_the_lockstep_rule_to_recent_frames_by_stamp():
+    from omni_common.lockstep import FrameReports
+    reports = FrameReports(keep=4)
+    trackers = ['a', 'b']
+    assert reports.missing(100, trackers) == ['beacon_detector', 'beacon_tracker_a',
+                                             'beacon_tracker_b']
+    # frame 100: a lost, b tracking; the detector found a on it
+    reports.on_tracker('a', 100, 'lost')
+    reports.on_tracker('b', 100, 'tracking')
+    reports.on_detector(100, ['a'])
+    assert reports.missing(100, trackers) == ['beacon_tracker_a initialisation']
+    # the localizer's first answer (a not yet initialised) is not its last word
+    reports.on_localizer(100, 1)
+    reports.on_tracker('a', 100, 'tracking')
+    assert reports.missing(100, trackers) == ['localizer']
+    reports.on_localizer(100, 2)
+    assert reports.missing(100, trackers) == []
+    # frame 200 the detector skipped: its report of a later frame stands for it
+    reports.on_tracker('a', 200, 'tracking')
+    reports.on_tracker('b', 200, 'tracking')
+    reports.on_localizer(200, 2)
+    assert reports.missing(200, trackers) == ['beacon_detector']
+    reports.on_detector(300, [])
+    assert reports.missing(200, trackers) == []
+    assert reports.missing(200, trackers, detector=False) == []
+    # only the last few frames are kept
+    for stamp in (400, 500, 600):
+        reports.on_tracker('a', stamp, 'tracking')
+    assert 100 not in reports.frames and len(reports.frames) == 4

@@ -150,9 +150,14 @@ class DetectorCore:
             self.predictor.on_odometry(stamp_ns, vx, vy, wz)
 
     def on_feedback(self, stamp_ns, pose=None):
-        """Take the localizer's word on the frame ``stamp_ns``: its pose (x, y, yaw), or None."""
+        """Take the localizer's status of the frame ``stamp_ns``: its pose (x, y, yaw), or None."""
+        if self.predictor is not None and pose is not None:
+            self.predictor.on_pose(stamp_ns, *pose)
+
+    def on_final(self, stamp_ns):
+        """Note that the frame ``stamp_ns`` is finished: the localizer's last word on it is in."""
         if self.predictor is not None:
-            self.predictor.on_answer(stamp_ns, pose)
+            self.predictor.mark_answered(stamp_ns)
 
     def awaits_feedback(self, stamp_ns, now):
         """

@@ -70,7 +70,7 @@ class BeaconDetectorNode(Node):
         # backlog (a tracker can only initialise on a frame it still has buffered).
         newest_only = copy.copy(SENSOR_QOS)
         newest_only.depth = 1
-        self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.core.on_feedback,
+        self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.names, self.core,
                                           self.process_frame, self.drop_frame)
         subscribe_image(self, image_source, p.image_topic, self.on_image, newest_only)
         self.diagnostics.set(OK, 'waiting for images')
@@ -100,6 +100,7 @@ class BeaconDetectorNode(Node):
         # a frame to predict waits for the localizer's word on the previous one (not blocking)
         self.feedback.frame(self.core.awaits_feedback(stamp_ns, time.monotonic()),
                             (msg, stamp_ns))
+        self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 
     def drop_frame(self, frame):
         """Count a held frame a newer one replaced."""
@@ -119,6 +120,7 @@ class BeaconDetectorNode(Node):
         self.frame_status_pub.publish(frame_status_message(
             msg.header, DETECTOR_STATUS_NAME, OK if detected is not None else WARN, 'frame',
             searched=' '.join(wanted), detected=' '.join(sorted(detected or {}))))
+        self.feedback.on_own_detector_status(stamp_ns, sorted(detected or {}))
         self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 
     def detect(self, msg, stamp_ns, wanted):

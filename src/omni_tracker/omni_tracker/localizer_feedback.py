@@ -1,39 +1,54 @@
 """
-The localizer's word on a node's previous frame, waited for without blocking (rclpy side).
+The graph's last word on a node's previous frame, waited for without blocking (rclpy side).
 
 The detector and the trackers predict a frame's beacon pixels from the localizer's poses
 (omni_tracker.motion_prediction). The previous frame's pose and the next image come from two
 processes and may arrive in either order, so a node holds a frame that will be predicted until
-the localizer's status of its previous frame is in (POSE_STATUS_TOPIC: one per frame, with the
-pose it published), then predicts from every pose up to that frame. The wait is bounded by the
-``feedback_timeout`` parameter, on a steady-clock timer; the held frame is processed from the
-status callback or the timer, never by blocking the executor. No wait when no localizer
-publishes the status topic (a node run alone), or when the core lacks nothing.
+its previous frame is finished, by the lockstep replay's rule (omni_common.lockstep.FrameReports:
+the detector's status, every tracker's, and the localizer's status with as many beacons as are
+tracking; a tracker a detection initialises on a frame makes the localizer answer that frame
+twice, and only the second answer has the pose). The localizer's status carries the pose it
+published (one ordered topic), so every pose up to the previous frame is then in. The wait is
+bounded by the ``feedback_timeout`` parameter on a steady-clock timer; the held frame is
+processed from a status callback or the timer, never by blocking the executor. No wait when no
+localizer publishes its statuses (a node run alone), or when the core lacks nothing.
 """
 from diagnostic_msgs.msg import DiagnosticArray
-from omni_common.frame_status import parse_pose_status, POSE_STATUS_TOPIC
+from omni_common.frame_status import (DETECTOR_STATUS_NAME, DETECTOR_STATUS_TOPIC,
+                                      parse_pose_status, POSE_STATUS_TOPIC, status_values,
+                                      TRACKER_STATUS_TOPIC)
+from omni_common.lockstep import FrameReports
 from omni_common.qos import RELIABLE_QOS
+from omni_common.stamps import stamp_to_ns
 from omni_tracker.motion_prediction import FeedbackWait
 from rclpy.clock import Clock, ClockType
 
 
 class LocalizerFeedback:
     """
-    Hold at most one frame of ``node`` until the localizer's word on the frame before it.
+    Hold at most one frame of ``node`` until the frame before it is finished.
 
-    ``on_answer(stamp_ns, pose)`` gives each localizer status to the node's core;
-    ``process(payload)`` handles a frame (held or not); ``on_drop(payload)`` counts a held
-    frame a newer one replaced.
+    ``core`` takes each localizer status (``on_feedback(stamp_ns, pose)``) and the news that a
+    frame is finished (``on_final(stamp_ns)``); ``process(payload)`` handles a frame (held or
+    not); ``on_drop(payload)`` counts a held frame a newer one replaced. ``trackers``: the beacon
+    names whose trackers' statuses count.
     """
 
-    def __init__(self, node, timeout, on_answer, process, on_drop):
-        """Subscribe to the localizer's statuses on ``node``; ``timeout`` s at most per frame."""
+    def __init__(self, node, timeout, trackers, core, process, on_drop):
+        """Subscribe to the per-frame statuses on ``node``; ``timeout`` s at most per frame."""
         self.wait = FeedbackWait(timeout)
-        self.on_answer_ = on_answer
+        self.reports = FrameReports()
+        self.core = core
         self.process = process
         self.on_drop = on_drop
-        self.subscription = node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC,
-                                                     self._on_status, RELIABLE_QOS)
+        self.localizer = node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC,
+                                                  self._on_localizer, RELIABLE_QOS)
+        self.detector = node.create_subscription(DiagnosticArray, DETECTOR_STATUS_TOPIC,
+                                                 self._on_detector, RELIABLE_QOS)
+        self.trackers = {name: node.create_subscription(
+            DiagnosticArray, TRACKER_STATUS_TOPIC % name,
+            lambda msg, name=name: self._on_tracker(name, msg), RELIABLE_QOS)
+            for name in trackers}
         self.timer = None
         if self.wait.timeout > 0.0:
             # steady: a replay's simulated clock stands still while the graph works on a frame
@@ -46,17 +61,24 @@ class LocalizerFeedback:
         """Return the waits, timeouts and dropped held frames, for the diagnostics."""
         return dict(self.wait.counts)
 
-    def localizer_present(self):
-        """Whether a localizer publishes its per-frame statuses."""
-        return self.subscription.get_publisher_count() > 0
+    def missing(self, stamp_ns):
+        """List what the frame ``stamp_ns`` lacks: the nodes that publish their statuses."""
+        trackers = [name for name, subscription in self.trackers.items()
+                    if subscription.get_publisher_count() > 0]
+        return self.reports.missing(stamp_ns, trackers,
+                                    detector=self.detector.get_publisher_count() > 0)
 
     def frame(self, awaited_ns, payload):
         """
-        Handle a new frame that lacks the word on ``awaited_ns`` (None: lacks nothing).
+        Handle a new frame that lacks the final word on ``awaited_ns`` (None: lacks nothing).
 
-        Held until the word is in, or processed now; a frame held before it is dropped.
+        Held until that frame is finished, or processed now; a frame held before it is dropped.
         """
-        if self.wait.should_hold(awaited_ns, self.localizer_present()):
+        if awaited_ns is not None and not self.missing(awaited_ns):
+            self.core.on_final(awaited_ns)
+            awaited_ns = None
+        present = self.localizer.get_publisher_count() > 0
+        if self.wait.should_hold(awaited_ns, present):
             replaced = self.wait.hold(awaited_ns, payload)
             if replaced is None:
                 self.timer.reset()
@@ -69,16 +91,48 @@ class LocalizerFeedback:
             self.on_drop(dropped)
         self.process(payload)
 
-    def _on_status(self, msg):
+    def on_own_tracker_status(self, name, stamp_ns, state):
+        """Record this node's own tracker status (it need not come back over DDS first)."""
+        self.reports.on_tracker(name, stamp_ns, state)
+        self._check()
+
+    def on_own_detector_status(self, stamp_ns, detected):
+        """Record this node's own detector status."""
+        self.reports.on_detector(stamp_ns, detected)
+        self._check()
+
+    def _on_localizer(self, msg):
         parsed = parse_pose_status(msg)
         if parsed is None:
             return
-        stamp_ns, _, _, pose = parsed
-        self.on_answer_(stamp_ns, pose)
-        released = self.wait.on_answer(stamp_ns)
-        if released is not None:
-            self._stop_timer()
-            self.process(released)
+        stamp_ns, _, beacons, pose = parsed
+        self.core.on_feedback(stamp_ns, pose)
+        self.reports.on_localizer(stamp_ns, beacons)
+        self.wait.quiet = False          # the localizer answers (again)
+        self._check()
+
+    def _on_detector(self, msg):
+        values = status_values(msg, DETECTOR_STATUS_NAME)
+        if values is not None:
+            self.reports.on_detector(stamp_to_ns(msg.header.stamp),
+                                     values.get('detected', '').split())
+            self._check()
+
+    def _on_tracker(self, name, msg):
+        values = status_values(msg, 'beacon_%s' % name)
+        if values is not None:
+            self.reports.on_tracker(name, stamp_to_ns(msg.header.stamp),
+                                    values.get('state', ''))
+            self._check()
+
+    def _check(self):
+        pending = self.wait.pending
+        if pending is None or self.missing(pending[0]):
+            return
+        self.core.on_final(pending[0])
+        released = self.wait.on_answer(pending[0])
+        self._stop_timer()
+        self.process(released)
 
     def _on_timer(self):
         self._stop_timer()

@@ -86,20 +86,18 @@ class MotionPredictor:
         self.odometry.clear()
         self.answered.clear()
 
-    def on_answer(self, stamp_ns, pose=None):
+    def mark_answered(self, stamp_ns):
         """
-        Take the localizer's word on the frame ``stamp_ns``: its pose (x, y, yaw), or None.
+        Note that the localizer's final word on the frame ``stamp_ns`` is in.
 
         Every pose the localizer published up to that frame is then held (each came with its
-        frame's word, on one ordered topic), so that frame's pose may predict the next one.
+        frame's status, on one ordered topic), so that frame's pose may predict the next one.
         """
-        if pose is not None:
-            self.on_pose(stamp_ns, *pose)
         if int(stamp_ns) not in self.answered:
             self.answered.append(int(stamp_ns))
 
     def has_answer(self, stamp_ns):
-        """Whether the localizer's word on the frame ``stamp_ns`` is in."""
+        """Whether the localizer's final word on the frame ``stamp_ns`` is in."""
         return stamp_ns is not None and int(stamp_ns) in self.answered
 
     def on_pose(self, stamp_ns, x, y, yaw):
@@ -199,8 +197,9 @@ class FeedbackWait:
     The one frame a node holds until the localizer's word on its previous frame (no rclpy).
 
     The node asks ``should_hold`` for a new frame (the core says which frame's word it lacks);
-    a held frame is released by ``on_answer`` for that frame, or by ``time_out`` (the node's
-    timer, ``timeout`` s after the hold). A newer frame replaces a held one (the held one is
+    a held frame is released by ``on_answer`` for that frame (it is finished: the localizer's
+    final word on it is in), or by ``time_out`` (the node's timer, ``timeout`` s after the
+    hold). A newer frame replaces a held one (the held one is
     dropped, as a full queue drops it). After a timeout nothing is held until the localizer
     answers again (a localizer that stopped answering costs one timeout, not one per frame).
     """
@@ -241,7 +240,7 @@ class FeedbackWait:
         return payload
 
     def on_answer(self, stamp_ns):
-        """Take the localizer's answer on ``stamp_ns``; return the payload it releases, or None."""
+        """Take the final word on ``stamp_ns``; return the payload it releases, or None."""
         self.quiet = False
         if self.pending is None or self.pending[0] != int(stamp_ns):
             return None

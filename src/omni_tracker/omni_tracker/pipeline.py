@@ -119,9 +119,10 @@ class TrackingGraph:
         if parsed is None:
             return
         stamp_ns, _, _, pose = parsed
-        self.detector.on_feedback(stamp_ns, pose)
-        for tracker in self.trackers.values():
-            tracker.on_feedback(stamp_ns, pose)
+        # offline every node has heard everything of a frame before the next: each is final
+        for core in [self.detector] + list(self.trackers.values()):
+            core.on_feedback(stamp_ns, pose)
+            core.on_final(stamp_ns)
 
     def on_odometry(self, msg):
         """Hand an odometry message (nav_msgs/Odometry) to the detector and trackers."""

@@ -58,7 +58,7 @@ class BeaconTrackerNode(Node):
         self.create_subscription(Odometry, ODOMETRY_TOPIC, self.on_odometry, RELIABLE_QOS)
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
                                  self.on_detection, RELIABLE_QOS)
-        self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.core.on_feedback,
+        self.feedback = LocalizerFeedback(self, p.feedback_timeout, p.beacon_names, self.core,
                                           self.process_frame, self.drop_frame)
         subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)
 
@@ -91,6 +91,7 @@ class BeaconTrackerNode(Node):
         stamp_ns = stamp_to_ns(msg.header.stamp)
         # a frame to predict waits for the localizer's word on the previous one (not blocking)
         self.feedback.frame(self.core.awaits_feedback(stamp_ns), (stamp_ns, bgr, msg.header))
+        self.update_counts()
 
     def process_frame(self, frame):
         """Track a frame (now, or once the localizer's word on the previous one is in)."""
@@ -131,6 +132,7 @@ class BeaconTrackerNode(Node):
                         event.tag, self.core.particles(), self.core.tracker.filter.base_radius))
             elif event.kind == tracker_core.STATUS:
                 self.status_pub.publish(status_message(event.tag, self.name, out))
+                self.feedback.on_own_tracker_status(self.name, event.stamp_ns, out.state)
                 self.diagnostics.set(OK if out.tracking else WARN, out.state,
                                      confidence=out.confidence, ess=out.ess, **self.core.counts)
             elif event.kind == tracker_core.LOST:

@@ -174,20 +174,21 @@ def test_a_frame_to_predict_waits_for_the_localizer_word_on_the_previous_frame()
     assert core.tracking
     # tracking since frame 0: frame 1 waits for the word on frame 0, which the answer gives
     assert core.awaits_feedback(sequence[1].stamp_ns) == first.stamp_ns
-    core.on_feedback(first.stamp_ns, (0.5, 0.5, 0.0))
+    core.on_feedback(first.stamp_ns, (0.5, 0.5, 0.0))     # a status: not yet the last word
+    assert core.awaits_feedback(sequence[1].stamp_ns) == first.stamp_ns
+    core.on_final(first.stamp_ns)
     assert core.awaits_feedback(sequence[1].stamp_ns) is None
     # a frame older than the newest (stamps went back: the core restarts) never waits
     assert core.awaits_feedback(first.stamp_ns) is None
-    # an answer without a pose is a word all the same
+    # a frame finished without a pose is a word all the same
     core.on_image(sequence[1].stamp_ns, sequence[1].image)
     assert core.awaits_feedback(sequence[2].stamp_ns) == sequence[1].stamp_ns
-    core.on_feedback(sequence[1].stamp_ns)
+    core.on_final(sequence[1].stamp_ns)
     assert core.awaits_feedback(sequence[2].stamp_ns) is None
     # without prediction nothing waits
     plain = tracker(use_prediction=False)
     plain.on_image(first.stamp_ns, first.image)
     plain.on_detection(first.stamp_ns, u, v, 8.0)
-    plain.on_feedback(first.stamp_ns, (0.5, 0.5, 0.0))
     assert plain.tracking and plain.awaits_feedback(sequence[1].stamp_ns) is None
 
 
@@ -198,7 +199,7 @@ def test_the_detector_waits_only_when_it_has_beacons_to_detect():
     core.begin_frame(sequence[0].stamp_ns)
     # nobody tracks yet: both beacons are wanted on frame 1, it waits for the word on frame 0
     assert core.awaits_feedback(sequence[1].stamp_ns, 0.0) == sequence[0].stamp_ns
-    core.on_feedback(sequence[0].stamp_ns)
+    core.on_final(sequence[0].stamp_ns)
     assert core.awaits_feedback(sequence[1].stamp_ns, 0.0) is None
     core.begin_frame(sequence[1].stamp_ns)
     for name in ('a', 'b'):

@@ -152,7 +152,8 @@ def test_a_constant_twist_is_predicted_exactly_from_two_poses():
     # ... unless the localizer's word on that frame is in: then its pose predicts too
     assert predictor.pixels_at(stamps[2], stamps[1], poses_through_ns=stamps[1]) == pixels
     # the same pose again (agv/pose and the status both carry it) changes nothing
-    predictor.on_answer(stamps[1], tuple(poses[1]))
+    predictor.on_pose(stamps[1], *poses[1])
+    predictor.mark_answered(stamps[1])
     assert len(predictor.poses) == 2 and predictor.has_answer(stamps[1])
     assert predictor.pixels_at(stamps[2]) == pixels
     assert not predictor.has_answer(stamps[0]) and not predictor.has_answer(None)

@@ -255,3 +255,72 @@ def test_a_late_detection_backfills_the_frames_before_it(node_processes, ros_nod
         (sorted(graph.tracks['a']), node_processes.dump_logs())
     for ns, frame in zip(stamps, frames):
         assert error(graph.tracks['a'][ns], frame.truth['a']) < 0.5
+
+
+def test_a_tracker_holds_a_frame_for_the_localizer_word_on_the_previous_one(
+        node_processes, ros_node):
+    """
+    A tracking tracker predicts a frame from the previous frame's pose: it waits for its status.
+
+    The test is the localizer (it publishes /agv/pose_status). Tracker a waits up to 10 s,
+    tracker b 0.5 s: b answers frame 1 after its timeout while a still holds it; frame 2
+    replaces frame 1 in a (dropped) and b, timed out with no word since, takes it at once; a
+    answers frame 2 once the status of frame 0 comes.
+    """
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from omni_common.frame_status import POSE_STATUS_TOPIC, pose_status_message
+    from std_msgs.msg import Header
+    frames = list(make_sequence(SequenceSpec(n_frames=3, seed=5)))
+    timeouts = {'a': 10.0, 'b': 0.5}
+    for n in 'ab':
+        node_processes.start('omni_tracker', 'beacon_tracker', node_name='beacon_tracker_%s' % n,
+                             params=dict(TRACKER_PARAMS[n], feedback_timeout=timeouts[n]))
+    graph = Graph(ros_node)
+    localizer = ros_node.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC, RELIABLE_QOS)
+    detections = {n: ros_node.create_publisher(PoseWithCovarianceStamped,
+                                               '/omni/beacon_%s/detection' % n, RELIABLE_QOS)
+                  for n in 'ab'}
+    diagnostics = {}
+    ros_node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diagnostics.update(
+        {s.name: {kv.key: kv.value for kv in s.values} for s in m.status}), RELIABLE_QOS)
+    for n in 'ab':
+        assert wait_for_node(ros_node, '/beacon_tracker_%s' % n, 20.0), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 2
+                      and localizer.get_subscription_count() >= 2
+                      and all(d.get_subscription_count() >= 1 for d in detections.values()),
+                      10.0), node_processes.dump_logs()
+    ns0, ok = graph.send(frames[0], 'ab')
+    assert ok, node_processes.dump_logs()
+    for n in 'ab':
+        detection = PoseWithCovarianceStamped()
+        detection.header.stamp = stamp_of(ns0)
+        u, v, _ = frames[0].truth[n]
+        detection.pose.pose.position.x, detection.pose.pose.position.y = float(u), float(v)
+        detection.pose.pose.position.z = 8.0
+        detections[n].publish(detection)
+    assert spin_until(ros_node, lambda: all(ns0 in graph.tracks[n] for n in 'ab'), 10.0), \
+        node_processes.dump_logs()
+    stamps = []
+    for frame in frames[1:]:
+        # both trackers hold the frame; b gives up on frame 1 after 0.5 s and, with no word
+        # from the localizer since, takes frame 2 at once; a waits for the word on frame 0
+        ns = BASE_NS + frame.stamp_ns
+        stamps.append(ns)
+        graph.pub.publish(bgr_to_image(frame.image, stamp_of(ns), 'omni_camera_optical_frame'))
+        assert spin_until(ros_node, lambda: ns in graph.status['b'], 20.0), \
+            node_processes.dump_logs()
+        assert not set(stamps) & set(graph.status['a'])
+    localizer.publish(pose_status_message(Header(stamp=stamp_of(ns0), frame_id='map'),
+                                          'unconfirmed', 2))
+    assert spin_until(ros_node, lambda: stamps[1] in graph.status['a'], 20.0), \
+        node_processes.dump_logs()
+    assert stamps[0] not in graph.status['a']             # replaced by frame 2 while held
+    assert graph.status['a'][stamps[1]]['state'] == 'tracking'
+    assert all(graph.status['b'][ns]['state'] == 'tracking' for ns in stamps)
+    expected = {'a': ('1', '0', '1'), 'b': ('1', '1', '0')}    # held, timed out, replaced
+
+    def counted():
+        return all(tuple(diagnostics.get('beacon_tracker_%s' % n, {}).get('feedback_' + key)
+                         for key in ('waits', 'timeouts', 'dropped')) == expected[n]
+                   for n in 'ab')
+    assert spin_until(ros_node, counted, 10.0), diagnostics
