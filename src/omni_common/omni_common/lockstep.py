@@ -119,6 +119,7 @@ class FrameReports:
         self.frames = OrderedDict()        # stamp ns -> _Frame
         self.keep = int(keep)
         self.detector_ns = None            # the detector's latest report (it goes in order)
+        self.tracker_ns = {}               # each tracker's latest report (they go in order)
 
     def _frame(self, stamp_ns):
         stamp_ns = int(stamp_ns)
@@ -129,14 +130,38 @@ class FrameReports:
                 self.frames.popitem(last=False)
         return frame
 
+    def _later(self, stamp_ns):
+        return [frame for stamp, frame in self.frames.items() if stamp >= stamp_ns]
+
     def on_tracker(self, name, stamp_ns, state):
         """Record that tracker ``name`` reported ``state`` for the frame ``stamp_ns``."""
+        stamp_ns = int(stamp_ns)
+        if stamp_ns < self.tracker_ns.get(name, stamp_ns):
+            # stamps went back (a bag replayed again): its reports of the old run are void
+            for frame in self._later(stamp_ns):
+                frame.states.pop(name, None)
+        self.tracker_ns[name] = stamp_ns
         self._frame(stamp_ns).states.setdefault(name, set()).add(state)
 
     def on_detector(self, stamp_ns, detected):
         """Record that the detector handled the frame and found the beacons ``detected``."""
+        stamp_ns = int(stamp_ns)
+        if self.detector_ns is not None and stamp_ns < self.detector_ns:
+            for frame in self._later(stamp_ns):
+                frame.detected = None
         self._frame(stamp_ns).detected = frozenset(detected)
-        self.detector_ns = int(stamp_ns)
+        self.detector_ns = stamp_ns
+
+    def restart_localizer(self, stamp_ns):
+        """
+        Forget the localizer's reports of frames from ``stamp_ns`` on (the caller's went back).
+
+        The localizer answers frames out of order (a late track re-opens a frame), so its own
+        stamps do not tell a new run; the caller's images do, before the localizer can answer
+        any frame of the new run.
+        """
+        for frame in self._later(int(stamp_ns)):
+            frame.solved_with.clear()
 
     def on_localizer(self, stamp_ns, beacons):
         """Record that the localizer solved or rejected the frame with ``beacons`` beacons."""

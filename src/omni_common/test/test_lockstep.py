@@ -91,8 +91,8 @@ def test_frame_reports_apply_the_lockstep_rule_to_recent_frames_by_stamp():
     from omni_common.lockstep import FrameReports
     reports = FrameReports(keep=4)
     trackers = ['a', 'b']
-    assert reports.missing(100, trackers) == ['beacon_detector', 'beacon_tracker_a',
-                                             'beacon_tracker_b']
+    assert reports.missing(100, trackers) == [
+        'beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b']
     # frame 100: a lost, b tracking; the detector found a on it
     reports.on_tracker('a', 100, 'lost')
     reports.on_tracker('b', 100, 'tracking')
@@ -116,3 +116,10 @@ def test_frame_reports_apply_the_lockstep_rule_to_recent_frames_by_stamp():
     for stamp in (400, 500, 600):
         reports.on_tracker('a', stamp, 'tracking')
     assert 100 not in reports.frames and len(reports.frames) == 4
+    # a bag replayed again: each source's reports of the old run no longer count
+    reports.on_tracker('a', 200, 'lost')
+    reports.on_tracker('b', 200, 'tracking')
+    reports.on_detector(200, ['a'])
+    reports.restart_localizer(200)
+    assert reports.missing(200, trackers) == ['beacon_tracker_a initialisation']
+    assert reports.frames[600].states == {}

@@ -98,7 +98,7 @@ class BeaconDetectorNode(Node):
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         # a frame to predict waits for the localizer's word on the previous one (not blocking)
-        self.feedback.frame(self.core.awaits_feedback(stamp_ns, time.monotonic()),
+        self.feedback.frame(stamp_ns, self.core.awaits_feedback(stamp_ns, time.monotonic()),
                             (msg, stamp_ns))
         self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 

@@ -38,6 +38,7 @@ class LocalizerFeedback:
         """Subscribe to the per-frame statuses on ``node``; ``timeout`` s at most per frame."""
         self.wait = FeedbackWait(timeout)
         self.reports = FrameReports()
+        self.last_ns = None              # the newest frame's stamp (a jump back: a new run)
         self.core = core
         self.process = process
         self.on_drop = on_drop
@@ -68,12 +69,15 @@ class LocalizerFeedback:
         return self.reports.missing(stamp_ns, trackers,
                                     detector=self.detector.get_publisher_count() > 0)
 
-    def frame(self, awaited_ns, payload):
+    def frame(self, stamp_ns, awaited_ns, payload):
         """
-        Handle a new frame that lacks the final word on ``awaited_ns`` (None: lacks nothing).
+        Handle the new frame ``stamp_ns`` that lacks the final word on ``awaited_ns`` (or None).
 
         Held until that frame is finished, or processed now; a frame held before it is dropped.
         """
+        if self.last_ns is not None and stamp_ns < self.last_ns:
+            self.reports.restart_localizer(stamp_ns)
+        self.last_ns = stamp_ns
         if awaited_ns is not None and not self.missing(awaited_ns):
             self.core.on_final(awaited_ns)
             awaited_ns = None

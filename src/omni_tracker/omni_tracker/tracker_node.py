@@ -90,7 +90,8 @@ class BeaconTrackerNode(Node):
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         # a frame to predict waits for the localizer's word on the previous one (not blocking)
-        self.feedback.frame(self.core.awaits_feedback(stamp_ns), (stamp_ns, bgr, msg.header))
+        self.feedback.frame(stamp_ns, self.core.awaits_feedback(stamp_ns),
+                            (stamp_ns, bgr, msg.header))
         self.update_counts()
 
     def process_frame(self, frame):
