@@ -25,7 +25,7 @@ from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_geometry import GEOMETRY_PARAMETERS, BeaconMap, PairConsistency
 from omni_tracker.detector import DETECTOR_PARAMETERS, BeaconDetector, DetectorConfig
 from omni_tracker.motion_prediction import (make_prediction, PREDICTION_PARAMETERS,
-                                            predictor_from_parameters)
+                                            PredictionInputs, predictor_from_parameters)
 
 PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
     ParamSpec('beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
@@ -91,7 +91,7 @@ def _newest_before(entries, stamp_ns):
     return best
 
 
-class DetectorCore:
+class DetectorCore(PredictionInputs):
     """The detector node's state and logic; ``p`` is the namespace of PARAMS' values."""
 
     def __init__(self, p):
@@ -138,26 +138,6 @@ class DetectorCore:
             self.positions[name].clear()
             if name in self.initial_positions:
                 self.positions[name].append(self.initial_positions[name])
-
-    def on_pose(self, stamp_ns, x, y, yaw):
-        """Take the robot's published pose (map frame) for the image stamped ``stamp_ns``."""
-        if self.predictor is not None:
-            self.predictor.on_pose(stamp_ns, x, y, yaw)
-
-    def on_odometry(self, stamp_ns, vx, vy, wz):
-        """Take odometry's body twist stamped ``stamp_ns``."""
-        if self.predictor is not None:
-            self.predictor.on_odometry(stamp_ns, vx, vy, wz)
-
-    def on_feedback(self, stamp_ns, pose=None):
-        """Take the localizer's status of the frame ``stamp_ns``: its pose (x, y, yaw), or None."""
-        if self.predictor is not None and pose is not None:
-            self.predictor.on_pose(stamp_ns, *pose)
-
-    def on_final(self, stamp_ns):
-        """Note that the frame ``stamp_ns`` is finished: the localizer's last word on it is in."""
-        if self.predictor is not None:
-            self.predictor.mark_answered(stamp_ns)
 
     def awaits_feedback(self, stamp_ns, now):
         """

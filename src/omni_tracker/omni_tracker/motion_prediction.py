@@ -192,6 +192,32 @@ class MotionPredictor:
                 if math.isfinite(u) and math.isfinite(v) and math.isfinite(move)}
 
 
+class PredictionInputs:
+    """What a core with a ``predictor`` (a MotionPredictor, or None: prediction off) takes in."""
+
+    predictor = None
+
+    def on_pose(self, stamp_ns, x, y, yaw):
+        """Take the robot's published pose (map frame) for the image stamped ``stamp_ns``."""
+        if self.predictor is not None:
+            self.predictor.on_pose(stamp_ns, x, y, yaw)
+
+    def on_odometry(self, stamp_ns, vx, vy, wz):
+        """Take odometry's body twist stamped ``stamp_ns`` (replaces the poses' velocity)."""
+        if self.predictor is not None:
+            self.predictor.on_odometry(stamp_ns, vx, vy, wz)
+
+    def on_feedback(self, stamp_ns, pose=None):
+        """Take the localizer's status of the frame ``stamp_ns``: its pose (x, y, yaw), or None."""
+        if pose is not None:
+            self.on_pose(stamp_ns, *pose)
+
+    def on_final(self, stamp_ns):
+        """Note that the frame ``stamp_ns`` is finished: the localizer's last word on it is in."""
+        if self.predictor is not None:
+            self.predictor.mark_answered(stamp_ns)
+
+
 class FeedbackWait:
     """
     The one frame a node holds until the localizer's word on its previous frame (no rclpy).

@@ -23,7 +23,7 @@ from omni_tracker.appearance import (BeaconAppearance, MIN_RADIUS_PARAMETER,
 from omni_tracker.beacon_tracking import (TRACKER_PARAMETERS, TRACKING, BeaconTracker,
                                           TrackerConfig, TrackOutput)
 from omni_tracker.motion_prediction import (make_prediction, PREDICTION_PARAMETERS,
-                                            predictor_from_parameters)
+                                            PredictionInputs, predictor_from_parameters)
 from omni_tracker.particle_filter import PARTICLE_FILTER_PARAMETERS, ParticleFilterConfig
 
 # the camera parameters give the image size frames must have
@@ -86,7 +86,7 @@ def build_tracker_factory(p):
     return make_tracker, appearance
 
 
-class TrackerCore:
+class TrackerCore(PredictionInputs):
     """The tracker node's state and logic; ``p`` is the namespace of PARAMS' values."""
 
     def __init__(self, p):
@@ -126,26 +126,6 @@ class TrackerCore:
             return events + self._initialise_on(len(self.frames) - 1, *pending[1:])
         self._process(stamp_ns, tag, bgr, events)
         return events
-
-    def on_pose(self, stamp_ns, x, y, yaw):
-        """Take the robot's published pose (map frame) for the image stamped ``stamp_ns``."""
-        if self.predictor is not None:
-            self.predictor.on_pose(stamp_ns, x, y, yaw)
-
-    def on_odometry(self, stamp_ns, vx, vy, wz):
-        """Take odometry's body twist stamped ``stamp_ns`` (replaces the poses' velocity)."""
-        if self.predictor is not None:
-            self.predictor.on_odometry(stamp_ns, vx, vy, wz)
-
-    def on_feedback(self, stamp_ns, pose=None):
-        """Take the localizer's status of the frame ``stamp_ns``: its pose (x, y, yaw), or None."""
-        if self.predictor is not None and pose is not None:
-            self.predictor.on_pose(stamp_ns, *pose)
-
-    def on_final(self, stamp_ns):
-        """Note that the frame ``stamp_ns`` is finished: the localizer's last word on it is in."""
-        if self.predictor is not None:
-            self.predictor.mark_answered(stamp_ns)
 
     def awaits_feedback(self, stamp_ns):
         """
