@@ -105,7 +105,7 @@ def frame_missing(frame, trackers, detector=True, localizer=True, detector_moved
 
 class FrameReports:
     """
-    The per-frame reports of the last few frames, by stamp: is a frame finished (no rclpy)?
+    The per-frame reports of the last few frames by stamp, and whether one is finished (no rclpy).
 
     What a node that predicts from the localizer's poses waits on for its previous frame: the
     rule of FrameGate (detector, every tracker, the localizer with as many beacons as are
