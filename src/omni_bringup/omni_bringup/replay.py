@@ -85,7 +85,17 @@ def main(argv=None):
             wait_timeout=options.wait_timeout, start_offset=options.start_offset,
             lockstep=options.lockstep, lockstep_trackers=tuple(options.lockstep_beacons),
             lockstep_timeout=options.lockstep_timeout))
-        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        playing = threading.Event()
+
+        def on_stop_signal(*_):
+            # SIGINT and SIGTERM both end the replay between two messages: rclpy's own SIGINT
+            # handler shut the context down under a publish, which then raised its error
+            # instead of KeyboardInterrupt (exit 1, seen under load). Before playing, stop now.
+            stop.set()
+            if not playing.is_set():
+                raise KeyboardInterrupt
+        signal.signal(signal.SIGTERM, on_stop_signal)
+        signal.signal(signal.SIGINT, on_stop_signal)
         if options.lockstep:
             spinner = spin_in_background(node, stop)
         replayer.wait_for_subscribers()
@@ -94,6 +104,7 @@ def main(argv=None):
         total = passes * sum(replayer.reader.topics[t].count for t in replayer.topics) or None
         with tqdm(total=total, unit='msg', desc='replay', disable=options.quiet,
                   file=sys.stderr) as bar:
+            playing.set()
             replayer.play(progress=bar.update, should_stop=stop.is_set)
         replayer.close()
         if replayer.gate is not None:
