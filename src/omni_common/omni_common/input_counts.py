@@ -34,10 +34,6 @@ class InputCounts:
         """Count frames the node finished with (its output for them is out)."""
         self.processed += count
 
-    def on_dropped(self, count=1):
-        """Count frames the node itself gave up on."""
-        self.dropped += count
-
     def values(self):
         """Key-values for a diagnostics status."""
         return {self.prefix + 'received': self.received,

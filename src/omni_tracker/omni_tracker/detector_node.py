@@ -103,8 +103,13 @@ class BeaconDetectorNode(Node):
         self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 
     def drop_frame(self, frame):
-        """Count a held frame a newer one replaced."""
-        self.input_counts.on_dropped()
+        """
+        Count a held frame a newer one replaced.
+
+        It was received and is never processed (received - processed, and feedback_dropped);
+        frames_dropped counts only frames that never reached the node, so that received +
+        dropped accounts for every frame sent once.
+        """
         self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 
     def process_frame(self, frame):
