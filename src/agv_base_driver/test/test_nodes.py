@@ -179,7 +179,8 @@ def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processe
     zero = next(_stamp(m) for m in graph.commands if not any(m.velocity))
     print('shutdown: zero command %.3f s after SIGINT' % (zero - stop_at))
     assert zero - stop_at < FIRMWARE_TIMEOUT_OFF     # the driver's
-    assert driver.stop() == 0
+    # one Ctrl-C is enough: it exits 0 on its own (no second signal, as NodeProcess.stop sends)
+    assert driver.popen.wait(60) == 0, driver.log()
     assert 'Traceback' not in driver.log() and 'internal error' not in driver.log() and sim.alive()
 
 
