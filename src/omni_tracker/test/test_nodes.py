@@ -52,6 +52,9 @@ class Graph:
                                          key(m.header),
                                          {kv.key: kv.value for kv in m.status[0].values}),
                                      RELIABLE_QOS)
+        self.detector_status = set()      # stamps the detector has said its word on
+        node.create_subscription(DiagnosticArray, '/omni/detector/status',
+                                 lambda m: self.detector_status.add(key(m.header)), RELIABLE_QOS)
 
     def send(self, frame, names, expect_track=()):
         """Publish one frame; wait for the named trackers' status (and tracks) for its stamp."""
@@ -202,8 +205,10 @@ def test_processes_with_the_beacon_map_on_the_occlusion_bag(node_processes, ros_
         ns = int(round(stamp * 1e9))
         stamps.append(ns)
         graph.pub.publish(bgr_to_image(image, stamp_of(ns), 'omni_camera_optical_frame'))
-        assert spin_until(ros_node, lambda: all(ns in graph.status[n] for n in 'ab'), 8.0), \
-            node_processes.dump_logs()
+        # each frame has the trackers' and the detector's word before the next goes out (the
+        # detector keeps only the newest frame: sent faster than it works, it skips frames)
+        assert spin_until(ros_node, lambda: all(ns in graph.status[n] for n in 'ab')
+                          and ns in graph.detector_status, 60.0), node_processes.dump_logs()
         spin_for(ros_node, 0.1)
     spin_for(ros_node, 0.5)
     for n in 'ab':
