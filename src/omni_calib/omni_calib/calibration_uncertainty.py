@@ -32,6 +32,19 @@ def family_of(camera_model):
     return FAMILIES[name]
 
 
+def central_differences(function, params):
+    """Return d function / d params (function's shape + (n,)) by central differences."""
+    params = np.asarray(params, dtype=float)
+    steps = _RELATIVE_STEP * np.maximum(1.0, np.abs(params))
+    columns = []
+    for i, step in enumerate(steps):
+        up, down = params.copy(), params.copy()
+        up[i] += step
+        down[i] -= step
+        columns.append((np.asarray(function(up)) - np.asarray(function(down))) / (2.0 * step))
+    return np.stack(columns, axis=-1)
+
+
 def parameter_covariance(residual, params):
     """
     Return the least-squares covariance of ``params``: s^2 (J^T J)^-1 at the solution.
@@ -41,13 +54,7 @@ def parameter_covariance(residual, params):
     """
     params = np.asarray(params, dtype=float)
     base = residual(params)
-    steps = _RELATIVE_STEP * np.maximum(1.0, np.abs(params))
-    jac = np.empty((len(base), len(params)))
-    for i, step in enumerate(steps):
-        up, down = params.copy(), params.copy()
-        up[i] += step
-        down[i] -= step
-        jac[:, i] = (residual(up) - residual(down)) / (2.0 * step)
+    jac = central_differences(residual, params)
     dof = max(len(base) - len(params), 1)
     return np.linalg.pinv(jac.T @ jac) * float(base @ base) / dof
 
@@ -83,15 +90,7 @@ class PixelUncertainty:
         """Return d pixel / d parameters (N, 2, n) along each pixel's ray."""
         pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
         rays = self.model.pixel_to_ray(pixels)
-        steps = _RELATIVE_STEP * np.maximum(1.0, np.abs(self.params))
-        jac = np.empty((len(pixels), 2, len(self.params)))
-        for i, step in enumerate(steps):
-            up, down = self.params.copy(), self.params.copy()
-            up[i] += step
-            down[i] -= step
-            jac[:, :, i] = (self.family.project(up, rays)
-                            - self.family.project(down, rays)) / (2.0 * step)
-        return jac
+        return central_differences(lambda params: self.family.project(params, rays), self.params)
 
     def covariance_at(self, pixels):
         """Return the (N, 2, 2) covariances (px^2) at (N, 2) pixels (zero where no ray)."""
