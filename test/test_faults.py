@@ -183,7 +183,7 @@ def test_misspelt_override_warned_and_refused_when_strict(node_processes):
     warning = next(line for line in tracker.log().splitlines() if 'no parameter' in line)
     assert "'n_particle' (did you mean 'n_particles'?)" in warning
     assert "'sed' (did you mean 'seed'?)" in warning, warning
-    assert strict.popen.wait(60) == 2, strict.log()
+    assert strict.wait_for_exit(60) == 2, strict.log()
     lines = [line for line in strict.log().splitlines() if line.strip()]
     assert len(lines) == 1 and "'n_particle'" in lines[0] and 'strict' in lines[0], lines
 
@@ -220,7 +220,7 @@ def _stop_and_wait(proc, sig, ros_node):
     at = time.monotonic()
     proc.popen.send_signal(sig)
     spin_until(ros_node, lambda: not proc.alive(), 30)
-    return at, proc.popen.wait(5)
+    return at, proc.wait_for_exit(5)
 
 
 def test_sigint_and_sigterm_stop_every_executable_cleanly_after_the_stop_command(
@@ -278,7 +278,7 @@ def test_sigint_and_sigterm_stop_every_executable_cleanly_after_the_stop_command
     for i, name in enumerate(rest):
         started[name].popen.send_signal(signal.SIGINT if i % 2 == 0 else signal.SIGTERM)
     for name in rest:
-        assert started[name].popen.wait(30) == 0, (name, started[name].log())
+        assert started[name].wait_for_exit(30) == 0, (name, started[name].log())
     for name, proc in started.items():
         assert 'Traceback' not in proc.log(), (name, proc.log())
 
@@ -521,7 +521,7 @@ def test_a_tool_that_starts_the_graph_stops_it_on_sigint_with_exit_0(
                                  '--log-dir', str(tmp_path / 'logs')])
     assert wait_for_node(ros_node, '/localizer', 90), tool.log()
     tool.popen.send_signal(signal.SIGINT)
-    assert tool.popen.wait(60) == 0, tool.log()
+    assert tool.wait_for_exit(60) == 0, tool.log()
     assert 'Traceback' not in tool.log() and 'interrupted' in tool.log(), tool.log()
     # the graph it started is gone too (rclpy sees the nodes leave the graph)
     assert spin_until(ros_node, lambda: not {'localizer', 'beacon_detector'} & set(

@@ -174,13 +174,16 @@ def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processe
     graph.commands.clear()
     stop_at = time.time()
     driver.popen.send_signal(signal.SIGINT)
-    assert spin_until(ros_node, lambda: any(not any(m.velocity) for m in graph.commands), 30.0), \
-        driver.log()
-    zero = next(_stamp(m) for m in graph.commands if not any(m.velocity))
+    # the firmware stamps what it receives; a zero from before the signal (a watchdog stop
+    # while the machine was busy) is not the driver's last word
+    assert spin_until(ros_node, lambda: any(_stamp(m) > stop_at and not any(m.velocity)
+                                            for m in graph.commands), 30.0), driver.log()
+    zero = next(_stamp(m) for m in graph.commands if _stamp(m) > stop_at
+                and not any(m.velocity))
     print('shutdown: zero command %.3f s after SIGINT' % (zero - stop_at))
     assert zero - stop_at < FIRMWARE_TIMEOUT_OFF     # the driver's
     # one Ctrl-C is enough: it exits 0 on its own (no second signal, as NodeProcess.stop sends)
-    assert driver.popen.wait(60) == 0, driver.log()
+    assert driver.wait_for_exit(60) == 0, driver.log()
     assert 'Traceback' not in driver.log() and 'internal error' not in driver.log() and sim.alive()
 
 

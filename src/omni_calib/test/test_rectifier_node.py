@@ -151,6 +151,6 @@ def test_bad_calibration_file_is_one_clear_line(node_processes, tmp_path):
     path.write_text(
         'schema_version: 1\ncamera_model: {model: odd_polynomial_equidistant, f: -4}\n')
     proc = node_processes.start('omni_calib', 'rectifier', params={'calibration_file': str(path)})
-    assert proc.popen.wait(30) == 2
+    assert proc.wait_for_exit(30) == 2
     log = proc.log()
     assert 'calibration_file' in log and 'Traceback' not in log

@@ -132,7 +132,7 @@ def test_bad_and_lost_input_publishes_nothing_and_the_node_goes_on(graph):
 def test_bad_parameters_exit_with_one_clear_line(node_processes):
     proc = node_processes.start('omni_localizer', 'localizer',
                                 params={'beacon_positions': [0.0, 0.0, 2.43, 1.67, 0.0]})
-    assert proc.popen.wait(20) == 2
+    assert proc.wait_for_exit(20) == 2
     log = proc.log()
     assert 'beacon_positions must hold x, y, z' in log and 'Traceback' not in log
 

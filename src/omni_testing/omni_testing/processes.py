@@ -15,6 +15,8 @@ import time
 
 import yaml
 
+ABORT_GRACE_S = 5.0   # s for a hung process to write its stacks (SIGABRT) before SIGKILL
+
 
 def find_executable(package, executable):
     """Resolve ``<prefix>/lib/<package>/<executable>`` over AMENT_PREFIX_PATH, like ros2 run."""
@@ -28,10 +30,20 @@ def find_executable(package, executable):
 
 
 def interrupt_on_sigterm():
-    """Let SIGTERM raise KeyboardInterrupt (main thread, when nobody else handles it)."""
-    if threading.current_thread() is threading.main_thread() and \
-            signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+    """
+    Let SIGTERM raise KeyboardInterrupt, and SIGINT too where it was ignored (main thread).
+
+    The children are stopped with SIGINT, and an ignored signal stays ignored across exec:
+    started from a background job of a script (``cmd &``: the shell ignores SIGINT there), every
+    node would ignore the SIGINT meant to stop it, as programs do that were started that way.
+    A handler of ours is reset to the default in each child, so the children take SIGINT.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
         signal.signal(signal.SIGTERM, signal.default_int_handler)
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def write_params_file(path, node_name, params):
@@ -64,13 +76,29 @@ class NodeProcess:
     def stop(self, sig=signal.SIGINT, timeout=10.0):
         """Signal the process and wait; escalate to SIGKILL. Returns the exit code."""
         if self.alive():
-            try:
-                self.popen.send_signal(sig)
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(5)
+            self.popen.send_signal(sig)
+            self.wait_for_exit(timeout)
         return self.popen.returncode
+
+    def wait_for_exit(self, timeout):
+        """
+        Wait up to ``timeout`` s for the exit and return its code; None if it had to be killed.
+
+        A process still running then gets SIGABRT first: Python's faulthandler (on in every
+        process started here, PYTHONFAULTHANDLER) writes every thread's stack to the log, so
+        a hang says where it hung; then SIGKILL.
+        """
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            pass
+        self.popen.send_signal(signal.SIGABRT)
+        try:
+            self.popen.wait(ABORT_GRACE_S)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait(5)
+        return None
 
     def kill(self):
         return self.stop(signal.SIGKILL, 5.0)
@@ -127,6 +155,7 @@ class NodeProcesses:
         child_env = dict(os.environ if env is None else env)
         child_env.setdefault('PYTHONUNBUFFERED', '1')
         child_env.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '0')
+        child_env.setdefault('PYTHONFAULTHANDLER', '1')   # stacks in the log if it hangs
         log_file = open(log_path, 'w')
         popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=child_env,
                                  stdin=subprocess.DEVNULL, start_new_session=True)
