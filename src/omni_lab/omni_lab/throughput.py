@@ -146,12 +146,14 @@ class GraphBench:
 
     def warm_up(self, bag):
         """
-        Play the bag once in lockstep, unmeasured, before a real-time run.
+        Play the bag once in lockstep, unmeasured, before the measured run.
 
-        Real time measures a running graph, not its start: every edge discovered and every
+        The benchmark measures a running graph, not its start: every edge discovered and every
         code path run once (a graph a few frames old under load dropped a short bag's every
-        frame before its first pose). The measured pass then starts the bag again, which
-        every node takes as a restart.
+        frame before its first pose in real time, and in lockstep a fresh multi-process graph
+        once lost a tracker's first track to a localizer subscription not yet matched, so that
+        frame timed out and the poses differed). The measured pass then starts the bag again,
+        which every node takes as a restart.
         """
         replayer = self._replayer(bag, None)
         replayer.wait_for_subscribers()
@@ -170,8 +172,7 @@ class GraphBench:
                 raise RuntimeError('the graph did not come up (logs in %s)'
                                    % self.processes.log_dir)
             time.sleep(0.05)
-        if not lockstep:
-            self.warm_up(bag)
+        self.warm_up(bag)
         replayer = self._replayer(bag, rate_hz)
         replayer.wait_for_subscribers()
         before_counts = self.counts(time.monotonic())
