@@ -158,10 +158,16 @@ def test_twist_wheel_speeds_odometry_watchdog_and_stop_on_shutdown(node_processe
     cov = odom.pose.covariance
     assert cov[0] > 0 and cov[7] > 0 and cov[35] > 0
 
-    # Ultrasonic ranges (robot at rest) against the walls of the simulator's default room.
+    # Ultrasonic ranges (robot at rest) against the walls of the simulator's default room: the
+    # readings taken after the wheels stopped (one from before, still moving, was 2 cm off)
+    names = ('front', 'left', 'right', 'rear')
+    assert spin_until(ros_node, lambda: all(
+        name in graph.ranges and _stamp(graph.ranges[name]) > zero_speed + 0.1 for name in names),
+        30.0), {name: _stamp(m) - zero_speed for name, m in graph.ranges.items()}
+    truth = graph.truth
     expected = ranges_to_walls(truth.pose.pose.position.x, truth.pose.pose.position.y, _yaw(truth),
                                DEFAULT_SENSOR_MOUNTS, FirmwareConfig().room)
-    for name, distance in zip(('front', 'left', 'right', 'rear'), expected):
+    for name, distance in zip(names, expected):
         measured = graph.ranges[name].range
         if distance > FirmwareConfig().range_max:
             assert measured == math.inf, name
