@@ -71,7 +71,7 @@ class BeaconDetectorNode(Node):
         newest_only = copy.copy(SENSOR_QOS)
         newest_only.depth = 1
         self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.names, self.core,
-                                          self.process_frame, self.drop_frame)
+                                          self.process_frame, self.update_counts)
         subscribe_image(self, image_source, p.image_topic, self.on_image, newest_only)
         self.diagnostics.set(OK, 'waiting for images')
 
@@ -100,16 +100,10 @@ class BeaconDetectorNode(Node):
         # a frame to predict waits for the localizer's word on the previous one (not blocking)
         self.feedback.frame(stamp_ns, self.core.awaits_feedback(stamp_ns, time.monotonic()),
                             (msg, stamp_ns))
-        self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
+        self.update_counts()
 
-    def drop_frame(self, frame):
-        """
-        Count a held frame a newer one replaced.
-
-        It was received and is never processed (received - processed, and feedback_dropped);
-        frames_dropped counts only frames that never reached the node, so that received +
-        dropped accounts for every frame sent once.
-        """
+    def update_counts(self):
+        """Frame and feedback counters into the diagnostics."""
         self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
 
     def process_frame(self, frame):
@@ -126,7 +120,7 @@ class BeaconDetectorNode(Node):
             msg.header, DETECTOR_STATUS_NAME, OK if detected is not None else WARN, 'frame',
             searched=' '.join(wanted), detected=' '.join(sorted(detected or {}))))
         self.feedback.on_own_detector_status(stamp_ns, sorted(detected or {}))
-        self.diagnostics.update(**self.input_counts.values(), **self.feedback.counts)
+        self.update_counts()
 
     def detect(self, msg, stamp_ns, wanted):
         """Detect the ``wanted`` beacons (the frame is decoded only then); None: undecodable."""

@@ -30,8 +30,11 @@ class LocalizerFeedback:
 
     ``core`` takes each localizer status (``on_feedback(stamp_ns, pose)``) and the news that a
     frame is finished (``on_final(stamp_ns)``); ``process(payload)`` handles a frame (held or
-    not); ``on_drop(payload)`` counts a held frame a newer one replaced. ``trackers``: the beacon
-    names whose trackers' statuses count.
+    not); ``on_drop()`` is called after a newer frame replaced a held one (``counts``'s
+    ``feedback_dropped`` has it: the frame was received and is never processed, and is not a
+    ``frames_dropped`` one, which counts only frames that never reached the node, so received
+    + dropped accounts for every frame sent once). ``trackers``: the beacon names whose
+    trackers' statuses count.
     """
 
     def __init__(self, node, timeout, trackers, core, process, on_drop):
@@ -87,12 +90,12 @@ class LocalizerFeedback:
             if replaced is None:
                 self.timer.reset()
             else:
-                self.on_drop(replaced)
+                self.on_drop()
             return
         dropped = self.wait.drop()
         if dropped is not None:
             self._stop_timer()
-            self.on_drop(dropped)
+            self.on_drop()
         self.process(payload)
 
     def on_own_tracker_status(self, name, stamp_ns, state):

@@ -59,7 +59,7 @@ class BeaconTrackerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
                                  self.on_detection, RELIABLE_QOS)
         self.feedback = LocalizerFeedback(self, p.feedback_timeout, p.beacon_names, self.core,
-                                          self.process_frame, self.drop_frame)
+                                          self.process_frame, self.update_counts)
         subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)
 
     def on_robot_pose(self, msg):
@@ -100,16 +100,6 @@ class BeaconTrackerNode(Node):
         # the core keeps the read-only view (and with it the message) in its frame buffer: no copy
         self.emit(self.core.on_image(stamp_ns, bgr, header))
         self.input_counts.on_processed()
-        self.update_counts()
-
-    def drop_frame(self, frame):
-        """
-        Count a held frame a newer one replaced.
-
-        It was received and is never processed (received - processed, and feedback_dropped);
-        frames_dropped counts only frames that never reached the node, so that received +
-        dropped accounts for every frame sent once.
-        """
         self.update_counts()
 
     def update_counts(self):
