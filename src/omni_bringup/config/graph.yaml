@@ -8,6 +8,7 @@
   ros__parameters:
     beacon_names: [a, b]
     beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]   # m, x y z per beacon in map
+    beacon_radii: [0.08]                                   # m, one for all or one per beacon
     lens_height: 0.88                                      # m above the floor
     calibration_file: ''                                   # from `calibrate`; empty: camera_* below
     camera_f: 236.0                                        # px/rad

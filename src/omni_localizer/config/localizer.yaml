@@ -5,6 +5,9 @@ localizer:
     beacon_names: [a, b]
     # x, y, z per beacon in map (m): A at the origin, B 1.67 m along +X
     beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]
+    # beacon sphere radius (m; one for all or one per beacon): their images are centred off
+    # the images of their centres
+    beacon_radii: [0.08]
     lens_height: 0.88
     # empty: the camera_* values below (the simulator's true lens) until a calibration exists
     calibration_file: ''
@@ -15,9 +18,8 @@ localizer:
     image_width: 800
     image_height: 800
     camera_max_incidence_deg: 92.5
-    pixel_sigma_floor: 0.015
-    track_covariance_scale: 0.01
-    pixel_sigma_per_acceleration: 1.6e-5   # s^2: motion-blur sagitta a T^2 / 8
+    pixel_sigma_floor: 0.011
+    pixel_sigma_per_acceleration: 1.25e-5   # s^2: motion-blur sagitta a T^2 / 8, T = 10 ms
     default_pixel_sigma: 1.0
     min_incidence_deg: 2.0
     max_incidence_deg: 80.0

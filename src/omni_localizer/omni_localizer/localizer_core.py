@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from omni_calib.camera_params import (CAMERA_PARAMETERS, calibration_uncertainty_from_parameters,
                                       camera_model_from_parameters)
-from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
+from omni_common.beacon_map import (BEACON_MAP_PARAMETERS, BEACON_RADII_PARAMETER,
+                                    beacon_map_from_parameters, beacon_radii_from_parameters)
 from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_common.stamps import NS_PER_S, STAMP_PARAMETERS
 from omni_localizer.beacon_observations import ScalarLens, observe_frame
@@ -22,23 +23,21 @@ from omni_localizer.integrity import REASONS as INTEGRITY_REASONS
 from omni_localizer.integrity import INTEGRITY_PARAMETERS, IntegrityConfig, IntegrityMonitor
 from omni_localizer.pose_solver import (REASON_KEYS, REASONS, SOLVER_PARAMETERS, PoseSolver,
                                         SolverConfig)
+from omni_localizer.silhouette import SilhouetteCorrection
 from omni_localizer.track_sync import TrackSynchronizer
 
-PARAMETERS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + STAMP_PARAMETERS + [
-    ParamSpec('pixel_sigma_floor', 0.015,
-              'pixel noise added in quadrature to every track covariance: the lens model error '
-              'of a calibration (0.01 px on the double sphere stress lens) and what the trackers '
-              'miss, px', 0.0, 100.0),
-    ParamSpec('track_covariance_scale', 0.01,
-              'factor on the trackers\' pixel covariance: their centroid-noise estimate is about '
-              '100 times the variance of the centre error measured on the integrity bags (NEES)',
-              1e-4, 100.0),
-    ParamSpec('pixel_sigma_per_acceleration', 1.6e-5,
+PARAMETERS = BEACON_MAP_PARAMETERS + [BEACON_RADII_PARAMETER] + CAMERA_PARAMETERS \
+    + STAMP_PARAMETERS + [
+    ParamSpec('pixel_sigma_floor', 0.011,
+              'pixel noise added in quadrature to every track covariance, px: what no tracker '
+              'states, the camera model\'s error after calibration (0.010 px: the fitted '
+              'polynomial against the double sphere stress lens\'s truth) and the pixel '
+              'grid\'s (0.005 px: a noiseless blob\'s centroid scatter)', 0.0, 100.0),
+    ParamSpec('pixel_sigma_per_acceleration', 1.25e-5,
               "pixel noise per px/s^2 of the beacon's image acceleration, added in quadrature: "
-              'the blob a beacon on a curved image path smears during the exposure has its '
-              'centroid off the path by about the sagitta a T^2 / 8 (T^2 / 8 = 1.25e-5 s^2 for '
-              "the simulator's 10 ms); fitted with the NEES of integrity_medium and "
-              'integrity_fast, s^2', 0.0, 1.0),
+              'the blob a beacon on a curved image path smears during the exposure T has its '
+              'centroid off the path by about the sagitta a T^2 / 8 (1.25e-5 s^2 for the '
+              "simulator's 10 ms), s^2", 0.0, 1.0),
     ParamSpec('default_pixel_sigma', 1.0,
               'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
@@ -128,7 +127,7 @@ class LocalizerCore:
 
     def __init__(self, values):
         self.values = values
-        self.names, _ = beacon_map_from_parameters(values)
+        self.names, positions = beacon_map_from_parameters(values)
         self.solver = build_solver(values)
         self.integrity = build_integrity_monitor(values)
         # trackers' confidence by (beacon, image stamp), from their status messages
@@ -136,6 +135,9 @@ class LocalizerCore:
         self.camera_model = camera_model_from_parameters(values)
         self.calibration_uncertainty = calibration_uncertainty_from_parameters(values)
         self.lens = ScalarLens.for_model(self.camera_model)
+        self.silhouette = SilhouetteCorrection(
+            self.camera_model, positions[:, 2] - values.lens_height,
+            beacon_radii_from_parameters(values))
         self.sync = TrackSynchronizer(self.names, values.sync_timeout, values.sync_max_pending)
         self.poses_published = 0
         self.rejections = Counter()
@@ -151,15 +153,14 @@ class LocalizerCore:
         """
         Take a beacon's track for the frame ``stamp_ns``; FrameResults of frames now ready.
 
-        The pixel covariance the solver gets is ``track_covariance_scale`` x the tracker's plus
+        The pixel covariance the solver gets is the tracker's (image noise) plus
         (``pixel_sigma_per_acceleration`` x a)^2, a the beacon's image acceleration (px/s^2)
         from this track's ``pixel_velocity`` (px/s) and the beacon's previous track, plus the
         calibration's parameter uncertainty at the pixel when the calibration file records it.
         """
         blur = self.values.pixel_sigma_per_acceleration * self._acceleration(
             name, stamp_ns, pixel_velocity)
-        pixel_cov = np.asarray(pixel_cov, dtype=float) * self.values.track_covariance_scale \
-            + np.eye(2) * blur ** 2
+        pixel_cov = np.asarray(pixel_cov, dtype=float) + np.eye(2) * blur ** 2
         if self.calibration_uncertainty is not None:
             pixel_cov = pixel_cov + self.calibration_uncertainty.at(*map(float, pixel))
         if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
@@ -212,7 +213,7 @@ class LocalizerCore:
     def solve_frame(self, frame):
         """One synchronised frame -> FrameResult (rejections counted by reason)."""
         # the scalar one-frame path: the batch path's results at a tenth of its cost
-        obs = observe_frame(self.camera_model, frame.pixels,
+        obs = observe_frame(self.camera_model, self.silhouette.centres(frame.pixels),
                             frame.pixel_cov, frame.valid,
                             self.values.pixel_sigma_floor, self.lens)
         result = self.solver.solve_frame(obs)

@@ -16,7 +16,8 @@ COV = np.eye(2) * 0.04
 
 
 def core(**given):
-    """Build a LocalizerCore from the declared defaults and ``given``."""
+    """Build a LocalizerCore from the declared defaults and ``given``, point beacons."""
+    given.setdefault('beacon_radii', [0.0])   # the tests give the centres' exact pixels
     return LocalizerCore(values_from_parameters(PARAMETERS, given))
 
 
@@ -111,8 +112,8 @@ def test_the_calibrations_uncertainty_joins_the_pixel_covariance(tmp_path):
     covariance = np.diag([0.03, 0.02, 0.02] + [4e-4] * len(model.k)) ** 2
     path = str(tmp_path / 'lens.yaml')
     save_calibration(path, model, covariance=covariance)
-    localizer = core(calibration_file=path, track_covariance_scale=1.0, motion_gap=0.0)
-    plain = core(track_covariance_scale=1.0, motion_gap=0.0)
+    localizer = core(calibration_file=path, motion_gap=0.0)
+    plain = core(motion_gap=0.0)
     pixels = render_pixels(model, POSES[:1])[0]
     for node in (localizer, plain):
         node.on_track('a', 0, pixels[0], COV, 0.0)

@@ -45,7 +45,8 @@ def _status(stamp, name, state):
 def graph(node_processes, ros_node):
     # unrelated poses 1 s apart: no motion or confirmation test (motion_gap 0)
     proc = node_processes.start('omni_localizer', 'localizer',
-                                params={'sync_timeout': 0.5, 'motion_gap': 0.0})
+                                params={'sync_timeout': 0.5, 'motion_gap': 0.0,
+                                        'beacon_radii': [0.0]})   # exact centre pixels
     assert wait_for_node(ros_node, '/localizer'), proc.log()
     poses, paths, diagnostics = [], [], []
     ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
@@ -141,7 +142,7 @@ def test_three_beacons_from_parameters(node_processes, ros_node):
     beacons = np.array([[0.0, 0.0, 2.43], [1.67, 0.0, 2.46], [0.4, 2.5, 2.8]])
     proc = node_processes.start('omni_localizer', 'localizer', params={
         'beacon_names': ['a', 'b', 'c'], 'beacon_positions': [float(v) for v in beacons.ravel()],
-        'sync_timeout': 2.0, 'motion_gap': 0.0})
+        'sync_timeout': 2.0, 'motion_gap': 0.0, 'beacon_radii': [0.0]})
     assert wait_for_node(ros_node, '/localizer'), proc.log()
     poses = []
     ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',

@@ -96,6 +96,37 @@ def high_percentile(values, percentile=PEAK_PERCENTILE):
     return float(low + difference * gamma)
 
 
+# Fewest fully covered pixels to fit the brightness plane over a blob (three unknowns).
+MIN_INTERIOR_PIXELS = 8
+
+
+def _interior_gain(weights, interior, dx, dy, peak):
+    """
+    Return the blob's brightness (a plane over the window) and the weight noise relative to it.
+
+    Membership scales with brightness, and vignetting makes a blob brighter on its side nearer
+    the image centre: weights taken relative to one peak pull the centroid inwards (0.014 px on
+    the integrity bags' lens). Over the fully covered interior pixels the membership is the
+    brightness plus image noise, so a least-squares plane there is the gain to divide out, and
+    the scatter about it is the per-pixel weight noise. A blob too small for a plane gets the
+    peak and a noise from its interior's spread, or 0.1 of the peak without an interior.
+    """
+    values = weights[interior]
+    if values.size < MIN_INTERIOR_PIXELS:
+        sigma = float(np.std(values)) / peak if values.size > 3 else 0.1
+        return peak, sigma
+    xs = np.broadcast_to(dx, weights.shape)[interior]
+    ys = np.broadcast_to(dy, weights.shape)[interior]
+    design = np.stack([np.ones_like(xs), xs, ys], axis=1).astype(np.float64)
+    coef, *_ = np.linalg.lstsq(design, values.astype(np.float64), rcond=None)
+    if not coef[0] > 0.5 * peak:
+        return peak, float(np.std(values)) / peak
+    residual = values - design @ coef
+    sigma = float(np.sqrt((residual ** 2).sum() / (values.size - 3))) / coef[0]
+    gain = coef[0] + coef[1] * dx + coef[2] * dy
+    return np.maximum(gain, 0.5 * coef[0]).astype(np.float32), sigma
+
+
 def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5, min_area=3.0,
                    min_strength=0.25, _grow=2):
     """
@@ -137,14 +168,17 @@ def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5
         # The window cut the blob (a guess too small, e.g. for a rim ellipse): look wider.
         return measure_centre(image, appearance, u, v, search_radius * 1.6, gate_fraction,
                               min_area, min_strength, _grow - 1)
+    # Fully covered pixels: the blob's core eroded by its anti-aliased rim.
+    interior = cv2.erode(blob, np.ones((3, 3), np.uint8)) > 0
     blob = cv2.dilate(blob, np.ones((3, 3), np.uint8))
-    w = np.where(blob > 0, np.clip(weights / peak, 0.0, 1.0), 0.0)
+    grid_x = np.arange(x0c, x1c)[None, :]
+    grid_y = np.arange(y0c, y1c)[:, None]
+    gain, sigma_w = _interior_gain(weights, interior, grid_x - u, grid_y - v, peak)
+    w = np.where(blob > 0, np.clip(weights / gain, 0.0, 1.0), 0.0)
     area = float(w.sum())
     if area < min_area:
         return None
     # pixel coordinates as a row and a column: the products broadcast to the window
-    grid_x = np.arange(x0c, x1c)[None, :]
-    grid_y = np.arange(y0c, y1c)[:, None]
     cu = float((w * grid_x).sum() / area)
     cv = float((w * grid_y).sum() / area)
     du, dv = grid_x - cu, grid_y - cv
@@ -156,11 +190,10 @@ def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5
     # A uniform ellipse with semi-axis a has second moment a^2 / 4 along that axis.
     axes = (2.0 * np.sqrt(eig[1]), 2.0 * np.sqrt(eig[0]))
     angle = float(np.degrees(np.arctan2(vec[1, 1], vec[0, 1])))
-    # Centroid noise: per-pixel weight noise (from the blob's non-saturated rim) over the area.
-    rim = (w > 0.05) & (w < 0.95)
-    sigma_w = float(np.std(w[rim])) if np.count_nonzero(rim) > 3 else 0.1
-    var_u = max(sigma_w ** 2 * float((blob * du * du).sum()) / area ** 2, 1e-4)
-    var_v = max(sigma_w ** 2 * float((blob * dv * dv).sum()) / area ** 2, 1e-4)
+    # Centroid noise: every pixel of the blob carries the weight noise sigma_w (image noise,
+    # measured on the interior), moving the centroid by sigma_w * (x - c) / area.
+    var_u = max(sigma_w ** 2 * float((blob * du * du).sum()) / area ** 2, 1e-8)
+    var_v = max(sigma_w ** 2 * float((blob * dv * dv).sum()) / area ** 2, 1e-8)
     return CentreMeasurement(u=cu, v=cv, radius=float(np.sqrt(area / np.pi)), axes=axes,
                              angle_deg=angle, strength=peak, area=area,
                              covariance=np.array([[var_u, 0.0], [0.0, var_v]]))

@@ -81,3 +81,35 @@ def test_detector_config_validation():
         BeaconDetector([])
     with pytest.raises(ValueError):
         BeaconDetector(APPEARANCES, DetectorConfig(min_radius=10, max_radius=5))
+
+
+def _shaded_disc(cx, cy, radius, slope, noise_sigma, rng, size=48):
+    """Draw a beacon-red disc (area coverage, 8x8 supersampled) on grey, brightness ramping."""
+    fine = (np.arange(size * 8) + 0.5) / 8.0 - 0.5        # pixel i is centred at i
+    inside = ((fine[None, :] - cx) ** 2 + (fine[:, None] - cy) ** 2) <= radius ** 2
+    coverage = inside.reshape(size, 8, size, 8).mean(axis=(1, 3))
+    grey = np.full(3, 90.0)
+    gain = 1.0 + slope * (np.arange(size)[None, :] - cx)      # brighter to the left
+    colour = np.asarray(BEACON_A_BGR, float)
+    image = grey + coverage[..., None] * (gain[..., None] * colour - grey)
+    image = image + rng.normal(0.0, noise_sigma, image.shape)
+    return np.clip(np.round(image), 0, 255).astype(np.uint8)
+
+
+def test_measure_centre_is_unbiased_under_vignetting_and_states_its_noise():
+    # Vignetting makes a blob brighter on its side nearer the image centre; a centroid weighted
+    # by brightness moves there. The measured centre must not, and its stated covariance must
+    # be the scatter the image noise causes (truth: the disc's geometric centre).
+    rng = np.random.default_rng(7)
+    errors, stated = [], []
+    for _ in range(200):
+        cx, cy = 24.0 + rng.uniform(-0.5, 0.5), 24.0 + rng.uniform(-0.5, 0.5)
+        image = _shaded_disc(cx, cy, 8.0, -0.01, 2.0, rng)
+        m = measure_centre(image, APPEARANCES[0], cx + 1.0, cy - 1.0, 14)
+        errors.append((m.u - cx, m.v - cy))
+        stated.append(np.sqrt(np.diag(m.covariance)))
+    errors, stated = np.array(errors), np.median(stated, axis=0)
+    scatter = errors.std(axis=0)
+    # a 1 %/px brightness ramp moved the old peak-relative centroid by 0.16 px
+    assert np.all(np.abs(errors.mean(axis=0)) < 0.01), errors.mean(axis=0)
+    assert np.all(stated > 0.6 * scatter) and np.all(stated < 1.6 * scatter), (stated, scatter)
