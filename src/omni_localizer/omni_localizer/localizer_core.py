@@ -38,6 +38,11 @@ PARAMETERS = BEACON_MAP_PARAMETERS + [BEACON_RADII_PARAMETER] + CAMERA_PARAMETER
               'the blob a beacon on a curved image path smears during the exposure T has its '
               'centroid off the path by about the sagitta a T^2 / 8 (1.25e-5 s^2 for the '
               "simulator's 10 ms), s^2", 0.0, 1.0),
+    ParamSpec('max_track_sigma', 2.0,
+              'a track whose stated pixel sigma exceeds this is not solved with (a particle '
+              "filter's guess or a start without a measured blob: no use at millimetres, and the "
+              "map test would pass anything with it); counted as rejected_imprecise_track, px",
+              0.0, 1000.0),
     ParamSpec('default_pixel_sigma', 1.0,
               'pixel noise assumed when a track carries no covariance, px',
               0.01, 100.0),
@@ -157,10 +162,16 @@ class LocalizerCore:
         (``pixel_sigma_per_acceleration`` x a)^2, a the beacon's image acceleration (px/s^2)
         from this track's ``pixel_velocity`` (px/s) and the beacon's previous track, plus the
         calibration's parameter uncertainty at the pixel when the calibration file records it.
+        A track less precise than ``max_track_sigma`` counts as the beacon's absence.
         """
         blur = self.values.pixel_sigma_per_acceleration * self._acceleration(
             name, stamp_ns, pixel_velocity)
-        pixel_cov = np.asarray(pixel_cov, dtype=float) + np.eye(2) * blur ** 2
+        pixel_cov = np.asarray(pixel_cov, dtype=float)
+        if not np.all(np.isfinite(pixel_cov)) or np.trace(pixel_cov) > 2.0 * \
+                self.values.max_track_sigma ** 2:
+            self.rejections['imprecise_track'] += 1
+            return self.on_absent(name, stamp_ns, now)
+        pixel_cov = pixel_cov + np.eye(2) * blur ** 2
         if self.calibration_uncertainty is not None:
             pixel_cov = pixel_cov + self.calibration_uncertainty.at(*map(float, pixel))
         if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
