@@ -127,8 +127,9 @@ def test_offline_and_live_give_identical_poses_on_the_occlusion_bag(node_process
     params_file = graph.default_params_file()
     values = graph_values(params_file)
     expected_poses, expected_tracks = run_offline(images, values)
-    # frames 1, 2 and 9: the first pose and the one after the occlusion wait for a confirming one
-    assert len(expected_poses) >= 3, 'the offline run must localize part of the bag'
+    # frames 1 and 9: the first pose and the one after the occlusion wait for a confirming one,
+    # and frame 2's beacon A, sliding behind the occluder, is a particle filter's guess
+    assert len(expected_poses) >= 2, 'the offline run must localize part of the bag'
 
     names = [t.beacon_name for t in values.trackers]
     nodes = graph.graph_nodes()

@@ -45,8 +45,9 @@ def test_offline_pipeline_on_the_occlusion_bag(capsys):
     summary, _ = bag_eval.report(bag('stress_occlusion_short'), ground_truth,
                                  estimates, None, 'offline')
     # beacon A is hidden for half of this excerpt: poses only where both are tracked, all accurate;
-    # the integrity monitor holds back the first pose of each stretch until the next confirms it
-    assert summary['poses'] >= 3 and summary['rejected'].get('too_few_beacons', 0) >= 4
+    # the integrity monitor holds back the first pose of each stretch until the next confirms it,
+    # and as A slides behind the occluder its track is a particle filter's guess, not solved with
+    assert summary['poses'] >= 2 and summary['rejected'].get('too_few_beacons', 0) >= 4
     assert summary['rejected'].get('unconfirmed', 0) <= 2
     assert summary['gross_errors'] == 0 and summary['availability'] >= 0.5
     assert summary['position_error_max_m'] < 0.03 and summary['heading_error_max_deg'] < 1.0
@@ -85,9 +86,10 @@ def test_live_graph_on_the_occlusion_bag(tmp_path, mode):
         for name in ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b'):
             assert nodes[name] == {'received': 10, 'processed': 10, 'dropped': 0}, nodes
         assert nodes['localizer']['processed'] == 10 and nodes['localizer']['dropped'] == 0
-        # offline gives 3 poses here (beacon A hidden for the rest; the integrity monitor holds
-        # back the first pose of each stretch until the next confirms it)
-        assert summary['poses'] >= 3, result.stdout
+        # offline gives 2 poses here (beacon A hidden for the rest, its track a guess as it
+        # goes; the integrity monitor holds back the first pose of each stretch until the next
+        # confirms it)
+        assert summary['poses'] >= 2, result.stdout
     else:
         # a loaded machine may cost a frame or two in real time (and the integrity monitor holds
         # back the first pose of each stretch); the counters say where

@@ -20,6 +20,7 @@ localizer:
     camera_max_incidence_deg: 92.5
     pixel_sigma_floor: 0.011
     pixel_sigma_per_acceleration: 1.25e-5   # s^2: motion-blur sagitta a T^2 / 8, T = 10 ms
+    max_track_sigma: 1.0                    # px: a less precise track is not solved with
     default_pixel_sigma: 1.0
     min_incidence_deg: 2.0
     max_incidence_deg: 80.0

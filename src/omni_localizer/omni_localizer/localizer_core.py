@@ -38,7 +38,7 @@ PARAMETERS = BEACON_MAP_PARAMETERS + [BEACON_RADII_PARAMETER] + CAMERA_PARAMETER
               'the blob a beacon on a curved image path smears during the exposure T has its '
               'centroid off the path by about the sagitta a T^2 / 8 (1.25e-5 s^2 for the '
               "simulator's 10 ms), s^2", 0.0, 1.0),
-    ParamSpec('max_track_sigma', 2.0,
+    ParamSpec('max_track_sigma', 1.0,
               'a track whose stated pixel sigma exceeds this is not solved with (a particle '
               "filter's guess or a start without a measured blob: no use at millimetres, and the "
               "map test would pass anything with it); counted as rejected_imprecise_track, px",
@@ -149,6 +149,7 @@ class LocalizerCore:
         # a rejected frame can still be solved when a late track re-opens it; then it is no
         # longer counted as rejected
         self.rejected_frames = OrderedDict()
+        self.imprecise_frames = OrderedDict()    # frames whose imprecise tracks are counted
         self.last_path_stamp = -1
         self.last_velocity = {}           # beacon -> (stamp ns, du, dv) of its newest track
         self.path_restarts = 0
@@ -162,16 +163,10 @@ class LocalizerCore:
         (``pixel_sigma_per_acceleration`` x a)^2, a the beacon's image acceleration (px/s^2)
         from this track's ``pixel_velocity`` (px/s) and the beacon's previous track, plus the
         calibration's parameter uncertainty at the pixel when the calibration file records it.
-        A track less precise than ``max_track_sigma`` counts as the beacon's absence.
         """
         blur = self.values.pixel_sigma_per_acceleration * self._acceleration(
             name, stamp_ns, pixel_velocity)
-        pixel_cov = np.asarray(pixel_cov, dtype=float)
-        if not np.all(np.isfinite(pixel_cov)) or np.trace(pixel_cov) > 2.0 * \
-                self.values.max_track_sigma ** 2:
-            self.rejections['imprecise_track'] += 1
-            return self.on_absent(name, stamp_ns, now)
-        pixel_cov = pixel_cov + np.eye(2) * blur ** 2
+        pixel_cov = np.asarray(pixel_cov, dtype=float) + np.eye(2) * blur ** 2
         if self.calibration_uncertainty is not None:
             pixel_cov = pixel_cov + self.calibration_uncertainty.at(*map(float, pixel))
         if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
@@ -224,8 +219,9 @@ class LocalizerCore:
     def solve_frame(self, frame):
         """One synchronised frame -> FrameResult (rejections counted by reason)."""
         # the scalar one-frame path: the batch path's results at a tenth of its cost
+        usable = self._precise(frame)
         obs = observe_frame(self.camera_model, self.silhouette.centres(frame.pixels),
-                            frame.pixel_cov, frame.valid,
+                            frame.pixel_cov, usable,
                             self.values.pixel_sigma_floor, self.lens)
         result = self.solver.solve_frame(obs)
         key = self.rejected_frames.pop(frame.stamp_ns, None)
@@ -253,6 +249,24 @@ class LocalizerCore:
         if frame_result.newest:
             self.last_path_stamp = frame.stamp_ns
         return frame_result
+
+    def _precise(self, frame):
+        """
+        Return the frame's tracks precise enough to solve with (``max_track_sigma``).
+
+        An imprecise track still counts as tracked (the frame's status says how many beacons
+        the trackers sent), so the frame is answered, without it, once.
+        """
+        cov = np.asarray(frame.pixel_cov, dtype=float).reshape(-1, 2, 2)
+        with np.errstate(invalid='ignore'):
+            precise = np.trace(cov, axis1=1, axis2=2) <= 2.0 * self.values.max_track_sigma ** 2
+        imprecise = frame.valid & ~precise
+        if imprecise.any() and frame.stamp_ns not in self.imprecise_frames:
+            self.imprecise_frames[frame.stamp_ns] = True
+            while len(self.imprecise_frames) > 1000:
+                self.imprecise_frames.popitem(last=False)
+            self.rejections['imprecise_track'] += int(imprecise.sum())
+        return frame.valid & precise
 
     def _restart_path_on_jump_back(self, stamp_ns):
         # The path only grows with newer stamps (frames may be solved out of order); stamps that

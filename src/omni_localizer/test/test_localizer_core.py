@@ -37,6 +37,19 @@ def test_complete_frames_give_the_true_pose():
     assert localizer.poses_published == 3 and not localizer.rejections
 
 
+def test_an_imprecise_track_is_the_beacons_absence():
+    # a particle filter's guess with pixels of sigma would make the map test pass anything
+    localizer = core(motion_gap=0.0, max_track_sigma=1.0)
+    frame = render_pixels(lens_model(), POSES[:1])[0]
+    assert localizer.on_track('a', 1000, frame[0], COV, now=0.0) == []
+    results = localizer.on_track('b', 1000, frame[1], np.eye(2) * 4.0, now=0.0)
+    assert len(results) == 1 and not results[0].ok
+    assert results[0].reason_key == 'too_few_beacons'
+    assert int(results[0].frame.valid.sum()) == 2       # both tracked: the status says so
+    assert localizer.rejection_values()['rejected_imprecise_track'] == 1
+    assert localizer.poses_published == 0
+
+
 def test_a_frame_rejected_for_a_missing_beacon_is_solved_when_its_track_comes():
     localizer = core(motion_gap=0.0)
     frame = render_pixels(lens_model(), POSES[:1])[0]

@@ -119,9 +119,13 @@ class BeaconTracker:
         self.state = TRACKING
         self.last_stamp = stamp
         self.misses = 0
+        # the start's centre is as good as the blob measured there, like every later frame's
+        measured = measure_centre(bgr, self.appearance, u, v,
+                                  search_radius=self.config.refine_window * radius + 2)
+        covariance = measured.covariance if measured is not None else np.eye(2) * 0.25
         self.last_output = TrackOutput(state=TRACKING, u=u, v=v, radius=radius,
                                        du=velocity[0], dv=velocity[1],
-                                       covariance=np.eye(2) * 0.25, confidence=1.0,
+                                       covariance=covariance, confidence=1.0,
                                        ess=float(self.filter.config.n_particles))
         self.last_good = (stamp, u, v)
         return self.last_output
