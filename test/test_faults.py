@@ -41,7 +41,7 @@ import pytest
 from geometry_msgs.msg import Twist
 from sensor_msgs.msg import JointState
 
-from omni_common.qos import RELIABLE_QOS
+from omni_common.qos import PER_FRAME_PUBLISHER_QOS, RELIABLE_QOS
 from omni_testing.graph_probe import spin_until, wait_for_node
 from omni_testing.processes import find_executable, wait_until
 
@@ -308,10 +308,10 @@ class TrackFeed:
         self.node, self.pixels = node, _beacon_pixels(pose)
         self.poses, self.paths, self.values = [], [], {}
         self.publishers = {name: (node.create_publisher(Odometry, '/omni/beacon_%s/track' % name,
-                                                        RELIABLE_QOS),
+                                                        PER_FRAME_PUBLISHER_QOS),
                                   node.create_publisher(DiagnosticArray,
                                                         '/omni/beacon_%s/status' % name,
-                                                        RELIABLE_QOS))
+                                                        PER_FRAME_PUBLISHER_QOS))
                            for name in 'ab'}
         node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', self.poses.append,
                                  RELIABLE_QOS)
@@ -455,7 +455,7 @@ def test_tracker_starts_only_on_beacon_evidence_not_on_noise(node_processes, ros
             for s in m.status if s.name == 'beacon_tracker_a'], RELIABLE_QOS)
     images = ros_node.create_publisher(Image, '/omni/image_raw', SENSOR_QOS)
     detections = ros_node.create_publisher(PoseWithCovarianceStamped,
-                                           '/omni/beacon_a/detection', RELIABLE_QOS)
+                                           '/omni/beacon_a/detection', PER_FRAME_PUBLISHER_QOS)
     assert spin_until(ros_node, lambda: images.get_subscription_count() >= 1
                       and detections.get_subscription_count() >= 1, 60), tracker.log()
     now = ros_node.get_clock().now().nanoseconds

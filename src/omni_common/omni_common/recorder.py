@@ -85,8 +85,17 @@ def compatible_qos(offered):
         profile.reliability = ReliabilityPolicy.BEST_EFFORT
     else:
         profile.reliability = ReliabilityPolicy.RELIABLE
-    if offered and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered):
+    # Latched state is recorded with the last value sent before the recording began; a
+    # per-frame topic's history (transient-local with a lifespan, omni_common.qos) is not: the
+    # recording starts with the frames sent after it.
+    if offered and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                       and not _expires(p) for p in offered):
         profile.durability = DurabilityPolicy.TRANSIENT_LOCAL
     else:
         profile.durability = DurabilityPolicy.VOLATILE
     return profile
+
+
+def _expires(profile):
+    """Tell whether ``profile`` has a lifespan (0 and rmw's "infinite" mean none)."""
+    return 0 < profile.lifespan.nanoseconds < 10**18

@@ -20,7 +20,8 @@ from omni_common.diagnostics import DiagnosticsReporter, OK, WARN
 from omni_common.frame_status import POSE_STATUS_TOPIC
 from omni_common.node_main import run_node
 from omni_common.params import declare_parameters
-from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
+from omni_common.qos import (LATCHED_QOS, PER_FRAME_PUBLISHER_QOS, PER_FRAME_SUBSCRIBER_QOS,
+                             RELIABLE_QOS)
 from omni_common.stamps import AbsurdStamps, NS_PER_S, ns_to_stamp, stamp_to_ns
 from omni_localizer import localizer_core
 from omni_localizer.localizer_core import LocalizerCore
@@ -44,6 +45,9 @@ class LocalizerNode(Node):
         self.values = declare_parameters(self, PARAMETERS)
         self.core = LocalizerCore(self.values)
         self.names = self.core.names
+        # Volatile, not per-frame: the detector and the trackers get every pose they predict
+        # from in its frame's status below, so no node misses one; a navigator or pose_fusion
+        # (re)started later must not be handed poses from before it started.
         self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, '/agv/pose',
                                                     RELIABLE_QOS)
         self.rejected_publisher = None
@@ -53,7 +57,7 @@ class LocalizerNode(Node):
         self.path_publisher = self.create_publisher(Path, '/agv/path', LATCHED_QOS)
         # one per solved or rejected frame, with how many beacons it had (lockstep replay)
         self.pose_status_publisher = self.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC,
-                                                           RELIABLE_QOS)
+                                                           PER_FRAME_PUBLISHER_QOS)
         self.path = Path()
         self.path.header.frame_id = self.values.map_frame
         self.path_poses = deque(maxlen=self.values.path_max_length)
@@ -62,10 +66,10 @@ class LocalizerNode(Node):
         for name in self.names:
             self.create_subscription(Odometry, '/omni/beacon_%s/track' % name,
                                      lambda msg, name=name: self.on_track(name, msg),
-                                     RELIABLE_QOS)
+                                     PER_FRAME_SUBSCRIBER_QOS)
             self.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % name,
                                      lambda msg, name=name: self.on_status(name, msg),
-                                     RELIABLE_QOS)
+                                     PER_FRAME_SUBSCRIBER_QOS)
         # timed-out frames (a tracker that stays silent) are released from here
         self.create_timer(max(self.values.sync_timeout / 2.0, 0.02), self.flush)
         self.diagnostics.set(OK, 'waiting for beacon tracks', poses_published=0)

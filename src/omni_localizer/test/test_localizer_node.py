@@ -8,7 +8,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
 
-from omni_common.qos import LATCHED_QOS, RELIABLE_QOS
+from omni_common.qos import LATCHED_QOS, PER_FRAME_PUBLISHER_QOS, RELIABLE_QOS
 from omni_common.angles import quaternion_to_yaw, wrap_angle
 from omni_common.stamps import stamp_to_ns
 from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
@@ -57,10 +57,10 @@ def graph(node_processes, ros_node):
     for name in 'ab':
         publishers[name] = (ros_node.create_publisher(Odometry,
                                                       '/omni/beacon_%s/track' % name,
-                                                      RELIABLE_QOS),
+                                                      PER_FRAME_PUBLISHER_QOS),
                             ros_node.create_publisher(DiagnosticArray,
                                                       '/omni/beacon_%s/status' % name,
-                                                      RELIABLE_QOS))
+                                                      PER_FRAME_PUBLISHER_QOS))
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() > 0
                                             for pair in publishers.values()
                                             for p in pair), 15.0), proc.log()
@@ -147,10 +147,12 @@ def test_three_beacons_from_parameters(node_processes, ros_node):
     poses = []
     ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
                                  poses.append, RELIABLE_QOS)
-    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n, RELIABLE_QOS)
+    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n,
+                                           PER_FRAME_PUBLISHER_QOS)
               for n in 'abc'}
     statuses = {n: ros_node.create_publisher(DiagnosticArray,
-                                             '/omni/beacon_%s/status' % n, RELIABLE_QOS)
+                                             '/omni/beacon_%s/status' % n,
+                                             PER_FRAME_PUBLISHER_QOS)
                 for n in 'abc'}
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() > 0 for p in
                                             list(tracks.values()) + list(statuses.values())), 15.0)
@@ -183,7 +185,8 @@ def test_integrity_monitor_holds_back_jumps_and_counts_them(node_processes, ros_
     ros_node.create_subscription(PoseWithCovarianceStamped, '/agv/pose_rejected', rejected.append,
                                  RELIABLE_QOS)
     ros_node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, RELIABLE_QOS)
-    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n, RELIABLE_QOS)
+    tracks = {n: ros_node.create_publisher(Odometry, '/omni/beacon_%s/track' % n,
+                                           PER_FRAME_PUBLISHER_QOS)
               for n in 'ab'}
     assert spin_until(ros_node, lambda: all(p.get_subscription_count() > 0
                                             for p in tracks.values()), 15.0), proc.log()

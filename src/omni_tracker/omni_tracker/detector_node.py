@@ -22,7 +22,8 @@ from omni_common.image_codec import image_to_bgr, ImageDecodeError
 from omni_common.input_counts import InputCounts
 from omni_common.node_main import run_node
 from omni_common.params import declare_parameters
-from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_common.qos import (PER_FRAME_PUBLISHER_QOS, PER_FRAME_SUBSCRIBER_QOS, RELIABLE_QOS,
+                             SENSOR_QOS)
 from omni_common.shared_image import subscribe_image
 from omni_common.stamps import stamp_to_ns
 from omni_tracker import detector_core
@@ -50,16 +51,18 @@ class BeaconDetectorNode(Node):
         self.image_size_mismatches = 0
         # one per image: which beacons were searched for and found (lockstep replay waits on it)
         self.frame_status_pub = self.create_publisher(DiagnosticArray, DETECTOR_STATUS_TOPIC,
-                                                      RELIABLE_QOS)
+                                                      PER_FRAME_PUBLISHER_QOS)
         self.publishers_ = {n: self.create_publisher(PoseWithCovarianceStamped,
                                                      '/omni/beacon_%s/detection' % n,
-                                                     RELIABLE_QOS)
+                                                     PER_FRAME_PUBLISHER_QOS)
                             for n in self.names}
         for n in self.names:
             self.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % n,
-                                     lambda msg, n=n: self.on_status(n, msg), RELIABLE_QOS)
+                                     lambda msg, n=n: self.on_status(n, msg),
+                                     PER_FRAME_SUBSCRIBER_QOS)
             self.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
-                                     lambda msg, n=n: self.on_track(n, msg), RELIABLE_QOS)
+                                     lambda msg, n=n: self.on_track(n, msg),
+                                     PER_FRAME_SUBSCRIBER_QOS)
         self.create_subscription(PoseWithCovarianceStamped, ROBOT_POSE_TOPIC,
                                  lambda msg: self.core.on_pose(*parse_robot_pose(msg)),
                                  RELIABLE_QOS)

@@ -18,7 +18,7 @@ from omni_common.frame_status import (DETECTOR_STATUS_NAME, DETECTOR_STATUS_TOPI
                                       parse_pose_status, POSE_STATUS_TOPIC, status_values,
                                       TRACKER_STATUS_TOPIC)
 from omni_common.lockstep import FrameReports
-from omni_common.qos import RELIABLE_QOS
+from omni_common.qos import PER_FRAME_SUBSCRIBER_QOS
 from omni_common.stamps import stamp_to_ns
 from omni_tracker.motion_prediction import FeedbackWait
 from rclpy.clock import Clock, ClockType
@@ -46,12 +46,14 @@ class LocalizerFeedback:
         self.process = process
         self.on_drop = on_drop
         self.localizer = node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC,
-                                                  self._on_localizer, RELIABLE_QOS)
+                                                  self._on_localizer,
+                                                  PER_FRAME_SUBSCRIBER_QOS)
         self.detector = node.create_subscription(DiagnosticArray, DETECTOR_STATUS_TOPIC,
-                                                 self._on_detector, RELIABLE_QOS)
+                                                 self._on_detector,
+                                                 PER_FRAME_SUBSCRIBER_QOS)
         self.trackers = {name: node.create_subscription(
             DiagnosticArray, TRACKER_STATUS_TOPIC % name,
-            lambda msg, name=name: self._on_tracker(name, msg), RELIABLE_QOS)
+            lambda msg, name=name: self._on_tracker(name, msg), PER_FRAME_SUBSCRIBER_QOS)
             for name in trackers}
         self.timer = None
         if self.wait.timeout > 0.0:

@@ -17,7 +17,8 @@ from omni_common.image_codec import image_to_bgr, ImageDecodeError
 from omni_common.input_counts import InputCounts
 from omni_common.node_main import run_node
 from omni_common.params import declare_parameters
-from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_common.qos import (PER_FRAME_PUBLISHER_QOS, PER_FRAME_SUBSCRIBER_QOS, RELIABLE_QOS,
+                             SENSOR_QOS)
 from omni_common.shared_image import subscribe_image
 from omni_common.stamps import AbsurdStamps, stamp_to_ns
 from omni_tracker import tracker_core
@@ -45,8 +46,9 @@ class BeaconTrackerNode(Node):
         self.image_size_mismatches = 0
         self.absurd_stamps = AbsurdStamps.from_parameters(p)
         base = '/omni/beacon_%s' % self.name
-        self.track_pub = self.create_publisher(Odometry, base + '/track', RELIABLE_QOS)
-        self.status_pub = self.create_publisher(DiagnosticArray, base + '/status', RELIABLE_QOS)
+        self.track_pub = self.create_publisher(Odometry, base + '/track', PER_FRAME_PUBLISHER_QOS)
+        self.status_pub = self.create_publisher(DiagnosticArray, base + '/status',
+                                                PER_FRAME_PUBLISHER_QOS)
         self.particles_pub = self.create_publisher(PoseArray, base + '/particles', SENSOR_QOS) \
             if p.publish_particles else None
         self.diagnostics = DiagnosticsReporter(self, 'beacon_tracker_%s' % self.name)
@@ -57,7 +59,7 @@ class BeaconTrackerNode(Node):
                                  RELIABLE_QOS)
         self.create_subscription(Odometry, ODOMETRY_TOPIC, self.on_odometry, RELIABLE_QOS)
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
-                                 self.on_detection, RELIABLE_QOS)
+                                 self.on_detection, PER_FRAME_SUBSCRIBER_QOS)
         self.feedback = LocalizerFeedback(self, p.feedback_timeout, p.beacon_names, self.core,
                                           self.process_frame, self.update_counts)
         subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)

@@ -15,7 +15,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Image
 
 from omni_common.image_codec import bgr_to_image
-from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_common.qos import PER_FRAME_PUBLISHER_QOS, RELIABLE_QOS, SENSOR_QOS
 from omni_testing.bags import committed_bag
 from omni_testing.graph_probe import spin_for, spin_until, wait_for_node
 from omni_tracker.synthetic_scene import SequenceSpec, make_sequence
@@ -241,7 +241,7 @@ def test_a_late_detection_backfills_the_frames_before_it(node_processes, ros_nod
     graph = Graph(ros_node)
     detection_pub = ros_node.create_publisher(PoseWithCovarianceStamped,
                                               '/omni/beacon_a/detection',
-                                              RELIABLE_QOS)
+                                              PER_FRAME_PUBLISHER_QOS)
     assert wait_for_node(ros_node, '/beacon_tracker_a', 20.0), node_processes.dump_logs()
     assert spin_until(ros_node, lambda: graph.pub.get_subscription_count() >= 1
                       and detection_pub.get_subscription_count() >= 1, 10.0)
@@ -281,9 +281,11 @@ def test_a_tracker_holds_a_frame_for_the_localizer_word_on_the_previous_one(
         node_processes.start('omni_tracker', 'beacon_tracker', node_name='beacon_tracker_%s' % n,
                              params=dict(TRACKER_PARAMS[n], feedback_timeout=timeouts[n]))
     graph = Graph(ros_node)
-    localizer = ros_node.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC, RELIABLE_QOS)
+    localizer = ros_node.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC,
+                                          PER_FRAME_PUBLISHER_QOS)
     detections = {n: ros_node.create_publisher(PoseWithCovarianceStamped,
-                                               '/omni/beacon_%s/detection' % n, RELIABLE_QOS)
+                                               '/omni/beacon_%s/detection' % n,
+                                               PER_FRAME_PUBLISHER_QOS)
                   for n in 'ab'}
     diagnostics = {}
     ros_node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diagnostics.update(
