@@ -5,8 +5,8 @@ Both are started from omni_bringup.graph with the same parameter file: the detec
 trackers and the localizer once as a process each, once inside one ``perception_graph``
 process (one image subscription shared by the nodes, an executor per node). The committed
 occlusion excerpt is replayed in lockstep into each; the /agv/pose messages must be
-byte-identical, every frame must get its outcome from the localizer, and the single process
-must stop on SIGINT with exit code 0.
+byte-identical, every frame must get its outcome from the localizer (the same last outcome in
+both graphs), and the single process must stop on SIGINT with exit code 0.
 """
 import collections
 import signal
@@ -38,6 +38,11 @@ def lockstep_poses(bag, node_processes, ros_node, single_process):
     return collector, nodes
 
 
+def final_outcomes(collector):
+    """{stamp: the localizer's last (result, beacons) for the frame}."""
+    return {stamp: (result, beacons) for stamp, result, beacons in collector.outcomes}
+
+
 def test_single_process_graph_gives_the_multi_process_poses(node_processes, ros_node):
     bag = str(BAGS / 'stress_occlusion_short')
     multi, _ = lockstep_poses(bag, node_processes, ros_node, single_process=False)
@@ -49,7 +54,11 @@ def test_single_process_graph_gives_the_multi_process_poses(node_processes, ros_
     assert single.poses, 'no pose at all'
     assert collections.Counter(bytes(p) for p in single.poses) == \
         collections.Counter(bytes(p) for p in multi.poses), (len(single.poses), len(multi.poses))
-    assert sorted(single.outcomes) == sorted(multi.outcomes)
+    # A frame's last outcome is the one the graph acts on. The earlier ones may differ: a
+    # localizer whose subscriptions matched a tracker only after that tracker's first frame
+    # gets the frame's messages from their history (omni_common.qos), tracks and statuses in
+    # either order, and may answer with every beacon at once.
+    assert final_outcomes(single) == final_outcomes(multi), (single.outcomes, multi.outcomes)
     assert process.stop(signal.SIGINT) == 0, process.log()
     log = process.log()
     assert 'localizer stopping: %d poses published' % len(single.poses) in log, log
