@@ -24,7 +24,7 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 # that must not miss one subscribe transient-local. The lifespan bounds that history: longer
 # than Fast DDS's 3 s discovery announcement period (a lost discovery message is repaired
 # within one period), short enough that a node started later (a restarted localizer) gets at
-# most a few seconds of the frames before it, never an earlier run's.
+# most the last few seconds' messages (depth 10), not an old run's.
 PER_FRAME_LIFESPAN = Duration(seconds=5)
 PER_FRAME_PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                                      reliability=ReliabilityPolicy.RELIABLE,
