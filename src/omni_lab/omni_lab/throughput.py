@@ -150,10 +150,11 @@ class GraphBench:
 
         The benchmark measures a running graph, not its start: every edge discovered and every
         code path run once (a graph a few frames old under load dropped a short bag's every
-        frame before its first pose in real time, and in lockstep a fresh multi-process graph
-        once lost a tracker's first track to a localizer subscription not yet matched, so that
-        frame timed out and the poses differed). The measured pass then starts the bag again,
-        which every node takes as a restart.
+        frame before its first pose in real time). It also once covered a fresh multi-process
+        graph losing a tracker's first track to a localizer subscription not yet matched (that
+        frame timed out in lockstep and the poses differed); the per-frame topics now keep a
+        history for such a subscription (omni_common.qos). The measured pass then starts the
+        bag again, which every node takes as a restart.
         """
         replayer = self._replayer(bag, None)
         replayer.wait_for_subscribers()
