@@ -288,16 +288,31 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
     if replayer is not None and replayer.gate is not None:
         live['lockstep_timeouts'] = len(replayer.gate.timeouts)
         live['lockstep'] = replayer.gate.summary()
+    rejected = _rejections(counters.get('localizer'))
     if not received:
         return (offline_eval.OfflineEstimates(np.zeros(0, np.int64), np.zeros((0, 3)),
-                                              np.zeros((0, 3, 3)), {}),
+                                              np.zeros((0, 3, 3)), rejected),
                 [], frames_received, live)
     stamps = np.array([r[0] for r in received], dtype=np.int64)
     poses = np.array([r[1:4] for r in received])
     covariances = np.array([r[4] for r in received])
     latencies = [r[5] - published_at[r[0]] for r in received if r[0] in published_at]
-    return (offline_eval.OfflineEstimates(stamps, poses, covariances, {}), latencies,
+    return (offline_eval.OfflineEstimates(stamps, poses, covariances, rejected), latencies,
             frames_received, live)
+
+
+def _rejections(localizer_counters):
+    """{reason: count} of the localizer's last diagnostics (``rejected_<reason>`` values)."""
+    values = localizer_counters[1] if localizer_counters else {}
+    rejected = {}
+    for key, value in values.items():
+        try:
+            count = int(float(value))
+        except ValueError:
+            continue
+        if key.startswith('rejected_') and count:
+            rejected[key[len('rejected_'):]] = count
+    return rejected
 
 
 def _drain_realtime(received, published_at, frames):

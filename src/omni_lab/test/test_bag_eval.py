@@ -90,6 +90,8 @@ def test_live_graph_on_the_occlusion_bag(tmp_path, mode):
         # goes; the integrity monitor holds back the first pose of each stretch until the next
         # confirms it)
         assert summary['poses'] >= 2, result.stdout
+        # rejected by reason, from the localizer's own diagnostics, as offline
+        assert summary['rejected'].get('too_few_beacons', 0) >= 4, summary['rejected']
     else:
         # a loaded machine may cost a frame or two in real time (and the integrity monitor holds
         # back the first pose of each stretch); the counters say where
