@@ -39,9 +39,10 @@ PARAMETERS = BEACON_MAP_PARAMETERS + [BEACON_RADII_PARAMETER] + CAMERA_PARAMETER
               'centroid off the path by about the sagitta a T^2 / 8 (1.25e-5 s^2 for the '
               "simulator's 10 ms), s^2", 0.0, 1.0),
     ParamSpec('max_track_sigma', 1.0,
-              'a track whose stated pixel sigma exceeds this is not solved with (a particle '
-              "filter's guess or a start without a measured blob: no use at millimetres, and the "
-              "map test would pass anything with it); counted as rejected_imprecise_track, px",
+              "a track whose pixel sigma (the tracker's, with the blur and calibration terms) "
+              "exceeds this is not solved with (a particle filter's guess or a start without a "
+              'measured blob: no use at millimetres, and the map test would pass anything with '
+              'it); counted as rejected_imprecise_track, px',
               0.0, 1000.0),
     ParamSpec('default_pixel_sigma', 1.0,
               'pixel noise assumed when a track carries no covariance, px',

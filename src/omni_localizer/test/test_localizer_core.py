@@ -7,7 +7,8 @@ nominal lens the parameters declare) go in as the trackers would send them.
 import math
 
 import numpy as np
-from omni_common.params import values_from_parameters
+import pytest
+from omni_common.params import ParameterError, values_from_parameters
 from omni_localizer.localizer_core import LocalizerCore, PARAMETERS
 from synthetic import lens_model, render_pixels
 
@@ -48,6 +49,12 @@ def test_an_imprecise_track_is_the_beacons_absence():
     assert int(results[0].frame.valid.sum()) == 2       # both tracked: the status says so
     assert localizer.rejection_values()['rejected_imprecise_track'] == 1
     assert localizer.poses_published == 0
+
+
+def test_beacon_radii_one_for_all_or_one_per_beacon():
+    assert list(core(beacon_radii=[0.1]).silhouette.radial_offsets.shape)[0] == 2
+    with pytest.raises(ParameterError, match='beacon_radii must hold one radius for all'):
+        core(beacon_radii=[0.1, 0.1, 0.1])
 
 
 def test_a_frame_rejected_for_a_missing_beacon_is_solved_when_its_track_comes():
