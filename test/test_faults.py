@@ -313,8 +313,9 @@ class TrackFeed:
                                                         '/omni/beacon_%s/status' % name,
                                                         PER_FRAME_PUBLISHER_QOS))
                            for name in 'ab'}
-        node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', self.poses.append,
-                                 RELIABLE_QOS)
+        # volatile: a pose sent before this subscription matched is lost (connected waits)
+        self.pose_subscription = node.create_subscription(
+            PoseWithCovarianceStamped, '/agv/pose', self.poses.append, RELIABLE_QOS)
         node.create_subscription(Path, '/agv/path', self.paths.append, LATCHED_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics,
                                  RELIABLE_QOS)
@@ -325,8 +326,8 @@ class TrackFeed:
                 self.values.update({kv.key: kv.value for kv in status.values})
 
     def connected(self):
-        return all(p.get_subscription_count() > 0 for pair in self.publishers.values()
-                   for p in pair)
+        return self.pose_subscription.get_publisher_count() > 0 and all(
+            p.get_subscription_count() > 0 for pair in self.publishers.values() for p in pair)
 
     def frame(self, stamp_ns):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
