@@ -131,10 +131,12 @@ def validate_covariance_section(data, camera_model, where=SECTION):
 
 class CovarianceGrid:
     """
-    PixelUncertainty.covariance_at tabulated over the image, for one pixel at a time.
+    PixelUncertainty's pixel Jacobian tabulated over the image, for one pixel at a time.
 
-    The covariance varies smoothly over the image (tens of pixels), so a per-frame node reads
-    it bilinearly from a table built once instead of projecting 2n rays per beacon.
+    The Jacobian varies smoothly over the image (tens of pixels), so a per-frame node reads it
+    bilinearly from a table built once instead of projecting 2n rays per beacon. Tabulating the
+    Jacobian rather than the covariance also gives the covariance between two pixels: one
+    parameter error moves every beacon's image, so their calibration errors are correlated.
     """
 
     def __init__(self, uncertainty, width, height, step=8.0):
@@ -144,17 +146,29 @@ class CovarianceGrid:
         self.nv = int(math.ceil((height - 1) / self.step)) + 1
         u, v = np.meshgrid(np.arange(self.nu) * self.step, np.arange(self.nv) * self.step)
         pixels = np.column_stack([u.ravel(), v.ravel()])
-        self.table = uncertainty.covariance_at(pixels).reshape(self.nv, self.nu, 2, 2)
+        jac = uncertainty.jacobian(pixels)
+        jac = np.where(np.isfinite(jac).all(axis=(-1, -2))[:, None, None], jac, 0.0)
+        self.table = jac.reshape(self.nv, self.nu, 2, -1)
+        self.covariance = uncertainty.covariance
 
-    def at(self, u, v):
-        """Return the (2, 2) covariance (px^2) at a pixel; zero outside the image or non-finite."""
+    def jacobian_at(self, u, v):
+        """Return d pixel / d parameters (2, n) at a pixel; zero outside the image or no ray."""
         if not (math.isfinite(u) and math.isfinite(v)):
-            return np.zeros((2, 2))
+            return np.zeros(self.table.shape[2:])
         fu, fv = u / self.step, v / self.step
         iu, iv = int(math.floor(fu)), int(math.floor(fv))
         if not (0 <= iu < self.nu - 1 and 0 <= iv < self.nv - 1):
-            return np.zeros((2, 2))
+            return np.zeros(self.table.shape[2:])
         a, b = fu - iu, fv - iv
         t = self.table
         return ((1 - a) * (1 - b) * t[iv, iu] + a * (1 - b) * t[iv, iu + 1]
                 + (1 - a) * b * t[iv + 1, iu] + a * b * t[iv + 1, iu + 1])
+
+    def at(self, u, v):
+        """Return the (2, 2) covariance (px^2) at a pixel; zero outside the image or non-finite."""
+        jac = self.jacobian_at(u, v)
+        return jac @ self.covariance @ jac.T
+
+    def between(self, first, second):
+        """Return the (2, 2) covariance (px^2) of the calibration errors at two pixels."""
+        return self.jacobian_at(*first) @ self.covariance @ self.jacobian_at(*second).T

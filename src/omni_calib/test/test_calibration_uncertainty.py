@@ -68,6 +68,30 @@ def test_the_grid_reads_the_covariance_between_its_nodes():
     assert not grid.at(-5.0, 10.0).any() and not grid.at(float('nan'), 3.0).any()
 
 
+def test_two_pixels_calibration_errors_are_correlated_as_sampled_lenses_give():
+    """
+    One parameter error moves every beacon's image: the covariance between two pixels.
+
+    Sampled lenses image two rays; the empirical cross-covariance of the two pixels is what
+    the grid's ``between`` says (Monte Carlo, no linearisation), and ``between(p, p)`` is
+    ``at(p)``.
+    """
+    scale = np.array([0.08, 0.08, 0.02, 0.02, 3e-4, 1e-4])
+    uncertainty = PixelUncertainty(DOUBLE_SPHERE, random_covariance(6, 4, scale))
+    grid = CovarianceGrid(uncertainty, 800, 800)
+    pairs = [([450.0, 380.0], [520.0, 300.0]), ([250.0, 520.0], [640.0, 610.0])]
+    rng = np.random.default_rng(7)
+    samples = rng.multivariate_normal(uncertainty.params, uncertainty.covariance, size=4000)
+    for first, second in pairs:
+        rays = DOUBLE_SPHERE.pixel_to_ray(np.array([first, second]))
+        imaged = np.stack([uncertainty.family.project(p, rays) for p in samples])
+        empirical = np.cov(np.hstack([imaged[:, 0], imaged[:, 1]]).T)[:2, 2:]
+        predicted = grid.between(first, second)
+        np.testing.assert_allclose(empirical, predicted, rtol=0.15,
+                                   atol=0.05 * np.abs(predicted).max())
+        np.testing.assert_allclose(grid.between(first, first), grid.at(*first))
+
+
 @pytest.fixture
 def saved(tmp_path):
     path = str(tmp_path / 'lens.yaml')

@@ -18,8 +18,12 @@ localizer:
     image_width: 800
     image_height: 800
     camera_max_incidence_deg: 92.5
-    pixel_sigma_floor: 0.011
-    pixel_sigma_per_acceleration: 1.25e-5   # s^2: motion-blur sagitta a T^2 / 8, T = 10 ms
+    pixel_sigma_floor: 0.005                # px, every direction: the pixel grid
+    pixel_sigma_radial: 0.010               # px, along the image radius: the lens model's error
+    pixel_sigma_radial_length: 50.0         # px: radii this far apart err alike by exp(-1/2)
+    exposure_time: 0.010                    # s: an accelerating image is centred a T^2/24 off
+    pixel_sigma_per_acceleration: 4.2e-6    # s^2: what is left of that correction, T^2 / 24
+    pixel_sigma_per_speed: 5.0e-5           # s, along the image velocity: 0.5 % of the streak
     max_track_sigma: 1.0                    # px: a less precise track is not solved with
     default_pixel_sigma: 1.0
     min_incidence_deg: 2.0

@@ -114,7 +114,8 @@ class FrameObservations:
 
     omega, alpha (rad); cov as (a, b, c, d) = row-major 2x2 over (omega, alpha); valid bools;
     tangent (tx, ty) and tangent_cov 4-tuples or None per beacon (None for the whole field when
-    unknown). NaN where not valid.
+    unknown); jacobian d(omega, alpha) / d(u, v) as (a, b, c, d) per beacon, or None for the
+    whole field when unknown. NaN where not valid.
     """
 
     omega: list
@@ -123,6 +124,7 @@ class FrameObservations:
     valid: list
     tangent: list = None
     tangent_cov: list = None
+    jacobian: list = None
 
     @classmethod
     def from_batch(cls, obs, index=0):
@@ -267,6 +269,7 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
     floor2 = pixel_sigma_floor * pixel_sigma_floor
     isfinite = math.isfinite
     omegas, alphas, covs, oks, tangents, tangent_covs = [], [], [], [], [], []
+    jacobians = []
     span = 2.0 * _PIXEL_STEP
     for (u, v), (c00, c01, c10, c11), ok in zip(pixel_rows, cov_rows, flags):
         sym = 0.5 * (c01 + c10)
@@ -283,7 +286,7 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
                 if not all(isfinite(c) for c in tangent_cov):
                     tangent, tangent_cov = (math.nan, math.nan), _NAN4
                 omegas.append(omega), alphas.append(alpha)
-                covs.append(angle_cov), oks.append(True)
+                covs.append(angle_cov), oks.append(True), jacobians.append(jac)
                 tangents.append(tangent), tangent_covs.append(tangent_cov)
                 continue
             ok = False
@@ -300,6 +303,7 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
         if result is None:
             omegas.append(math.nan), alphas.append(math.nan), covs.append(_NAN4), oks.append(False)
             tangents.append((math.nan, math.nan)), tangent_covs.append(_NAN4)
+            jacobians.append(_NAN4)
             continue
         centre, probes, angles = result
         jac = ((angles[1][0] - angles[2][0]) / span, (angles[3][0] - angles[4][0]) / span,
@@ -309,9 +313,10 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
         if not all(isfinite(c) for c in angle_cov):
             omegas.append(math.nan), alphas.append(math.nan), covs.append(_NAN4), oks.append(False)
             tangents.append((math.nan, math.nan)), tangent_covs.append(_NAN4)
+            jacobians.append(_NAN4)
             continue
         omegas.append(angles[0][0]), alphas.append(angles[0][1])
-        covs.append(angle_cov), oks.append(True)
+        covs.append(angle_cov), oks.append(True), jacobians.append(jac)
         tangent, tangent_cov = (math.nan, math.nan), _NAN4
         if centre[2] > 0 and all(p[2] != 0 for p in probes):
             t = [(p[0] / p[2], p[1] / p[2]) for p in probes]
@@ -321,4 +326,4 @@ def observe_frame(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floor
             if all(isfinite(c) for c in candidate):
                 tangent, tangent_cov = t[0], candidate
         tangents.append(tangent), tangent_covs.append(tangent_cov)
-    return FrameObservations(omegas, alphas, covs, oks, tangents, tangent_covs)
+    return FrameObservations(omegas, alphas, covs, oks, tangents, tangent_covs, jacobians)

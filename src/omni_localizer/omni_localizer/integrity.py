@@ -109,8 +109,13 @@ class IntegrityMonitor:
         self._pending = None
 
     # ---------------------------------------------------------------- the tests
-    def spacing_chi2(self, omega, alpha, cov, used):
-        """Largest chi-square (1 DoF) of implied vs mapped spacing over the used beacon pairs."""
+    def spacing_chi2(self, omega, alpha, cov, used, cross_cov=None):
+        """
+        Largest chi-square (1 DoF) of implied vs mapped spacing over the used beacon pairs.
+
+        ``cross_cov``: {(i, j): (2, 2)} covariance between two beacons' (omega, alpha) errors
+        (i < j; errors they share, the camera model's), else independent.
+        """
         worst = 0.0
         for (i, j), spacing in zip(self.pairs, self.spacings):
             if not (used[i] and used[j]):
@@ -129,18 +134,21 @@ class IntegrityMonitor:
             if not implied > 0:
                 continue
             direction = np.array([dx, dy]) / implied
-            # d(implied)/d(omega, alpha) of each beacon; the two beacons' errors are independent
+            # d(implied)/d(omega, alpha) of each beacon, and what their errors share
             grad_i = -direction @ jacobians[0]
             grad_j = direction @ jacobians[1]
             variance = float(grad_i @ cov[i] @ grad_i + grad_j @ cov[j] @ grad_j)
+            shared = (cross_cov or {}).get((i, j))
+            if shared is not None:
+                variance += 2.0 * float(grad_i @ np.asarray(shared, dtype=float) @ grad_j)
             if not variance > 0:
                 continue
             worst = max(worst, (implied - spacing) ** 2 / variance)
         return worst
 
-    def _map_ok(self, omega, alpha, cov, used, solver_chi2, dof):
+    def _map_ok(self, omega, alpha, cov, used, solver_chi2, dof, cross_cov=None):
         limit = self._limits[1]
-        if self.spacing_chi2(omega, alpha, cov, used) > limit:
+        if self.spacing_chi2(omega, alpha, cov, used, cross_cov) > limit:
             return False
         if dof > 0 and math.isfinite(solver_chi2):
             return solver_chi2 <= self._limits[min(dof, len(self._limits) - 1)]
@@ -161,13 +169,13 @@ class IntegrityMonitor:
         return moved <= reach and turned <= turn
 
     def check(self, t, state, cov, omega, alpha, angle_cov, used, solver_chi2=math.nan, dof=0,
-              confidence=None):
+              confidence=None, cross_cov=None):
         """
         Test one solved pose; returns 'ok' (and remembers it) or the failing test's key.
 
         t: image time (s); state (x, y, yaw) and cov (3, 3) from the solver; omega, alpha (N,)
         and angle_cov (N, 2, 2) the beacons' measured angles; used (N,) beacons in the fit;
-        confidence (N,) the trackers' confidence or None.
+        confidence (N,) the trackers' confidence or None; cross_cov as for spacing_chi2.
         """
         state = np.asarray(state, dtype=float)
         cov = np.asarray(cov, dtype=float)
@@ -177,8 +185,9 @@ class IntegrityMonitor:
             confidence = np.asarray(confidence, dtype=float)
             if np.any(used & ~(confidence >= self.config.min_track_confidence)):
                 reason = CONFIDENCE
-        if reason == OK and not self._map_ok(np.asarray(omega, float), np.asarray(alpha, float),
-                                             np.asarray(angle_cov, float), used, solver_chi2, dof):
+        if reason == OK and not self._map_ok(
+                np.asarray(omega, float), np.asarray(alpha, float), np.asarray(angle_cov, float),
+                used, solver_chi2, dof, cross_cov):
             reason = MAP
         candidate = (t, state, cov)
         if self.config.motion_gap <= 0:

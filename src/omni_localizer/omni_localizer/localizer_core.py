@@ -19,6 +19,7 @@ from omni_common.beacon_map import (BEACON_MAP_PARAMETERS, BEACON_RADII_PARAMETE
 from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_common.stamps import NS_PER_S, STAMP_PARAMETERS
 from omni_localizer.beacon_observations import ScalarLens, observe_frame
+from omni_localizer.calibration_error import CalibrationError
 from omni_localizer.integrity import REASONS as INTEGRITY_REASONS
 from omni_localizer.integrity import INTEGRITY_PARAMETERS, IntegrityConfig, IntegrityMonitor
 from omni_localizer.pose_solver import (REASON_KEYS, REASONS, SOLVER_PARAMETERS, PoseSolver,
@@ -28,16 +29,35 @@ from omni_localizer.track_sync import TrackSynchronizer
 
 PARAMETERS = BEACON_MAP_PARAMETERS + [BEACON_RADII_PARAMETER] + CAMERA_PARAMETERS \
     + STAMP_PARAMETERS + [
-    ParamSpec('pixel_sigma_floor', 0.011,
-              'pixel noise added in quadrature to every track covariance, px: what no tracker '
-              'states, the camera model\'s error after calibration (0.010 px: the fitted '
-              'polynomial against the double sphere stress lens\'s truth) and the pixel '
-              'grid\'s (0.005 px: a noiseless blob\'s centroid scatter)', 0.0, 100.0),
-    ParamSpec('pixel_sigma_per_acceleration', 1.25e-5,
+    ParamSpec('pixel_sigma_floor', 0.005,
+              'pixel noise added in quadrature to every track covariance, in every direction: '
+              "the pixel grid's error, which a tracker's noise estimate does not see (a still "
+              "blob's is the same in every frame; 0.005 px: a noiseless blob's centroid scatter "
+              'over sub-pixel positions), px', 0.0, 100.0),
+    ParamSpec('pixel_sigma_radial', 0.010,
+              "the camera model's radial error after calibration, along the image radius "
+              'through the principal point only (a radial model fitted to a lens errs in '
+              'radius, not in azimuth), shared by beacons at similar radii (0.010 px: the '
+              "fitted polynomial against the double sphere stress lens's truth where the "
+              'beacons image), px', 0.0, 100.0),
+    ParamSpec('pixel_sigma_radial_length', 50.0,
+              'image radii this far apart have radial model errors correlated by exp(-1/2): '
+              'a polynomial fitted to a lens leaves a misfit that changes sign every 100 px or '
+              'so of radius (50 px: the stress lens fit\'s), px', 0.0, 10000.0),
+    ParamSpec('exposure_time', 0.010,
+              "the camera's exposure time T: a beacon whose image accelerates by a during it is "
+              'imaged centred a T^2 / 24 off its path, which the localizer takes out (0.010 s: '
+              "the simulator's), s", 0.0, 1.0),
+    ParamSpec('pixel_sigma_per_acceleration', 4.2e-6,
               "pixel noise per px/s^2 of the beacon's image acceleration, added in quadrature: "
-              'the blob a beacon on a curved image path smears during the exposure T has its '
-              'centroid off the path by about the sagitta a T^2 / 8 (1.25e-5 s^2 for the '
-              "simulator's 10 ms), s^2", 0.0, 1.0),
+              'what is left of the a T^2 / 24 taken out (exposure_time), the acceleration being '
+              'estimated from two tracks 0.1 s apart (4.2e-6 s^2 = T^2 / 24 for 10 ms: as '
+              'uncertain as the correction itself), s^2', 0.0, 1.0),
+    ParamSpec('pixel_sigma_per_speed', 5.0e-5,
+              "pixel noise per px/s of the beacon's image speed, added in quadrature along its "
+              'image velocity: a blob smeared over the streak v T is located along the streak '
+              'less well than its noise says (5e-5 s, 0.5 % of the streak for 10 ms: measured '
+              "against the simulator's beacon pixels at 100-1500 px/s), s", 0.0, 1.0),
     ParamSpec('max_track_sigma', 1.0,
               "a track whose pixel sigma (the tracker's, with the blur and calibration terms) "
               "exceeds this is not solved with (a particle filter's guess or a start without a "
@@ -139,7 +159,9 @@ class LocalizerCore:
         # trackers' confidence by (beacon, image stamp), from their status messages
         self.confidence = OrderedDict()
         self.camera_model = camera_model_from_parameters(values)
-        self.calibration_uncertainty = calibration_uncertainty_from_parameters(values)
+        self.calibration_error = CalibrationError(
+            self.camera_model, calibration_uncertainty_from_parameters(values),
+            values.pixel_sigma_radial, values.pixel_sigma_radial_length)
         self.lens = ScalarLens.for_model(self.camera_model)
         self.silhouette = SilhouetteCorrection(
             self.camera_model, positions[:, 2] - values.lens_height,
@@ -160,33 +182,40 @@ class LocalizerCore:
         """
         Take a beacon's track for the frame ``stamp_ns``; FrameResults of frames now ready.
 
-        The pixel covariance the solver gets is the tracker's (image noise) plus
+        The track's pixel covariance is the tracker's (image noise) plus
         (``pixel_sigma_per_acceleration`` x a)^2, a the beacon's image acceleration (px/s^2)
-        from this track's ``pixel_velocity`` (px/s) and the beacon's previous track, plus the
-        calibration's parameter uncertainty at the pixel when the calibration file records it.
+        from this track's ``pixel_velocity`` v (px/s) and the beacon's previous track, plus
+        (``pixel_sigma_per_speed`` x |v|)^2 along v; the camera model's error, which the
+        frame's beacons share, and ``pixel_sigma_floor`` come in with the solve (solve_frame).
         """
-        blur = self.values.pixel_sigma_per_acceleration * self._acceleration(
-            name, stamp_ns, pixel_velocity)
+        acceleration = self._acceleration(name, stamp_ns, pixel_velocity)
+        # a blob smeared along a curved image path is centred off the path, toward its inside:
+        # the mean of p0 + v t + a t^2 / 2 over the exposure T is p0 + a T^2 / 24
+        pixel = np.asarray(pixel, dtype=float) - acceleration * (
+            self.values.exposure_time ** 2 / 24.0)
+        blur = self.values.pixel_sigma_per_acceleration * math.hypot(*acceleration)
         pixel_cov = np.asarray(pixel_cov, dtype=float) + np.eye(2) * blur ** 2
-        if self.calibration_uncertainty is not None:
-            pixel_cov = pixel_cov + self.calibration_uncertainty.at(*map(float, pixel))
+        if pixel_velocity is not None and all(math.isfinite(c) for c in pixel_velocity):
+            streak = self.values.pixel_sigma_per_speed * np.asarray(pixel_velocity, dtype=float)
+            pixel_cov = pixel_cov + np.outer(streak, streak)
         if self.sync.add_track(name, stamp_ns, pixel, pixel_cov, now):
             return self.flush(now)
         return []
 
     def _acceleration(self, name, stamp_ns, velocity):
-        """Return |change of the beacon's pixel velocity| / dt since its previous track, or 0."""
+        """Return the change of the beacon's pixel velocity / dt since its previous track, or 0."""
+        none = np.zeros(2)
         if velocity is None or not all(math.isfinite(c) for c in velocity):
-            return 0.0
+            return none
         previous = self.last_velocity.get(name)
         if previous is not None and stamp_ns <= previous[0]:
             if stamp_ns >= previous[0] - ACCELERATION_MAX_GAP_NS:
-                return 0.0            # a backfilled (older) track: keep the newest
+                return none           # a backfilled (older) track: keep the newest
             previous = None           # stamps went back: a new run
         self.last_velocity[name] = (stamp_ns, velocity[0], velocity[1])
         if previous is None or stamp_ns - previous[0] > ACCELERATION_MAX_GAP_NS:
-            return 0.0
-        return math.hypot(velocity[0] - previous[1], velocity[1] - previous[2]) / (
+            return none
+        return np.array([velocity[0] - previous[1], velocity[1] - previous[2]]) / (
             (stamp_ns - previous[0]) / NS_PER_S)
 
     def on_absent(self, name, stamp_ns, now):
@@ -220,11 +249,15 @@ class LocalizerCore:
     def solve_frame(self, frame):
         """One synchronised frame -> FrameResult (rejections counted by reason)."""
         # the scalar one-frame path: the batch path's results at a tenth of its cost
-        usable = self._precise(frame)
-        obs = observe_frame(self.camera_model, self.silhouette.centres(frame.pixels),
-                            frame.pixel_cov, usable,
+        centres = self.silhouette.centres(frame.pixels)
+        shared = self.calibration_error.joint(centres)
+        pixel_cov = np.asarray(frame.pixel_cov, dtype=float).reshape(-1, 2, 2) \
+            + shared[np.arange(len(shared)), np.arange(len(shared))]
+        usable = self._precise(frame, pixel_cov)
+        obs = observe_frame(self.camera_model, centres, pixel_cov, usable,
                             self.values.pixel_sigma_floor, self.lens)
-        result = self.solver.solve_frame(obs)
+        cross_cov = self._angle_cross_covariance(obs, shared)
+        result = self.solver.solve_frame(obs, cross_cov)
         key = self.rejected_frames.pop(frame.stamp_ns, None)
         if key is not None:
             self.rejections[key] -= 1
@@ -235,7 +268,7 @@ class LocalizerCore:
             frame_result.integrity = self.integrity.check(
                 frame.stamp_ns * 1e-9, (result.x, result.y, result.yaw), result.cov, obs.omega,
                 obs.alpha, np.asarray(obs.cov, dtype=float).reshape(-1, 2, 2), result.used,
-                result.chi2, result.dof, confidence)
+                result.chi2, result.dof, confidence, cross_cov)
         if not frame_result.ok:
             key = frame_result.reason_key
             self.rejections[key] += 1
@@ -251,14 +284,27 @@ class LocalizerCore:
             self.last_path_stamp = frame.stamp_ns
         return frame_result
 
-    def _precise(self, frame):
+    @staticmethod
+    def _angle_cross_covariance(obs, shared):
+        """{(i, j): (2, 2)} the shared pixel errors' covariance in (omega, alpha), i < j."""
+        cross = {}
+        for i in range(len(shared)):
+            for j in range(i + 1, len(shared)):
+                if obs.valid[i] and obs.valid[j] and shared[i, j].any():
+                    first = np.reshape(obs.jacobian[i], (2, 2))
+                    second = np.reshape(obs.jacobian[j], (2, 2))
+                    cross[(i, j)] = first @ shared[i, j] @ second.T
+        return cross
+
+    def _precise(self, frame, pixel_cov):
         """
         Return the frame's tracks precise enough to solve with (``max_track_sigma``).
 
-        An imprecise track still counts as tracked (the frame's status says how many beacons
-        the trackers sent), so the frame is answered, without it, once.
+        ``pixel_cov`` (N, 2, 2): the tracks' with the camera model's error. An imprecise track
+        still counts as tracked (the frame's status says how many beacons the trackers sent),
+        so the frame is answered, without it, once.
         """
-        cov = np.asarray(frame.pixel_cov, dtype=float).reshape(-1, 2, 2)
+        cov = pixel_cov
         with np.errstate(invalid='ignore'):
             precise = np.trace(cov, axis1=1, axis2=2) <= 2.0 * self.values.max_track_sigma ** 2
         imprecise = frame.valid & ~precise

@@ -241,18 +241,24 @@ class PoseSolver:
         return self.solve_frame(observe_frame(camera_model, pixels, pixel_cov, valid,
                                               pixel_sigma_floor, lens))
 
-    def solve_frame(self, obs):
+    def solve_frame(self, obs, cross_cov=None):
         """
         Solve FrameObservations to a PoseResult: the batch algorithm in plain floats.
 
         Same gates, same iterations, same results to rounding, at a few percent of numpy's call
-        overhead.
+        overhead. ``cross_cov``: {(i, j): (2, 2)} covariance between beacon i's and beacon j's
+        (omega, alpha) errors (i < j), errors the beacons share (the calibration's); the
+        solver weighs each beacon with its own covariance as always, and the pose covariance
+        adds what the shared errors pass through its gains (see _shared_error_covariance).
         """
         if len(obs.omega) != self.beacon_count:
             raise ValueError('observations have %d beacons, the map has %d'
                              % (len(obs.omega), self.beacon_count))
         try:
-            return self._solve_frame(obs)
+            result = self._solve_frame(obs)
+            if cross_cov and result.ok:
+                result = self._with_shared_errors(result, obs, cross_cov)
+            return result
         except (ValueError, OverflowError, ZeroDivisionError):
             # only for pathological numbers (an infinite angle into math.sin, ...): numpy's
             # IEEE semantics then decide, exactly as for a batch
@@ -492,28 +498,11 @@ class PoseSolver:
 
     def _normal_equations_frame(self, state, omega, alpha, tangent, zenith, info):
         """J'WJ + regulariser, J'Wr and r'Wr over the beacons at ``state`` (see _residuals)."""
-        x, y, yaw = state
         n00 = n01 = n02 = n11 = n12 = n22 = 0.0
         g0 = g1 = g2 = rwr = 0.0
-        cos_yaw = sin_yaw = None
-        for i, (px, py, height) in enumerate(self._beacon_rows):
-            dx, dy = px - x, py - y
-            if zenith[i]:
-                if cos_yaw is None:
-                    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
-                forward = (cos_yaw * dx + sin_yaw * dy) / height
-                left = (-sin_yaw * dx + cos_yaw * dy) / height
-                r0, r1 = tangent[i][0] - forward, tangent[i][1] - left
-                a0, a1, a2 = -cos_yaw / height, -sin_yaw / height, left
-                b0, b1, b2 = sin_yaw / height, -cos_yaw / height, -forward
-            else:
-                range2 = _nan_max_pair(dx * dx + dy * dy, _TINY_RANGE2)
-                horizontal = _sqrt(range2)
-                r0 = omega[i] - math.atan2(horizontal, height)
-                r1 = wrap_angle(alpha[i] - math.atan2(dy, dx) + yaw)
-                domega = height / (range2 + height * height) / horizontal
-                a0, a1, a2 = -domega * dx, -domega * dy, 0.0
-                b0, b1, b2 = dy / range2, -dx / range2, -1.0
+        for i in range(len(self._beacon_rows)):
+            r0, r1, (a0, a1, a2), (b0, b1, b2) = self._linearise_beacon(
+                i, state, omega, alpha, tangent, zenith)
             i00, i01, i10, i11 = info[i]
             # weighted = J' W, one row per state component; J'WJ is symmetric (W is)
             w00, w01 = a0 * i00 + b0 * i10, a0 * i01 + b0 * i11
@@ -531,6 +520,67 @@ class PoseSolver:
             rwr += r0 * (i00 * r0 + i01 * r1) + r1 * (i10 * r0 + i11 * r1)
         return (((n00 + _REGULARISATION, n01, n02), (n01, n11 + _REGULARISATION, n12),
                  (n02, n12, n22 + _REGULARISATION)), (g0, g1, g2), rwr)
+
+    def _linearise_beacon(self, i, state, omega, alpha, tangent, zenith):
+        """Beacon i's residual (r0, r1) at ``state``, its rows d r / d state (see _residuals)."""
+        x, y, yaw = state
+        px, py, height = self._beacon_rows[i]
+        dx, dy = px - x, py - y
+        if zenith[i]:
+            cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+            forward = (cos_yaw * dx + sin_yaw * dy) / height
+            left = (-sin_yaw * dx + cos_yaw * dy) / height
+            return (tangent[i][0] - forward, tangent[i][1] - left,
+                    (-cos_yaw / height, -sin_yaw / height, left),
+                    (sin_yaw / height, -cos_yaw / height, -forward))
+        range2 = _nan_max_pair(dx * dx + dy * dy, _TINY_RANGE2)
+        horizontal = _sqrt(range2)
+        domega = height / (range2 + height * height) / horizontal
+        return (omega[i] - math.atan2(horizontal, height),
+                wrap_angle(alpha[i] - math.atan2(dy, dx) + yaw),
+                (-domega * dx, -domega * dy, 0.0), (dy / range2, -dx / range2, -1.0))
+
+    def _with_shared_errors(self, result, obs, cross_cov):
+        """
+        Return ``result`` with the shared errors' share in its covariance (or a rejection).
+
+        The pose error is -sum_i K_i e_i with the gains K_i = (J'WJ)^-1 J_i' W_i of the weights
+        the solve used; its covariance is (J'WJ)^-1 (the beacons' own covariances) plus
+        sum_{i != j} K_i C_ij K_j' over the shared errors C_ij. A beacon solved through its
+        tangent (overhead) has no (omega, alpha) residual: it takes no part in them.
+        """
+        state = (result.x, result.y, result.yaw)
+        cov = np.asarray(result.cov, dtype=float)
+        gains = {}
+        for i in {k for pair in cross_cov for k in pair}:
+            if not result.used[i] or result.zenith[i]:
+                continue
+            _, _, a, b = self._linearise_beacon(i, state, obs.omega, obs.alpha, None,
+                                                result.zenith)
+            c = np.asarray(obs.cov[i], dtype=float).reshape(2, 2)
+            weight = np.array([[0.0, 0.0], [0.0, 1.0 / c[1, 1]]]) if result.horizon[i] \
+                else np.linalg.inv(c)
+            gains[i] = cov @ np.array([a, b]).T @ weight
+        shared = np.zeros((3, 3))
+        for (i, j), c in cross_cov.items():
+            if i in gains and j in gains and i != j:
+                term = gains[i] @ np.asarray(c, dtype=float).reshape(2, 2) @ gains[j].T
+                shared += term + term.T
+        total = cov + shared
+        total = 0.5 * (total + total.T)
+        if not (np.all(np.isfinite(total)) and np.all(np.linalg.eigvalsh(total) > 0.0)):
+            # only from rounding: shared errors of a joint covariance keep the sum positive
+            return result
+        half_trace = 0.5 * (total[0, 0] + total[1, 1])
+        position_std = math.sqrt(half_trace + math.hypot(0.5 * (total[0, 0] - total[1, 1]),
+                                                         total[0, 1]))
+        if not (position_std <= self.config.max_position_std
+                and math.sqrt(total[2, 2]) <= self.config.max_yaw_std):
+            return PoseResult(ok=False, reason=UNCERTAIN, cov=np.full((3, 3), np.nan),
+                              chi2=result.chi2, dof=result.dof, used=result.used,
+                              zenith=result.zenith, horizon=result.horizon)
+        result.cov = total
+        return result
 
     def predict_angles(self, x, y, yaw):
         """Predict noise-free (omega, alpha) (P, N) of each beacon from poses (P,): tests, sims."""

@@ -40,6 +40,31 @@ def test_spacing_inconsistent_with_the_map_is_rejected():
     assert monitor.spacing_chi2(*_measure(1.0, 1.0, 0.3), np.array([True, True])) < 1e-9
 
 
+def test_the_spacing_test_counts_the_errors_the_beacons_share():
+    """
+    Both elevations off by one shared error (a lens model's).
+
+    Sampled, the spacing chi-square averages 1 (its degree of freedom) when the shared part is
+    given, and is misjudged when the errors are taken as independent.
+    """
+    monitor = IntegrityMonitor(BEACONS, LENS_HEIGHT)
+    omega, alpha, _ = _measure(1.0, 1.0, 0.3)
+    own, common = 0.2 * SIGMA, SIGMA
+    cov = np.tile(np.diag([own ** 2 + common ** 2, own ** 2]), (2, 1, 1))
+    cross = {(0, 1): np.diag([common ** 2, 0.0])}
+    rng = np.random.default_rng(4)
+    used = np.array([True, True])
+    joint, alone = [], []
+    for _ in range(4000):
+        shared = rng.normal(0.0, common)
+        noisy = omega + shared + rng.normal(0.0, own, 2)
+        tilted = alpha + rng.normal(0.0, own, 2)
+        joint.append(monitor.spacing_chi2(noisy, tilted, cov, used, cross))
+        alone.append(monitor.spacing_chi2(noisy, tilted, cov, used))
+    assert abs(np.mean(joint) - 1.0) < 0.1
+    assert abs(np.mean(alone) - 1.0) > 0.3
+
+
 def test_jump_beyond_the_robot_motion_is_rejected_and_a_new_track_reanchors():
     config = IntegrityConfig(max_speed=2.0, max_yaw_rate=6.0)
     monitor = IntegrityMonitor(BEACONS, LENS_HEIGHT, config)

@@ -105,49 +105,104 @@ def test_the_integrity_monitor_confirms_the_first_pose_and_rejects_impossible_mo
 
 
 def test_a_beacons_image_acceleration_widens_its_pixel_covariance():
-    localizer = core(pixel_sigma_per_acceleration=1e-5, track_covariance_scale=1.0,
-                     motion_gap=0.0)
+    localizer = core(pixel_sigma_per_acceleration=1e-5, pixel_sigma_per_speed=0.0,
+                     exposure_time=0.02, motion_gap=0.0)
     pixels = render_pixels(lens_model(), POSES[:1])[0]
     step = 100_000_000                                  # 10 Hz
-    variances = []
+    variances, centres = [], []
     # b turns from (0, 0) px/s to (300, 400) px/s in one frame: 5000 px/s^2; a keeps still
     for k, velocity in enumerate([(0.0, 0.0), (300.0, 400.0), (300.0, 400.0)]):
         localizer.on_track('a', k * step, pixels[0], COV, 0.0, (0.0, 0.0))
         (result,) = localizer.on_track('b', k * step, pixels[1], COV, 0.0, velocity)
         variances.append(result.frame.pixel_cov[:, 0, 0])
+        centres.append(result.frame.pixels)
     assert np.allclose(variances[0], 0.04)              # no previous track: no acceleration
     assert np.allclose(variances[1], [0.04, 0.04 + (1e-5 * 5000.0) ** 2])
     assert np.allclose(variances[2], 0.04)              # constant velocity: no blur term
+    # the blob of an image path curving by a during the exposure T is centred a T^2 / 24 off
+    # it, toward the inside: taken out
+    np.testing.assert_allclose(centres[1][1], pixels[1] - np.array([3000.0, 4000.0]) * (
+        0.02 ** 2 / 24.0))
+    np.testing.assert_allclose(centres[1][0], pixels[0])
+    np.testing.assert_allclose(centres[2], pixels)
     # an older (backfilled) track and a missing velocity add nothing
     assert localizer.on_track('b', step // 2, pixels[1], COV, 0.0, (900.0, 0.0)) == []
     (older,) = localizer.on_track('a', step // 2, pixels[0], COV, 0.0, None)
     assert np.allclose(older.frame.pixel_cov[:, 0, 0], 0.04)
 
 
-def test_the_calibrations_uncertainty_joins_the_pixel_covariance(tmp_path):
-    """A calibration file with a parameter covariance adds its pixel covariance to each track."""
-    from omni_calib.calibration_file import save_calibration
+def test_a_beacons_image_speed_widens_its_pixel_covariance_along_its_velocity():
+    """The streak v T is located less well along it: (k |v|)^2 along v, nothing across."""
+    localizer = core(pixel_sigma_per_acceleration=0.0, pixel_sigma_per_speed=1e-4,
+                     motion_gap=0.0)
+    pixels = render_pixels(lens_model(), POSES[:1])[0]
+    localizer.on_track('a', 0, pixels[0], COV, 0.0, (0.0, 0.0))
+    (result,) = localizer.on_track('b', 0, pixels[1], COV, 0.0, (300.0, 400.0))
+    added = result.frame.pixel_cov[1] - COV
+    along, across = np.array([0.6, 0.8]), np.array([-0.8, 0.6])
+    assert along @ added @ along == pytest.approx((1e-4 * 500.0) ** 2)
+    assert across @ added @ across == pytest.approx(0.0, abs=1e-15)
+    assert np.allclose(result.frame.pixel_cov[0], COV)
+
+
+def poses_through_sampled_lenses(localizer, model, covariance, samples=600):
+    """
+    Image the beacons' true rays through lenses sampled from ``covariance`` and solve them.
+
+    Returns (the published pose of the exact pixels, the poses of the sampled lenses' pixels):
+    what a calibration off by its stated uncertainty does to the pose, with no linearisation
+    and no help from the localizer's own model of it.
+    """
     from omni_calib.calibration_uncertainty import PixelUncertainty
+    truth = PixelUncertainty(model, covariance)
+    rays = model.pixel_to_ray(render_pixels(model, POSES[:1])[0])
+    rng = np.random.default_rng(11)
+    tiny = np.eye(2) * 1e-12                    # the trackers: exact
+    poses = []
+
+    def solve(stamp, pixels):
+        localizer.on_track('a', stamp, pixels[0], tiny, 0.0)
+        (result,) = localizer.on_track('b', stamp, pixels[1], tiny, 0.0)
+        return result
+    exact = solve(0, model.ray_to_pixel(rays))
+    assert exact.ok, exact.reason
+    for k, params in enumerate(rng.multivariate_normal(truth.params, covariance, samples)):
+        result = solve(k + 1, truth.family.project(params, rays))
+        if result.ok:       # the map test rejects its p-value's share (0.1 %)
+            poses.append([result.result.x, result.result.y, result.result.yaw])
+    assert len(poses) >= 0.99 * samples
+    return exact.result, np.array(poses)
+
+
+def test_the_pose_covariance_is_what_lenses_off_by_the_calibrations_uncertainty_give(
+        tmp_path, monkeypatch):
+    """
+    A calibration's parameter error moves both beacons' images at once.
+
+    The published covariance (tracks exact, the calibration file's covariance the only error)
+    is the spread of the poses solved from lenses sampled from that covariance; counting the
+    error per beacon, as if independent, is measurably not.
+    """
+    from omni_calib.calibration_file import save_calibration
     model = lens_model()
-    covariance = np.diag([0.03, 0.02, 0.02] + [4e-4] * len(model.k)) ** 2
+    covariance = np.diag([0.3, 0.2, 0.2] + [4e-3] * len(model.k)) ** 2
     path = str(tmp_path / 'lens.yaml')
     save_calibration(path, model, covariance=covariance)
-    localizer = core(calibration_file=path, motion_gap=0.0)
-    plain = core(motion_gap=0.0)
-    pixels = render_pixels(model, POSES[:1])[0]
-    for node in (localizer, plain):
-        node.on_track('a', 0, pixels[0], COV, 0.0)
-    (with_calibration,) = localizer.on_track('b', 0, pixels[1], COV, 0.0)
-    (without,) = plain.on_track('b', 0, pixels[1], COV, 0.0)
-    added = with_calibration.frame.pixel_cov - without.frame.pixel_cov
-    expected = PixelUncertainty(model, covariance).covariance_at(pixels)
-    np.testing.assert_allclose(added, expected, rtol=0.02, atol=1e-3 * np.abs(expected).max())
-    assert np.all(np.linalg.eigvalsh(expected) > 0)
-    # the pose it gives is as before (exact pixels), only less sure
-    sure, unsure = without.result, with_calibration.result
-    assert sure.ok and unsure.ok
-    assert np.allclose([unsure.x, unsure.y, unsure.yaw], [sure.x, sure.y, sure.yaw], atol=1e-6)
-    assert np.all(np.diag(unsure.cov) > np.diag(sure.cov))
+    given = dict(calibration_file=path, motion_gap=0.0, pixel_sigma_floor=0.0,
+                 pixel_sigma_radial=0.0, max_position_std=10.0, max_yaw_std_deg=90.0)
+    localizer = core(**given)
+    exact, poses = poses_through_sampled_lenses(localizer, model, covariance)
+    assert np.allclose([exact.x, exact.y, exact.yaw], POSES[0], atol=1e-6)
+    scatter = np.cov(poses.T)
+    published = np.asarray(exact.cov)
+    np.testing.assert_allclose(np.sqrt(np.diag(published)), np.sqrt(np.diag(scatter)),
+                               rtol=0.12)
+    # the same calibration counted per beacon (no shared part) misstates the spread
+    monkeypatch.setattr(LocalizerCore, '_angle_cross_covariance',
+                        staticmethod(lambda obs, shared: {}))
+    per_beacon, _ = poses_through_sampled_lenses(core(**given), model, covariance, samples=0)
+    misstated = np.sqrt(np.diag(np.asarray(per_beacon.cov)) / np.diag(scatter))
+    assert np.max(np.abs(misstated - 1.0)) > 0.3, misstated
 
 
 def test_the_frame_status_carries_the_published_pose_exactly():
