@@ -33,6 +33,9 @@ class BeaconObservations:
     metre of height above the lens, with tangent_cov (P, N, 2, 2). Unlike (omega, alpha) it is
     smooth through the zenith, so the solver uses it for beacons almost straight overhead.
     Optional: when None the solver derives it from the angles to first order.
+
+    jacobian (P, N, 2, 2): d(omega, alpha) / d(u, v), what carries pixel errors the beacons
+    share into angles; optional.
     """
 
     omega: np.ndarray
@@ -41,6 +44,7 @@ class BeaconObservations:
     valid: np.ndarray
     tangent: np.ndarray = None
     tangent_cov: np.ndarray = None
+    jacobian: np.ndarray = None
 
 
 def rays_to_angles(rays_base):
@@ -99,7 +103,8 @@ def observe_pixels(camera_model, pixels, pixel_cov, valid=None, pixel_sigma_floo
         omega=np.where(ok, omega, np.nan), alpha=np.where(ok, alpha, np.nan),
         cov=np.where(ok[..., None, None], angle_cov, np.nan), valid=ok,
         tangent=np.where(tangent_ok[..., None], tangent_all[..., 0, :], np.nan),
-        tangent_cov=np.where(tangent_ok[..., None, None], tangent_cov, np.nan))
+        tangent_cov=np.where(tangent_ok[..., None, None], tangent_cov, np.nan),
+        jacobian=np.where(ok[..., None, None], jac, np.nan))
 
 
 # ---------------------------------------------------------------- one frame, plain floats
@@ -139,11 +144,13 @@ class FrameObservations:
         tangent = tangent_cov = None
         if obs.tangent is not None and obs.tangent_cov is not None:
             tangent, tangent_cov = pick(obs.tangent, 2), pick(obs.tangent_cov, 4)
+        jacobian = None if obs.jacobian is None else pick(obs.jacobian, 4)
         alpha, valid = np.asarray(obs.alpha, dtype=float), np.asarray(obs.valid, dtype=bool)
         if not squeeze:
             omega, alpha, valid = omega[index], alpha[index], valid[index]
         return cls(omega=omega.tolist(), alpha=alpha.tolist(), cov=pick(obs.cov, 4),
-                   valid=valid.tolist(), tangent=tangent, tangent_cov=tangent_cov)
+                   valid=valid.tolist(), tangent=tangent, tangent_cov=tangent_cov,
+                   jacobian=jacobian)
 
 
 class ScalarLens:

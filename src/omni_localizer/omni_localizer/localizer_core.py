@@ -288,6 +288,8 @@ class LocalizerCore:
     def _angle_cross_covariance(obs, shared):
         """{(i, j): (2, 2)} the shared pixel errors' covariance in (omega, alpha), i < j."""
         cross = {}
+        if obs.jacobian is None:
+            return cross
         for i in range(len(shared)):
             for j in range(i + 1, len(shared)):
                 if obs.valid[i] and obs.valid[j] and shared[i, j].any():

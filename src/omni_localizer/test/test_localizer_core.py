@@ -205,6 +205,30 @@ def test_the_pose_covariance_is_what_lenses_off_by_the_calibrations_uncertainty_
     assert np.max(np.abs(misstated - 1.0)) > 0.3, misstated
 
 
+def test_a_double_sphere_lens_shares_its_misfit_between_the_beacons_too(
+        tmp_path, monkeypatch):
+    """The numpy observation path (any camera model but the odd polynomial) carries it too."""
+    from omni_calib.calibration_file import save_calibration
+    from omni_calib.double_sphere import DoubleSphereModel
+    model = DoubleSphereModel(198.0, 198.0, 401.3, 398.6, -0.2, 0.59)
+    path = str(tmp_path / 'double_sphere.yaml')
+    save_calibration(path, model)
+    pixels = render_pixels(model, POSES[:1])[0]
+
+    def solved():
+        localizer = core(calibration_file=path, motion_gap=0.0, pixel_sigma_radial=0.5)
+        localizer.on_track('a', 0, pixels[0], COV, 0.0)
+        (result,) = localizer.on_track('b', 0, pixels[1], COV, 0.0)
+        assert result.ok, result.reason
+        assert np.allclose([result.result.x, result.result.y, result.result.yaw], POSES[0],
+                           atol=1e-6)
+        return np.diag(result.result.cov)
+    shared = solved()
+    monkeypatch.setattr(LocalizerCore, '_angle_cross_covariance',
+                        staticmethod(lambda obs, shared: {}))
+    assert np.max(np.abs(shared / solved() - 1.0)) > 0.05
+
+
 def test_the_frame_status_carries_the_published_pose_exactly():
     from omni_common.angles import quaternion_to_yaw
     from omni_common.frame_status import parse_pose_status
