@@ -249,7 +249,7 @@ class PoseSolver:
         overhead. ``cross_cov``: {(i, j): (2, 2)} covariance between beacon i's and beacon j's
         (omega, alpha) errors (i < j), errors the beacons share (the calibration's); the
         solver weighs each beacon with its own covariance as always, and the pose covariance
-        adds what the shared errors pass through its gains (see _shared_error_covariance).
+        adds what the shared errors pass through its gains (see _with_shared_errors).
         """
         if len(obs.omega) != self.beacon_count:
             raise ValueError('observations have %d beacons, the map has %d'
