@@ -15,7 +15,8 @@ Where each item of the issue is checked (all against separate processes):
    test_bag_tools.py::test_record_overwrite_keeps_the_users_other_files
 2. future / zero stamps, /agv/path after a jump back:
    test_absurd_stamps_ignored_and_a_jump_back_restarts_the_path,
-   test_tracker_and_detector_refuse_zero_stamps_and_wrong_sizes
+   test_tracker_and_detector_refuse_zero_stamps_and_wrong_sizes; /agv/path at most every
+   path_period and at the stop: test_path_goes_out_at_most_every_path_period_and_at_the_stop
 3. a bag replayed twice / looped: test_a_bag_replayed_twice_into_one_graph_gives_its_poses_twice,
    test_lockstep_replay.py (--loop 3: three times the poses)
 4. deep YAML: test_every_node_refuses_a_deep_params_file_in_one_line, the deep calibration
@@ -386,6 +387,24 @@ def test_absurd_stamps_ignored_and_a_jump_back_restarts_the_path(node_processes,
     assert spin_until(ros_node, lambda: int(feed.values.get('path_restarts', 0)) == 1, 10), \
         feed.values
     assert localizer.alive()
+
+
+def test_path_goes_out_at_most_every_path_period_and_at_the_stop(node_processes, ros_node):
+    from omni_common.stamps import NS_PER_S
+    # a period longer than the test: the path may only come from the stop
+    localizer = node_processes.start('omni_localizer', 'localizer',
+                                     params={'motion_gap': 0.0, 'path_period': 3600.0})
+    feed = TrackFeed(ros_node, (1.31, 1.35, 0.785))
+    assert spin_until(ros_node, feed.connected, 60), localizer.log()
+    now = ros_node.get_clock().now().nanoseconds
+    stamps = [now + i * NS_PER_S // 10 for i in range(5)]
+    for stamp in stamps:
+        feed.frame(stamp)
+    assert spin_until(ros_node, lambda: len(feed.poses) >= len(stamps), 30), localizer.log()
+    assert feed.paths == []
+    assert localizer.stop() == 0, localizer.log()
+    assert spin_until(ros_node, lambda: feed.path_stamps() == stamps, 10), feed.path_stamps()
+    assert len(feed.paths) == 1
 
 
 def test_tracker_and_detector_refuse_zero_stamps_and_wrong_sizes(node_processes, ros_node):

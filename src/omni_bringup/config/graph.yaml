@@ -41,6 +41,7 @@ localizer:
   ros__parameters:
     map_frame: map
     path_max_length: 2000
+    path_period: 1.0
 
 rectifier:
   ros__parameters:

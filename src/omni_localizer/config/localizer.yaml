@@ -35,6 +35,7 @@ localizer:
     sync_timeout: 0.3
     sync_max_pending: 50
     path_max_length: 2000
+    path_period: 1.0
     path_jump_back: 1.0
     max_stamp_future: 60.0
     map_frame: map

@@ -73,6 +73,10 @@ PARAMETERS = BEACON_MAP_PARAMETERS + [BEACON_RADII_PARAMETER] + CAMERA_PARAMETER
               0.0, 10.0),
     ParamSpec('sync_max_pending', 50, 'frames waiting for beacons at most', 1, 10000),
     ParamSpec('path_max_length', 2000, 'poses kept in /agv/path', 1, 1000000),
+    ParamSpec('path_period', 1.0,
+              'least time between two /agv/path messages (steady clock), each the whole kept '
+              'path with every pose; 0: one with every pose (each costs about 14 us per pose '
+              'kept, 28 ms at 2000), s', 0.0, 3600.0),
     ParamSpec('path_jump_back', 1.0,
               'a pose this much older than the newest in /agv/path means the stamps jumped back '
               '(bag replayed, clock reset): the path starts again, s', 0.0, 1.0e9),

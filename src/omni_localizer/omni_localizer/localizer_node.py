@@ -6,7 +6,8 @@ configured beacon; the logic is omni_localizer.localizer_core.LocalizerCore (tra
 image stamp, the pose solved and checked by the integrity monitor), this node converts messages.
 Poses go out with the image's stamp; frames the solver or the monitor rejects publish nothing
 on /agv/pose (the monitor's rejections optionally on agv/pose_rejected), the reason goes to a
-throttled log line and /diagnostics.
+throttled log line and /diagnostics. /agv/path (every pose kept, up to path_max_length) goes out
+at most every path_period, and at the stop.
 """
 import math
 import time
@@ -29,6 +30,7 @@ from omni_localizer.localizer_messages import (frame_status, path_pose, pose_mes
                                                status_confidence, status_state,
                                                track_measurement, track_pixel_velocity,
                                                TrackError)
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 PARAMETERS = localizer_core.PARAMETERS
@@ -61,6 +63,12 @@ class LocalizerNode(Node):
         self.path = Path()
         self.path.header.frame_id = self.values.map_frame
         self.path_poses = deque(maxlen=self.values.path_max_length)
+        self.path_changed = False
+        if self.values.path_period > 0:
+            # the whole path in every message: sent with each pose, it cost more than the
+            # solve once a few hundred poses were kept
+            self.create_timer(self.values.path_period, self.publish_path,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diagnostics = DiagnosticsReporter(self, 'localizer')
         self.absurd_stamps = AbsurdStamps.from_parameters(self.values)
         for name in self.names:
@@ -167,8 +175,9 @@ class LocalizerNode(Node):
         if frame_result.newest:
             self.path_poses.append(path_pose(pose))
             self.path.header.stamp = stamp
-            self.path.poses = list(self.path_poses)
-            self.path_publisher.publish(self.path)
+            self.path_changed = True
+            if self.values.path_period == 0:
+                self.publish_path()
         std = np.sqrt(np.diag(result.cov))
         message = 'localizing'
         if result.zenith.any() or result.horizon.any():
@@ -183,8 +192,16 @@ class LocalizerNode(Node):
                              **self.core.rejection_values())
         return pose
 
+    def publish_path(self):
+        """Publish /agv/path if a pose came since the last one."""
+        if self.path_changed:
+            self.path_changed = False
+            self.path.poses = list(self.path_poses)
+            self.path_publisher.publish(self.path)
+
     def close(self):
-        """Log one line of what this run did (run_node calls this at shutdown)."""
+        """Send the path's last poses; log one line of what this run did (at shutdown)."""
+        self.publish_path()
         rejected = ', '.join('%s %d' % item for item in sorted(self.core.rejections.items())
                              if item[1]) or 'none'
         self.get_logger().info(
