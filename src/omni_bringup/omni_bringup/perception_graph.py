@@ -13,11 +13,12 @@ process (topics, QoS, diagnostics, SIGINT: exit 0 after every node's last output
 differences: the image is taken and deserialised once per process and handed to every node
 that wants it (omni_common.shared_image: its subscription is on a node of its own,
 ``perception_graph``), and each node runs on an executor of its own in a thread of its own
-(omni_common.node_main.run_nodes), so the nodes work in parallel, each node's callbacks one at
-a time, and no executor waits on another node's entities; the nodes' QoS event handlers wait
-on a node of their own, ``perception_graph_events`` (EventHandlerHost). Neither of those two has
-parameter services. ``--threads N``: one MultiThreadedExecutor of N workers
-for all the nodes instead, as before (for comparison). OpenCV runs without its thread pool.
+(omni_common.node_main.run_nodes), so no executor waits on another node's entities, and the
+nodes' callbacks take turns, one at a time in the process (CallbackClock: side by side they
+only fought over the GIL); the nodes' QoS event handlers wait on a node of their own,
+``perception_graph_events`` (EventHandlerHost). Neither of those two has parameter services.
+``--threads N``: one MultiThreadedExecutor of N workers for all the nodes instead, as before
+(for comparison). OpenCV runs without its thread pool.
 Each node's diagnostics also carry ``callback_cpu_ms``, the CPU its callbacks used (thread
 time), for throughput_bench.
 """
@@ -49,28 +50,39 @@ def node_arguments(node):
 
 
 class CallbackClock:
-    """CPU (thread time) a node's callbacks use, reported in the node's diagnostics."""
+    """
+    Runs a node's callbacks one process-wide callback at a time, and counts their CPU.
 
-    def __init__(self, node):
+    The nodes' executors wait in parallel, but their callbacks are Python and numpy on small
+    crops, serialised by the GIL anyway: run side by side, two trackers' callbacks each took
+    about 45 % more CPU (the GIL handed back and forth at every numpy and OpenCV call) and
+    finished no sooner than one after the other. Holding ``turn`` (one lock for the process)
+    through a callback removes that. The CPU (thread time) goes into the node's diagnostics as
+    ``callback_cpu_ms``, for throughput_bench.
+    """
+
+    def __init__(self, node, turn):
         self.node = node
+        self.turn = turn
         self.seconds = 0.0
         self.lock = threading.Lock()
 
     def wrap_all(self):
-        """Time every subscription, timer and guard condition the node has now."""
+        """Take turns and time every subscription, timer and guard condition the node has now."""
         for entity in list(self.node.subscriptions) + list(self.node.timers) \
                 + list(self.node.guards):
             entity.callback = self.timed(entity.callback)
 
     def timed(self, callback):
-        """Return ``callback`` timed; functools.wraps keeps its signature for rclpy."""
+        """Return ``callback`` in turn and timed; functools.wraps keeps its signature for rclpy."""
         @functools.wraps(callback)
         def timed_callback(*args):
-            start = time.thread_time()
-            try:
-                return callback(*args)
-            finally:
-                self.add(time.thread_time() - start)
+            with self.turn:
+                start = time.thread_time()
+                try:
+                    return callback(*args)
+                finally:
+                    self.add(time.thread_time() - start)
         return timed_callback
 
     def add(self, seconds):
@@ -96,6 +108,7 @@ def build_nodes(graph_nodes, nodes):
                                enable_rosout=False)
     nodes.append(events)
     handlers = EventHandlerHost(events)
+    turn = threading.Lock()           # the graph nodes' callbacks, one at a time (CallbackClock)
     events.close = handlers.give_back    # run_nodes closes it before the graph's nodes
     # polled, not waited on: a wait on the handlers wakes on every message of their entities
     setattr(events, POLL_ATTRIBUTE, EVENTS_POLL_PERIOD_S)
@@ -106,7 +119,7 @@ def build_nodes(graph_nodes, nodes):
             options['image_source'] = images
         node = cls(**options)
         nodes.append(node)
-        CallbackClock(node).wrap_all()
+        CallbackClock(node, turn).wrap_all()
         handlers.adopt(node)
     return images
 
@@ -180,7 +193,7 @@ def main(args=None):
             own.append(arg)
     options = parse_args(own)
     import cv2
-    # OpenCV's thread pool off: the nodes already work in parallel, each on small crops
+    # OpenCV's thread pool off: the nodes work on small crops
     # (blob labelling, dilation, colour conversion of a few hundred pixels), where waking the
     # pool's threads cost more than the work (connectedComponents: 0.7 ms instead of 0.04)
     cv2.setNumThreads(1)
