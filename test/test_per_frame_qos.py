@@ -19,7 +19,8 @@ EVERY_NODE = {DETECTOR, LOCALIZER, *TRACKERS.values()}
 
 def per_frame_readers():
     """{topic: (its publishing node, the nodes that read it)} between the graph's nodes."""
-    topics = {'/omni/detector/status': (DETECTOR, set(TRACKERS.values()) | {DETECTOR}),
+    # a node's own statuses reach its lockstep feedback directly, not over DDS
+    topics = {'/omni/detector/status': (DETECTOR, set(TRACKERS.values())),
               '/agv/pose_status': (LOCALIZER, EVERY_NODE - {LOCALIZER})}
     for name, tracker in TRACKERS.items():
         topics['/omni/beacon_%s/detection' % name] = (DETECTOR, {tracker})
@@ -51,5 +52,9 @@ def test_per_frame_topics_keep_a_history_for_late_subscribing_nodes(node_process
         for subscription in subscriptions:
             assert subscription.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL, (
                 topic, subscription.node_name)
+        # each reading is a wake-up of the node's executor: once per node, never its own topic
+        readers = [s.node_name for s in subscriptions]
+        assert len(readers) == len(set(readers)), (topic, readers)
+        assert topics[topic][0] not in readers, (topic, readers)
     poses = ros_node.get_publishers_info_by_topic('/agv/pose')
     assert poses and all(p.qos_profile.durability == DurabilityPolicy.VOLATILE for p in poses)

@@ -49,6 +49,36 @@ def node_arguments(node):
     return args
 
 
+class TurnLock:
+    """
+    A lock taken in the order it was asked for (threading.Lock is not fair).
+
+    With an unfair lock, a node whose callbacks follow each other closely took the lock again
+    and again while another node's frame waited: at 30 Hz the trackers then answered frames late
+    and the localizer posed 217 of 320 frames; first come, first served, 316.
+    """
+
+    def __init__(self):
+        """Open: the first to ask takes it."""
+        self._cond = threading.Condition()
+        self._next = 0
+        self._serving = 0
+
+    def __enter__(self):
+        """Wait for this caller's turn."""
+        with self._cond:
+            ticket = self._next
+            self._next += 1
+            while ticket != self._serving:
+                self._cond.wait()
+
+    def __exit__(self, *exc):
+        """Hand the turn to the next in line."""
+        with self._cond:
+            self._serving += 1
+            self._cond.notify_all()
+
+
 class CallbackClock:
     """
     Runs a node's callbacks one process-wide callback at a time, and counts their CPU.
@@ -56,9 +86,9 @@ class CallbackClock:
     The nodes' executors wait in parallel, but their callbacks are Python and numpy on small
     crops, serialised by the GIL anyway: run side by side, two trackers' callbacks each took
     about 45 % more CPU (the GIL handed back and forth at every numpy and OpenCV call) and
-    finished no sooner than one after the other. Holding ``turn`` (one lock for the process)
-    through a callback removes that. The CPU (thread time) goes into the node's diagnostics as
-    ``callback_cpu_ms``, for throughput_bench.
+    finished no sooner than one after the other. Holding ``turn`` (one TurnLock for the
+    process: first come, first served) through a callback removes that. The CPU (thread time)
+    goes into the node's diagnostics as ``callback_cpu_ms``, for throughput_bench.
     """
 
     def __init__(self, node, turn):
@@ -108,7 +138,7 @@ def build_nodes(graph_nodes, nodes):
                                enable_rosout=False)
     nodes.append(events)
     handlers = EventHandlerHost(events)
-    turn = threading.Lock()           # the graph nodes' callbacks, one at a time (CallbackClock)
+    turn = TurnLock()           # the graph nodes' callbacks, one at a time (CallbackClock)
     events.close = handlers.give_back    # run_nodes closes it before the graph's nodes
     # polled, not waited on: a wait on the handlers wakes on every message of their entities
     setattr(events, POLL_ATTRIBUTE, EVENTS_POLL_PERIOD_S)

@@ -18,8 +18,6 @@ The localizer adds the diagonal blocks to each track's covariance (the solver we
 beacon with them) and the solver passes the off-diagonal ones through its gains into the pose
 covariance (PoseSolver.solve_frame's ``cross_cov``).
 """
-import math
-
 import numpy as np
 
 
@@ -38,45 +36,40 @@ class CalibrationError:
         self.radial_sigma = float(radial_sigma)
         self.radial_length = float(radial_length)
 
-    def _radial(self, pixel):
-        """Return (radius, unit radial direction) of a pixel; every direction at the centre."""
-        du, dv = float(pixel[0]) - self.cx, float(pixel[1]) - self.cy
-        radius = math.hypot(du, dv)
-        if not radius > 0.0:
-            return 0.0, None
-        return radius, np.array([du / radius, dv / radius])
-
     def between(self, first, second):
         """Return the (2, 2) covariance (px^2) of the model's errors at two pixels."""
-        cov = np.zeros((2, 2))
-        if self.uncertainty is not None:
-            cov += self.uncertainty.between(first, second)
-        if self.radial_sigma > 0.0:
-            r_first, u_first = self._radial(first)
-            r_second, u_second = self._radial(second)
-            if u_first is None or u_second is None:
-                # at the principal point the radial direction is any: the misfit is isotropic
-                # there, and is not shared with a beacon elsewhere
-                if u_first is None and u_second is None:
-                    cov += np.eye(2) * self.radial_sigma ** 2
-            else:
-                scale = self.radial_length
-                correlation = math.exp(-0.5 * ((r_first - r_second) / scale) ** 2) \
-                    if scale > 0.0 else float(r_first == r_second)
-                cov += self.radial_sigma ** 2 * correlation * np.outer(u_first, u_second)
-        return cov
+        return self.joint([first, second])[0, 1]
 
     def joint(self, pixels):
         """Return the (N, N, 2, 2) covariance between every two of (N, 2) pixels (0 if NaN)."""
         pixels = np.asarray(pixels, dtype=float).reshape(-1, 2)
         n = len(pixels)
         joint = np.zeros((n, n, 2, 2))
-        finite = np.isfinite(pixels).all(axis=1)
-        for i in range(n):
-            if not finite[i]:
-                continue
-            for j in range(i, n):
-                if finite[j]:
-                    joint[i, j] = self.between(pixels[i], pixels[j])
-                    joint[j, i] = joint[i, j].T
+        finite = np.flatnonzero(np.isfinite(pixels).all(axis=1))
+        if not finite.size:
+            return joint
+        at = pixels[finite]
+        block = np.zeros((len(at), len(at), 2, 2))
+        if self.uncertainty is not None:
+            jacobians = np.array([self.uncertainty.jacobian_at(u, v) for u, v in at])
+            block += np.einsum('iak,kl,jbl->ijab', jacobians, self.uncertainty.covariance,
+                               jacobians)
+        if self.radial_sigma > 0.0:
+            offset = at - (self.cx, self.cy)
+            radius = np.hypot(offset[:, 0], offset[:, 1])
+            off_centre = radius > 0.0
+            unit = np.zeros_like(offset)
+            unit[off_centre] = offset[off_centre] / radius[off_centre, None]
+            gap = radius[:, None] - radius[None, :]
+            if self.radial_length > 0.0:
+                correlation = np.exp(-0.5 * (gap / self.radial_length) ** 2)
+            else:
+                correlation = (gap == 0.0).astype(float)
+            block += self.radial_sigma ** 2 * correlation[:, :, None, None] \
+                * unit[:, None, :, None] * unit[None, :, None, :]
+            # at the principal point the radial direction is any: the misfit is isotropic there
+            # and not shared with a beacon elsewhere (its unit direction, zero, shares nothing)
+            centre = ~off_centre
+            block[np.ix_(centre, centre)] += np.eye(2) * self.radial_sigma ** 2
+        joint[np.ix_(finite, finite)] = block
         return joint

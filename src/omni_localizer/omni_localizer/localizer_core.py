@@ -310,9 +310,9 @@ class LocalizerCore:
         still counts as tracked (the frame's status says how many beacons the trackers sent),
         so the frame is answered, without it, once.
         """
-        cov = pixel_cov
         with np.errstate(invalid='ignore'):
-            precise = np.trace(cov, axis1=1, axis2=2) <= 2.0 * self.values.max_track_sigma ** 2
+            precise = np.trace(pixel_cov, axis1=1, axis2=2) \
+                <= 2.0 * self.values.max_track_sigma ** 2
         imprecise = frame.valid & ~precise
         if imprecise.any() and frame.stamp_ns not in self.imprecise_frames:
             self.imprecise_frames[frame.stamp_ns] = True

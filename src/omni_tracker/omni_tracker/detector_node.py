@@ -57,9 +57,6 @@ class BeaconDetectorNode(Node):
                                                      PER_FRAME_PUBLISHER_QOS)
                             for n in self.names}
         for n in self.names:
-            self.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % n,
-                                     lambda msg, n=n: self.on_status(n, msg),
-                                     PER_FRAME_SUBSCRIBER_QOS)
             self.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
                                      lambda msg, n=n: self.on_track(n, msg),
                                      PER_FRAME_SUBSCRIBER_QOS)
@@ -73,8 +70,10 @@ class BeaconDetectorNode(Node):
         # backlog (a tracker can only initialise on a frame it still has buffered).
         newest_only = copy.copy(SENSOR_QOS)
         newest_only.depth = 1
+        # the trackers' statuses come to on_status through the feedback's subscriptions
         self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.names, self.core,
-                                          self.process_frame, self.update_counts)
+                                          self.process_frame, self.update_counts,
+                                          own_detector=True, on_tracker_status=self.on_status)
         subscribe_image(self, image_source, p.image_topic, self.on_image, newest_only)
         self.diagnostics.set(OK, 'waiting for images')
 

@@ -35,9 +35,15 @@ class LocalizerFeedback:
     ``frames_dropped`` one, which counts only frames that never reached the node, so received
     + dropped accounts for every frame sent once). ``trackers``: the beacon names whose
     trackers' statuses count.
+
+    A node's own statuses are passed in (``on_own_tracker_status``, ``on_own_detector_status``),
+    not subscribed to: ``own_tracker`` (its beacon's name) or ``own_detector``. A node that uses
+    the trackers' statuses itself gets each one from here (``on_tracker_status(name, msg)``): one
+    subscription per topic and node, each a wake-up of its executor and a message taken.
     """
 
-    def __init__(self, node, timeout, trackers, core, process, on_drop):
+    def __init__(self, node, timeout, trackers, core, process, on_drop, own_tracker=None,
+                 own_detector=False, on_tracker_status=None):
         """Subscribe to the per-frame statuses on ``node``; ``timeout`` s at most per frame."""
         self.wait = FeedbackWait(timeout)
         self.reports = FrameReports()
@@ -48,13 +54,15 @@ class LocalizerFeedback:
         self.localizer = node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC,
                                                   self._on_localizer,
                                                   PER_FRAME_SUBSCRIBER_QOS)
-        self.detector = node.create_subscription(DiagnosticArray, DETECTOR_STATUS_TOPIC,
-                                                 self._on_detector,
-                                                 PER_FRAME_SUBSCRIBER_QOS)
+        self.own_tracker = own_tracker
+        self.own_detector = own_detector
+        self.on_tracker_status = on_tracker_status
+        self.detector = None if own_detector else node.create_subscription(
+            DiagnosticArray, DETECTOR_STATUS_TOPIC, self._on_detector, PER_FRAME_SUBSCRIBER_QOS)
         self.trackers = {name: node.create_subscription(
             DiagnosticArray, TRACKER_STATUS_TOPIC % name,
             lambda msg, name=name: self._on_tracker(name, msg), PER_FRAME_SUBSCRIBER_QOS)
-            for name in trackers}
+            for name in trackers if name != own_tracker}
         self.timer = None
         if self.wait.timeout > 0.0:
             # steady: a replay's simulated clock stands still while the graph works on a frame
@@ -71,8 +79,10 @@ class LocalizerFeedback:
         """List what the frame ``stamp_ns`` lacks: the nodes that publish their statuses."""
         trackers = [name for name, subscription in self.trackers.items()
                     if subscription.get_publisher_count() > 0]
-        return self.reports.missing(stamp_ns, trackers,
-                                    detector=self.detector.get_publisher_count() > 0)
+        if self.own_tracker is not None:
+            trackers.append(self.own_tracker)
+        detector = self.own_detector or self.detector.get_publisher_count() > 0
+        return self.reports.missing(stamp_ns, trackers, detector=detector)
 
     def frame(self, stamp_ns, awaited_ns, payload):
         """
@@ -128,6 +138,8 @@ class LocalizerFeedback:
             self._check()
 
     def _on_tracker(self, name, msg):
+        if self.on_tracker_status is not None:
+            self.on_tracker_status(name, msg)
         values = status_values(msg, 'beacon_%s' % name)
         if values is not None:
             self.reports.on_tracker(name, stamp_to_ns(msg.header.stamp),

@@ -61,7 +61,8 @@ class BeaconTrackerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
                                  self.on_detection, PER_FRAME_SUBSCRIBER_QOS)
         self.feedback = LocalizerFeedback(self, p.feedback_timeout, p.beacon_names, self.core,
-                                          self.process_frame, self.update_counts)
+                                          self.process_frame, self.update_counts,
+                                          own_tracker=self.name)
         subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)
 
     def on_robot_pose(self, msg):
