@@ -6,14 +6,21 @@ trackers and the localizer once as a process each, once inside one ``perception_
 process (one image subscription shared by the nodes, an executor per node). The committed
 occlusion excerpt is replayed in lockstep into each; the /agv/pose messages must be
 byte-identical, every frame must get its outcome from the localizer (the same last outcome in
-both graphs), and the single process must stop on SIGINT with exit code 0.
+both graphs), and the single process must stop on SIGINT with exit code 0. The single process
+hands a frame from node to node in one pass, in the offline graph's order: its poses are also
+those of the graph's cores run offline (omni_bringup.offline_graph), byte for byte.
 """
 import collections
 import signal
 from pathlib import Path
 
-from omni_testing.graph_probe import spin_until
+from omni_bringup.offline_graph import OfflineGraph
+from omni_common.stamps import ns_to_stamp
+from omni_lab import bag_eval
 from omni_lab.perception_graph import PoseCollector, start_perception_graph
+from omni_localizer.localizer_messages import pose_message
+from omni_testing.graph_probe import spin_until
+from rclpy.serialization import serialize_message
 
 BAGS = Path(__file__).resolve().parents[1] / 'bags'
 FRAMES = 10
@@ -43,6 +50,17 @@ def final_outcomes(collector):
     return {stamp: (result, beacons) for stamp, result, beacons in collector.outcomes}
 
 
+def offline_poses(bag):
+    """Return the /agv/pose messages (CDR bytes) of the graph's cores run offline on ``bag``."""
+    values = bag_eval.graph_setup()[2]
+    offline = OfflineGraph(values)
+    for bgr, _, stamp_ns in bag_eval.image_frames(bag, progress=False):
+        offline.process(stamp_ns, bgr)
+    return [serialize_message(pose_message(r.result, ns_to_stamp(r.stamp_ns),
+                                           values.localizer.map_frame))
+            for r in offline.finish() if r.ok]
+
+
 def test_single_process_graph_gives_the_multi_process_poses(node_processes, ros_node):
     bag = str(BAGS / 'stress_occlusion_short')
     multi, _ = lockstep_poses(bag, node_processes, ros_node, single_process=False)
@@ -54,6 +72,7 @@ def test_single_process_graph_gives_the_multi_process_poses(node_processes, ros_
     assert single.poses, 'no pose at all'
     assert collections.Counter(bytes(p) for p in single.poses) == \
         collections.Counter(bytes(p) for p in multi.poses), (len(single.poses), len(multi.poses))
+    assert [bytes(p) for p in single.poses] == offline_poses(bag)
     # A frame's last outcome is the one the graph acts on. The earlier ones may differ: a
     # localizer whose subscriptions matched a tracker only after that tracker's first frame
     # gets the frame's messages from their history (omni_common.qos), tracks and statuses in

@@ -52,8 +52,6 @@ class GraphNode:
 
 
 NODES = (
-    GraphNode('omni_calib', 'rectifier', 'rectifier', option=WITH_RECTIFIER,
-              component='omni_calib.rectifier_node:Rectifier'),
     GraphNode('omni_tracker', 'beacon_detector', 'beacon_detector',
               component='omni_tracker.detector_node:BeaconDetectorNode'),
     GraphNode('omni_tracker', 'beacon_tracker', 'beacon_tracker_a',
@@ -62,6 +60,9 @@ NODES = (
               component='omni_tracker.tracker_node:BeaconTrackerNode'),
     GraphNode('omni_localizer', 'localizer', 'localizer',
               component='omni_localizer.localizer_node:LocalizerNode'),
+    # after the pose's nodes: in the single process a frame goes to the nodes in this order
+    GraphNode('omni_calib', 'rectifier', 'rectifier', option=WITH_RECTIFIER,
+              component='omni_calib.rectifier_node:Rectifier'),
     GraphNode('agv_base_driver', 'base_driver', 'base_driver', option=WITH_BASE_DRIVER,
               takes_calibration=False),
     # the closed loop: beacon poses fused with odometry, and the path follower on the fused pose

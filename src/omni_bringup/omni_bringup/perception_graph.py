@@ -9,20 +9,25 @@ process per node. The nodes are those of omni_bringup.graph with a component, un
 names (each gets ``-r __node:=<name>`` and the graph's remappings as its own arguments), so the
 same parameter files apply: a file's section per node name, ``/**`` for all; ``-p`` on the
 command line sets a parameter of every node that declares it. Each node behaves as in its own
-process (topics, QoS, diagnostics, SIGINT: exit 0 after every node's last output), with two
-differences: the image is taken and deserialised once per process and handed to every node
-that wants it (omni_common.shared_image: its subscription is on a node of its own,
-``perception_graph``), and each node runs on an executor of its own in a thread of its own
-(omni_common.node_main.run_nodes), so no executor waits on another node's entities, and the
-nodes' callbacks take turns, one at a time in the process (CallbackClock: side by side they
-only fought over the GIL); the nodes' QoS event handlers wait on a node of their own,
-``perception_graph_events`` (EventHandlerHost). Neither of those two has parameter services.
-``--threads N``: one MultiThreadedExecutor of N workers for all the nodes instead, as before
-(for comparison). OpenCV runs without its thread pool.
-Each node's diagnostics also carry ``callback_cpu_ms``, the CPU its callbacks used (thread
-time), for throughput_bench.
+process (topics, QoS, diagnostics, SIGINT: exit 0 after every node's last output), except
+for how a frame goes through them. The image is taken and deserialised once per process, on
+a node of its own (``perception_graph``), and handed to every node that wants it, one after the
+other (omni_common.shared_image); the messages the nodes send each other (detections, tracks,
+statuses, poses) are handed over in-process as the same objects (omni_bringup.in_process), and
+over DDS only to subscribers outside the process. Every callback takes its turn, one at a time
+in the process (CallbackClock: side by side they only fought over the GIL), and the deliveries
+it leads to run before the turn passes: a frame goes from the image to the pose in one pass,
+in the offline graph's order, every node works on the same frames, and a frame is dropped, if
+at all, before any node has seen it. Each node runs on an executor of its own in a thread of
+its own (omni_common.node_main.run_nodes) for its timers, odometry and parameter services; the
+nodes' QoS event handlers wait on a node of their own, ``perception_graph_events``
+(EventHandlerHost). Neither of those two has parameter services. ``--threads N``: one
+MultiThreadedExecutor of N workers for all the nodes instead (for comparison). OpenCV runs
+without its thread pool. Each node's diagnostics also carry ``callback_cpu_ms``, the CPU its
+callbacks used (thread time), for throughput_bench.
 """
 import argparse
+import copy
 import functools
 import importlib
 import inspect
@@ -33,6 +38,11 @@ import time
 PROGRAM = 'perception_graph'
 EVENTS_NODE = PROGRAM + '_events'   # holds the nodes' QoS event handlers (EventHandlerHost)
 EVENTS_POLL_PERIOD_S = 0.5          # how often their incompatible QoS / type events are read
+
+# Frames waiting for the graph: with every node on each frame in one pass, a deeper queue only
+# makes a graph that cannot keep up work on older frames; one more than the newest absorbs a
+# frame that came a little early.
+IMAGE_DEPTH = 2
 
 
 def node_class(component):
@@ -87,13 +97,16 @@ class CallbackClock:
     crops, serialised by the GIL anyway: run side by side, two trackers' callbacks each took
     about 45 % more CPU (the GIL handed back and forth at every numpy and OpenCV call) and
     finished no sooner than one after the other. Holding ``turn`` (one TurnLock for the
-    process: first come, first served) through a callback removes that. The CPU (thread time)
-    goes into the node's diagnostics as ``callback_cpu_ms``, for throughput_bench.
+    process: first come, first served) through a callback removes that; ``after()`` runs at
+    the end of each, still in turn (the in-process topics' deliveries). The CPU (thread time)
+    goes into the node's diagnostics as ``callback_cpu_ms``, for throughput_bench; ``call``
+    runs one of the node's callbacks for a caller that already holds the turn.
     """
 
-    def __init__(self, node, turn):
+    def __init__(self, node, turn, after=None):
         self.node = node
         self.turn = turn
+        self.after = after
         self.seconds = 0.0
         self.lock = threading.Lock()
 
@@ -108,12 +121,20 @@ class CallbackClock:
         @functools.wraps(callback)
         def timed_callback(*args):
             with self.turn:
-                start = time.thread_time()
                 try:
-                    return callback(*args)
+                    return self.call(callback, *args)
                 finally:
-                    self.add(time.thread_time() - start)
+                    if self.after is not None:
+                        self.after()
         return timed_callback
+
+    def call(self, callback, *args):
+        """Run ``callback(*args)`` and count its CPU as this node's."""
+        start = time.thread_time()
+        try:
+            return callback(*args)
+        finally:
+            self.add(time.thread_time() - start)
 
     def add(self, seconds):
         """Count ``seconds`` of callback CPU and put the total in the node's diagnostics."""
@@ -126,30 +147,46 @@ class CallbackClock:
 
 
 def build_nodes(graph_nodes, nodes):
-    """Create the image and event hosts, then ``graph_nodes`` in order, appending to ``nodes``."""
+    """
+    Create the image and event hosts, then ``graph_nodes`` in order, appending to ``nodes``.
+
+    Their topics among themselves are handed over in-process (InProcessTopics); every callback
+    takes its turn (CallbackClock), and so do the in-process deliveries it leads to, before
+    the turn goes to the next.
+    """
     import rclpy
+    from omni_bringup.in_process import InProcessTopics
     from omni_common.node_main import POLL_ATTRIBUTE
     from omni_common.qos import SENSOR_QOS
     from omni_common.shared_image import SharedImages
     host = rclpy.create_node(PROGRAM, start_parameter_services=False, enable_rosout=False)
     nodes.append(host)
-    images = SharedImages(SENSOR_QOS, host)
+    clocks = {}
+    image_qos = copy.copy(SENSOR_QOS)
+    image_qos.depth = IMAGE_DEPTH
+    images = SharedImages(image_qos, host, call=lambda node, callback, *args:
+                          clocks[node].call(callback, *args))
     events = rclpy.create_node(EVENTS_NODE, start_parameter_services=False,
                                enable_rosout=False)
     nodes.append(events)
     handlers = EventHandlerHost(events)
     turn = TurnLock()           # the graph nodes' callbacks, one at a time (CallbackClock)
+    topics = InProcessTopics(lambda node, callback, msg: clocks[node].call(callback, msg))
     events.close = handlers.give_back    # run_nodes closes it before the graph's nodes
     # polled, not waited on: a wait on the handlers wakes on every message of their entities
     setattr(events, POLL_ATTRIBUTE, EVENTS_POLL_PERIOD_S)
+    graph = []
     for spec in graph_nodes:
         cls = node_class(spec.component)
         options = {'cli_args': node_arguments(spec)}
         if 'image_source' in inspect.signature(cls).parameters:
             options['image_source'] = images
-        node = cls(**options)
-        nodes.append(node)
-        CallbackClock(node, turn).wrap_all()
+        graph.append(cls(**options))
+        nodes.append(graph[-1])
+    topics.hand_over(graph)
+    for node in [host] + graph:
+        clocks[node] = CallbackClock(node, turn, after=topics.deliver)
+        clocks[node].wrap_all()
         handlers.adopt(node)
     return images
 

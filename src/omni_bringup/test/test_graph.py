@@ -157,7 +157,7 @@ def test_the_perception_nodes_are_the_graph_nodes_with_a_component():
     from omni_bringup.perception_graph import node_arguments, node_class
     names = [n.name for n in graph.perception_nodes()]
     assert names == ['beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b', 'localizer']
-    assert [n.name for n in graph.perception_nodes(with_rectifier=True)] == ['rectifier'] + names
+    assert [n.name for n in graph.perception_nodes(with_rectifier=True)] == names + ['rectifier']
     for node in graph.perception_nodes(with_rectifier=True):
         assert callable(node_class(node.component))
     assert node_arguments(graph.graph_node('beacon_tracker_b')) == [
@@ -168,7 +168,7 @@ def test_the_description_has_the_perception_graph_and_its_options():
     names = [n.name for n in graph.graph_nodes()]
     assert names == ['beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b', 'localizer']
     everything = [n.name for n in graph.graph_nodes(**{o: True for o in graph.OPTIONS})]
-    assert everything == ['rectifier'] + names + ['base_driver', 'pose_fusion', 'navigator']
+    assert everything == names + ['rectifier', 'base_driver', 'pose_fusion', 'navigator']
     with pytest.raises(ValueError, match='unknown graph option'):
         graph.graph_nodes(with_lidar=True)
 

@@ -51,17 +51,23 @@ class LocalizerFeedback:
         self.core = core
         self.process = process
         self.on_drop = on_drop
+        self.node = node
+        # the topics are kept, not the subscriptions: in the single-process graph these are
+        # handed over in-process (omni_bringup.in_process), and their publishers are counted
+        # on the graph
         self.localizer = node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC,
                                                   self._on_localizer,
-                                                  PER_FRAME_SUBSCRIBER_QOS)
+                                                  PER_FRAME_SUBSCRIBER_QOS).topic_name
         self.own_tracker = own_tracker
         self.own_detector = own_detector
         self.on_tracker_status = on_tracker_status
         self.detector = None if own_detector else node.create_subscription(
-            DiagnosticArray, DETECTOR_STATUS_TOPIC, self._on_detector, PER_FRAME_SUBSCRIBER_QOS)
+            DiagnosticArray, DETECTOR_STATUS_TOPIC, self._on_detector,
+            PER_FRAME_SUBSCRIBER_QOS).topic_name
         self.trackers = {name: node.create_subscription(
             DiagnosticArray, TRACKER_STATUS_TOPIC % name,
-            lambda msg, name=name: self._on_tracker(name, msg), PER_FRAME_SUBSCRIBER_QOS)
+            lambda msg, name=name: self._on_tracker(name, msg),
+            PER_FRAME_SUBSCRIBER_QOS).topic_name
             for name in trackers if name != own_tracker}
         self.timer = None
         if self.wait.timeout > 0.0:
@@ -77,11 +83,10 @@ class LocalizerFeedback:
 
     def missing(self, stamp_ns):
         """List what the frame ``stamp_ns`` lacks: the nodes that publish their statuses."""
-        trackers = [name for name, subscription in self.trackers.items()
-                    if subscription.get_publisher_count() > 0]
+        trackers = [name for name, topic in self.trackers.items() if self._published(topic)]
         if self.own_tracker is not None:
             trackers.append(self.own_tracker)
-        detector = self.own_detector or self.detector.get_publisher_count() > 0
+        detector = self.own_detector or self._published(self.detector)
         return self.reports.missing(stamp_ns, trackers, detector=detector)
 
     def frame(self, stamp_ns, awaited_ns, payload):
@@ -96,7 +101,7 @@ class LocalizerFeedback:
         if awaited_ns is not None and not self.missing(awaited_ns):
             self.core.on_final(awaited_ns)
             awaited_ns = None
-        present = self.localizer.get_publisher_count() > 0
+        present = self._published(self.localizer)
         if self.wait.should_hold(awaited_ns, present):
             replaced = self.wait.hold(awaited_ns, payload)
             if replaced is None:
@@ -109,6 +114,9 @@ class LocalizerFeedback:
             self._stop_timer()
             self.on_drop()
         self.process(payload)
+
+    def _published(self, topic):
+        return self.node.count_publishers(topic) > 0
 
     def on_own_tracker_status(self, name, stamp_ns, state):
         """Record this node's own tracker status (it need not come back over DDS first)."""
