@@ -145,29 +145,33 @@ class HsvHistogram:
         count = centres.shape[0]
         height, width = bgr.shape[:2]
         # samples off the image land one pixel beyond its border: all of them 'outside'
-        # contiguous columns: numpy broadcasts strided ones several times slower
-        radii = np.ascontiguousarray(radii, dtype=float)[:, None]
-        xs = np.ascontiguousarray(centres[:, 0], dtype=float)[:, None] + radii * SAMPLE_X
-        ys = np.ascontiguousarray(centres[:, 1], dtype=float)[:, None] + radii * SAMPLE_Y
-        np.rint(xs, out=xs)
-        np.rint(ys, out=ys)
-        xs = np.clip(xs, -1, width, out=xs).astype(np.intp)
-        ys = np.clip(ys, -1, height, out=ys).astype(np.intp)
+        xs = self._sample_pixels(centres[:, 0], radii, SAMPLE_X, width)
+        ys = self._sample_pixels(centres[:, 1], radii, SAMPLE_Y, height)
         x0, x1 = int(xs.min()), int(xs.max()) + 1
         y0, y1 = int(ys.min()), int(ys.max()) + 1
         bins = np.full((y1 - y0, x1 - x0), self.outside_bin, np.intp)
         ix0, iy0, ix1, iy1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
         if ix1 > ix0 and iy1 > iy0:
             bins[iy0 - y0:iy1 - y0, ix0 - x0:ix1 - x0] = self.bin_image(bgr[iy0:iy1, ix0:ix1])
-        xs -= x0
-        ys -= y0
+        # each sample's index into the box, still in floats (whole numbers, exact): one cast
         ys *= x1 - x0
         ys += xs
+        ys -= y0 * (x1 - x0) + x0
+        ys = ys.astype(np.intp)
         flat = bins.ravel()[ys]
         flat += self._sample_slots(count)
         hist = np.bincount(flat.ravel(), weights=self._sample_weights(count),
                            minlength=count * 2 * self.n_bins).reshape(count, 2, self.n_bins)
         return hist[:, 0] / DISK_KERNEL_SUM, hist[:, 1] / len(RING_OFFSETS)
+
+    @staticmethod
+    def _sample_pixels(centres, radii, offsets, size):
+        """(P, S) the samples' pixel coordinates along one axis, as whole floats in -1..size."""
+        # contiguous columns: numpy broadcasts strided ones several times slower
+        pixels = np.multiply(np.ascontiguousarray(radii, dtype=float)[:, None], offsets)
+        pixels += np.ascontiguousarray(centres, dtype=float)[:, None]
+        np.rint(pixels, out=pixels)
+        return np.clip(pixels, -1, size, out=pixels)
 
     def _sample_slots(self, count):
         # (P, S): where each sample's bin goes in the flat (P, 2, n_bins) histograms
