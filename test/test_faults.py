@@ -327,7 +327,10 @@ class TrackFeed:
                 self.values.update({kv.key: kv.value for kv in status.values})
 
     def connected(self):
-        return self.pose_subscription.get_publisher_count() > 0 and all(
+        # This side matching the localizer's pose publisher is not enough: a pose it sends
+        # before it has matched this subscription too is lost (volatile). Its diagnostics
+        # arriving shows it has discovered this node's subscriptions, announced together.
+        return self.pose_subscription.get_publisher_count() > 0 and bool(self.values) and all(
             p.get_subscription_count() > 0 for pair in self.publishers.values() for p in pair)
 
     def frame(self, stamp_ns):
