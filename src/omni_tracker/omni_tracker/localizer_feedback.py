@@ -55,16 +55,16 @@ class LocalizerFeedback:
         # the topics are kept, not the subscriptions: in the single-process graph these are
         # handed over in-process (omni_bringup.in_process), and their publishers are counted
         # on the graph
-        self.localizer = node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC,
-                                                  self._on_localizer,
-                                                  PER_FRAME_SUBSCRIBER_QOS).topic_name
+        self.localizer_topic = node.create_subscription(
+            DiagnosticArray, POSE_STATUS_TOPIC, self._on_localizer,
+            PER_FRAME_SUBSCRIBER_QOS).topic_name
         self.own_tracker = own_tracker
         self.own_detector = own_detector
         self.on_tracker_status = on_tracker_status
-        self.detector = None if own_detector else node.create_subscription(
+        self.detector_topic = None if own_detector else node.create_subscription(
             DiagnosticArray, DETECTOR_STATUS_TOPIC, self._on_detector,
             PER_FRAME_SUBSCRIBER_QOS).topic_name
-        self.trackers = {name: node.create_subscription(
+        self.tracker_topics = {name: node.create_subscription(
             DiagnosticArray, TRACKER_STATUS_TOPIC % name,
             lambda msg, name=name: self._on_tracker(name, msg),
             PER_FRAME_SUBSCRIBER_QOS).topic_name
@@ -83,10 +83,11 @@ class LocalizerFeedback:
 
     def missing(self, stamp_ns):
         """List what the frame ``stamp_ns`` lacks: the nodes that publish their statuses."""
-        trackers = [name for name, topic in self.trackers.items() if self._published(topic)]
+        trackers = [name for name, topic in self.tracker_topics.items()
+                    if self._published(topic)]
         if self.own_tracker is not None:
             trackers.append(self.own_tracker)
-        detector = self.own_detector or self._published(self.detector)
+        detector = self.own_detector or self._published(self.detector_topic)
         return self.reports.missing(stamp_ns, trackers, detector=detector)
 
     def frame(self, stamp_ns, awaited_ns, payload):
@@ -101,7 +102,7 @@ class LocalizerFeedback:
         if awaited_ns is not None and not self.missing(awaited_ns):
             self.core.on_final(awaited_ns)
             awaited_ns = None
-        present = self._published(self.localizer)
+        present = self._published(self.localizer_topic)
         if self.wait.should_hold(awaited_ns, present):
             replaced = self.wait.hold(awaited_ns, payload)
             if replaced is None:
