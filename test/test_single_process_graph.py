@@ -14,7 +14,6 @@ import collections
 import signal
 from pathlib import Path
 
-from omni_bringup.offline_graph import OfflineGraph
 from omni_common.stamps import ns_to_stamp
 from omni_lab import bag_eval
 from omni_lab.perception_graph import PoseCollector, start_perception_graph
@@ -53,12 +52,10 @@ def final_outcomes(collector):
 def offline_poses(bag):
     """Return the /agv/pose messages (CDR bytes) of the graph's cores run offline on ``bag``."""
     values = bag_eval.graph_setup()[2]
-    offline = OfflineGraph(values)
-    for bgr, _, stamp_ns in bag_eval.image_frames(bag, progress=False):
-        offline.process(stamp_ns, bgr)
+    offline = bag_eval.offline_graph(bag, values, progress=False)
     return [serialize_message(pose_message(r.result, ns_to_stamp(r.stamp_ns),
                                            values.localizer.map_frame))
-            for r in offline.finish() if r.ok]
+            for r in offline.results if r.ok]
 
 
 def test_single_process_graph_gives_the_multi_process_poses(node_processes, ros_node):

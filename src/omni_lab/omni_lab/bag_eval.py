@@ -105,15 +105,21 @@ def image_frames(bag_path, progress=True):
             yield bgr, stamp_ns * 1e-9, stamp_ns
 
 
-def run_offline(bag_path, values, progress=True):
-    """Run the graph's own cores (omni_bringup.offline_graph) over the bag, frame by frame."""
+def offline_graph(bag_path, values, progress=True):
+    """Return the OfflineGraph (omni_bringup.offline_graph) run over the bag's images, finished."""
     from omni_bringup.offline_graph import OfflineGraph
-    from omni_localizer.localizer_messages import pose_message
-    from omni_common.stamps import ns_to_stamp
     offline = OfflineGraph(values)
     for bgr, _, stamp_ns in image_frames(bag_path, progress):
         offline.process(stamp_ns, bgr)
     offline.finish()
+    return offline
+
+
+def run_offline(bag_path, values, progress=True):
+    """Run the graph's own cores (omni_bringup.offline_graph) over the bag, frame by frame."""
+    from omni_localizer.localizer_messages import pose_message
+    from omni_common.stamps import ns_to_stamp
+    offline = offline_graph(bag_path, values, progress)
     rows = []
     map_frame = values.localizer.map_frame
     for stamp_ns, result in sorted(offline.poses().items()):
