@@ -243,7 +243,10 @@ def run_node(node_factory, args=None):
     Run one node until SIGINT/SIGTERM; return the exit code (0 stopped, 2 refused to start).
 
     ``args`` is the full argv (``sys.argv`` when None). A node's ``close()`` (if it has one)
-    runs while the context is still up, so what it publishes is delivered.
+    runs while the context is still up, so what it publishes is delivered. A refusal to start
+    destroys the nodes built, the refusing one too, shuts rclpy down and, with ``args`` None
+    (the executable's own command line), ends the process with 2 at once, skipping the
+    interpreter's teardown.
     """
     return run_nodes(lambda nodes: nodes.append(node_factory()), args)
 
@@ -287,10 +290,13 @@ def run_nodes(nodes_factory, args=None, threads=None):
             if unmatched:
                 node.get_logger().warning(_describe_unmatched(node, unmatched))
     except (ParameterError, SafeFileError) as exc:
-        for node in nodes:
-            node.destroy_node()
+        for node in nodes + _nodes_refusing(exc, nodes):
+            _destroy_quietly(node)
         rclpy.try_shutdown()
-        return _fail(prog, exc)
+        code = _fail(prog, exc)
+        if args is None:      # the process's own command line: it is the executable
+            _end_refused_process(code)
+        return code
     executors = _executors(nodes, threads)
     for node in nodes:
         watcher.attach(node)
@@ -312,6 +318,37 @@ def run_nodes(nodes_factory, args=None, threads=None):
         # a node's callback failed (its traceback follows): as a node process would, fail
         raise failures[0]
     return 0
+
+
+def _nodes_refusing(exc, built):
+    """Return the nodes whose constructor raised ``exc`` (never appended): its frames' ``self``."""
+    from rclpy.node import Node
+    refusing, frame = [], exc.__traceback__
+    while frame is not None:
+        candidate = frame.tb_frame.f_locals.get('self')
+        if isinstance(candidate, Node) and not any(candidate is n for n in built + refusing):
+            refusing.append(candidate)
+        frame = frame.tb_next
+    return refusing
+
+
+def _destroy_quietly(node):
+    try:
+        node.destroy_node()
+    except Exception:  # noqa: B902 - a node refused inside Node.__init__ is missing parts
+        pass
+
+
+def _end_refused_process(code):
+    """
+    End the process at once with ``code``: a refused start has nothing left to deliver.
+
+    Once, in a fresh-clone run under load, a refusing node printed its line and then never
+    ended in the interpreter's teardown (DDS); rclpy's shutdown has already closed the logs.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _executors(nodes, threads):

@@ -150,3 +150,38 @@ def test_a_failing_callback_stops_every_node_and_is_raised():
         for number, handler in previous.items():
             signal.signal(number, handler)
     assert closed == ['quiet', 'failing']
+
+
+def test_a_refusal_destroys_every_node_built_including_the_refusing_one():
+    import signal
+    import rclpy
+    from rclpy.node import Node
+    from omni_common.node_main import run_nodes
+    from omni_common.params import ParameterError
+
+    destroyed = []
+
+    class Refusing(Node):
+        def __init__(self):
+            super().__init__('run_nodes_refusing')
+            raise ParameterError('calibration_file: refused')
+
+        def destroy_node(self):
+            destroyed.append(self.get_name())
+            return super().destroy_node()
+
+    def factory(nodes):
+        built = rclpy.create_node('run_nodes_built')
+        built.destroy_node = (lambda node=built: destroyed.append(node.get_name()))
+        nodes.append(built)
+        nodes.append(Refusing())
+
+    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        # argv given: the code comes back (as the executable, the process ends with it)
+        assert run_nodes(factory, ['run_nodes_test']) == 2
+    finally:
+        signal.set_wakeup_fd(-1)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    assert destroyed == ['run_nodes_built', 'run_nodes_refusing']
