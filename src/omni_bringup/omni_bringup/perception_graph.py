@@ -259,11 +259,6 @@ def main(args=None):
         elif not inside:
             own.append(arg)
     options = parse_args(own)
-    import cv2
-    # OpenCV's thread pool off: the nodes work on small crops
-    # (blob labelling, dilation, colour conversion of a few hundred pixels), where waking the
-    # pool's threads cost more than the work (connectedComponents: 0.7 ms instead of 0.04)
-    cv2.setNumThreads(1)
     nodes = graph.perception_nodes(**{graph.WITH_RECTIFIER: options.with_rectifier == 'true'})
     # An executor per node: one shared by all rebuilt its wait set over every node's entities
     # for each callback, 15-20 ms a frame (README "Throughput").

@@ -13,7 +13,8 @@ The one main() of every node executable: arguments checked, clean stop, last out
   overrides from wildcard sections (``/**``) are shared by all nodes and never warned about;
 * stops on SIGINT or SIGTERM with exit code 0: the signals are taken by a thread (rclpy's own
   handlers would shut the context down first), the node's ``close()`` sends its last safe
-  output (zero velocity) while the context still works, and its publishers are flushed.
+  output (zero velocity) while the context still works, and its publishers are flushed;
+* keeps large buffers in the heap and OpenCV in the calling thread (omni_common.process_setup).
 
 ``run_nodes(factory)`` does the same for several nodes in one process (the single-process
 perception graph, omni_bringup.perception_graph): each node on a SingleThreadedExecutor of its
@@ -26,6 +27,7 @@ import sys
 import threading
 
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
+from omni_common.process_setup import keep_large_buffers, opencv_in_calling_thread
 from omni_common.safe_files import SafeFileError, load_yaml_file, parse_yaml
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -274,6 +276,7 @@ def run_nodes(nodes_factory, args=None, threads=None):
     except ArgumentError as exc:
         return _fail(prog, exc)
     watcher = _SignalWatcher()
+    keep_large_buffers()
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: B902 - rclpy raises RCLError for what it refuses
@@ -281,6 +284,7 @@ def run_nodes(nodes_factory, args=None, threads=None):
     nodes = []
     try:
         nodes_factory(nodes)      # appends as it goes: a refusal destroys what was built
+        opencv_in_calling_thread()
         for node in nodes:
             strict = _strict(node)
             unmatched = unmatched_overrides(node, overrides)

@@ -11,6 +11,7 @@ import time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from omni_common.bag_io import BagError, BagWriter, message_class
+from omni_common.process_setup import keep_large_buffers
 
 DISCOVERY_PERIOD_S = 0.25
 # Never record the recorder's own infrastructure chatter.
@@ -21,6 +22,7 @@ class Recorder:
     def __init__(self, node, out_path, topics=(), record_all=False, overwrite=False):
         if not topics and not record_all:
             raise BagError('name the topics to record, or ask for all of them')
+        keep_large_buffers()
         self.node = node
         self.wanted = set(topics)
         self.record_all = record_all

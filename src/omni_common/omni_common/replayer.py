@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 
 from omni_common.bag_io import BagError, BagReader, message_class, qos_from_bag
+from omni_common.process_setup import keep_large_buffers
 
 CLOCK_PERIOD_S = 0.01  # /clock publication period between messages when use_sim_time is served
 ACK_TIMEOUT_S = 5.0    # at the end: how long reliable subscribers get to acknowledge the last data
@@ -53,6 +54,7 @@ class Replayer:
 
     def __init__(self, node, bag_path, options=None):
         """Open the bag and create one publisher per replayed topic with its recorded QoS."""
+        keep_large_buffers()
         self.node = node
         self.options = options or ReplayOptions()
         if not self.options.rate > 0:
