@@ -211,6 +211,10 @@ class GraphBench:
                 'poses_sha256': digest,
                 'wall_s': wall, 'frames_per_s': frames / wall if wall > 0 else 0.0,
                 'poses': len(latencies), 'nodes': nodes,
+                # where the frames without a pose are: the run's start, or all along
+                'frames_without_pose': [index for index, stamp in enumerate(stamps)
+                                        if stamp in published_at
+                                        and stamp not in self.pose_times],
                 'lockstep_timeouts': len(replayer.gate.timeouts) if lockstep else None,
                 'latency_mean_ms': 1000.0 * float(latencies.mean()) if len(latencies) else None,
                 'latency_p95_ms': (1000.0 * float(np.percentile(latencies, 95))

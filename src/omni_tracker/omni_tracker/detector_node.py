@@ -72,8 +72,8 @@ class BeaconDetectorNode(Node):
         newest_only.depth = 1
         # the trackers' statuses come to on_status through the feedback's subscriptions
         self.feedback = LocalizerFeedback(self, p.feedback_timeout, self.names, self.core,
-                                          self.process_frame, self.update_counts,
-                                          own_detector=True, on_tracker_status=self.on_status)
+                                          self.process_frame, own_detector=True,
+                                          on_tracker_status=self.on_status)
         subscribe_image(self, image_source, p.image_topic, self.on_image, newest_only)
         self.diagnostics.set(OK, 'waiting for images')
 
@@ -100,7 +100,8 @@ class BeaconDetectorNode(Node):
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         # a frame to predict waits for the localizer's word on the previous one (not blocking)
-        self.feedback.frame(stamp_ns, self.core.awaits_feedback(stamp_ns, time.monotonic()),
+        self.feedback.frame(stamp_ns,
+                            lambda: self.core.awaits_feedback(stamp_ns, time.monotonic()),
                             (msg, stamp_ns))
         self.update_counts()
 
@@ -143,11 +144,7 @@ class BeaconDetectorNode(Node):
 
     def close(self):
         """Log what the wait for the localizer's word did (run_node calls this at shutdown)."""
-        counts = self.feedback.counts
-        self.get_logger().info(
-            '%s stopping: localizer feedback: %d frames held, %d timed out, %d replaced by a '
-            'newer one' % ('detector', counts['feedback_waits'], counts['feedback_timeouts'],
-                           counts['feedback_dropped']))
+        self.get_logger().info('detector stopping: %s' % self.feedback.summary())
 
 
 def main(args=None):

@@ -30,10 +30,8 @@ class LocalizerFeedback:
 
     ``core`` takes each localizer status (``on_feedback(stamp_ns, pose)``) and the news that a
     frame is finished (``on_final(stamp_ns)``); ``process(payload)`` handles a frame (held or
-    not); ``on_drop()`` is called after a newer frame replaced a held one (``counts``'s
-    ``feedback_dropped`` has it: the frame was received and is never processed, and is not a
-    ``frames_dropped`` one, which counts only frames that never reached the node, so received
-    + dropped accounts for every frame sent once). ``trackers``: the beacon names whose
+    not): every frame received is processed, a held one at the latest when the next comes
+    (``counts``'s ``feedback_late``; FeedbackWait). ``trackers``: the beacon names whose
     trackers' statuses count.
 
     A node's own statuses are passed in (``on_own_tracker_status``, ``on_own_detector_status``),
@@ -42,7 +40,7 @@ class LocalizerFeedback:
     subscription per topic and node, each a wake-up of its executor and a message taken.
     """
 
-    def __init__(self, node, timeout, trackers, core, process, on_drop, own_tracker=None,
+    def __init__(self, node, timeout, trackers, core, process, own_tracker=None,
                  own_detector=False, on_tracker_status=None):
         """Subscribe to the per-frame statuses on ``node``; ``timeout`` s at most per frame."""
         self.wait = FeedbackWait(timeout)
@@ -50,7 +48,6 @@ class LocalizerFeedback:
         self.last_ns = None              # the newest frame's stamp (a jump back: a new run)
         self.core = core
         self.process = process
-        self.on_drop = on_drop
         self.node = node
         # the topics are kept, not the subscriptions: in the single-process graph these are
         # handed over in-process (omni_bringup.in_process), and their publishers are counted
@@ -81,6 +78,13 @@ class LocalizerFeedback:
         """Return the waits, timeouts and dropped held frames, for the diagnostics."""
         return dict(self.wait.counts)
 
+    def summary(self):
+        """Say what the waits did (the node logs it at shutdown)."""
+        counts = self.wait.counts
+        return ('localizer feedback: %d frames held, %d timed out, %d went on late (a newer '
+                'frame came)' % (counts['feedback_waits'], counts['feedback_timeouts'],
+                                 counts['feedback_late']))
+
     def missing(self, stamp_ns):
         """List what the frame ``stamp_ns`` lacks: the nodes that publish their statuses."""
         trackers = [name for name, topic in self.tracker_topics.items()
@@ -90,30 +94,28 @@ class LocalizerFeedback:
         detector = self.own_detector or self._published(self.detector_topic)
         return self.reports.missing(stamp_ns, trackers, detector=detector)
 
-    def frame(self, stamp_ns, awaited_ns, payload):
+    def frame(self, stamp_ns, awaits, payload):
         """
-        Handle the new frame ``stamp_ns`` that lacks the final word on ``awaited_ns`` (or None).
+        Handle the new frame ``stamp_ns``; ``awaits()``: the frame whose final word it lacks.
 
-        Held until that frame is finished, or processed now; a frame held before it is dropped.
+        A frame still held goes on first (late: the graph is behind). The new one is held
+        until the frame it awaits is finished, or processed now.
         """
+        late = self.wait.release_late()
+        if late is not None:
+            self._stop_timer()
+            self.process(late)
         if self.last_ns is not None and stamp_ns < self.last_ns:
             self.reports.restart_localizer(stamp_ns)
         self.last_ns = stamp_ns
+        awaited_ns = awaits()     # after the late frame: it may be the one awaited now
         if awaited_ns is not None and not self.missing(awaited_ns):
             self.core.on_final(awaited_ns)
             awaited_ns = None
-        present = self._published(self.localizer_topic)
-        if self.wait.should_hold(awaited_ns, present):
-            replaced = self.wait.hold(awaited_ns, payload)
-            if replaced is None:
-                self.timer.reset()
-            else:
-                self.on_drop()
+        if self.wait.should_hold(awaited_ns, self._published(self.localizer_topic)):
+            self.wait.hold(awaited_ns, payload)
+            self.timer.reset()
             return
-        dropped = self.wait.drop()
-        if dropped is not None:
-            self._stop_timer()
-            self.on_drop()
         self.process(payload)
 
     def _published(self, topic):

@@ -224,10 +224,13 @@ class FeedbackWait:
 
     The node asks ``should_hold`` for a new frame (the core says which frame's word it lacks);
     a held frame is released by ``on_answer`` for that frame (it is finished: the localizer's
-    final word on it is in), or by ``time_out`` (the node's timer, ``timeout`` s after the
-    hold). A newer frame replaces a held one (the held one is
-    dropped, as a full queue drops it). After a timeout nothing is held until the localizer
-    answers again (a localizer that stopped answering costs one timeout, not one per frame).
+    final word on it is in), by ``time_out`` (the node's timer, ``timeout`` s after the hold),
+    or by ``release_late`` when a newer frame comes: the graph is behind, and the held frame
+    goes on predicted from the older poses, as after a timeout. Dropping it instead (as this
+    did before) left each tracker with its own frames when the round trip took more than a
+    frame period: the localizer then had both beacons on few frames (a multi-process graph at
+    60 Hz posed 23 frames of 320). After a timeout nothing is held until the localizer answers
+    again (a localizer that stopped answering costs one timeout, not one per frame).
     """
 
     def __init__(self, timeout):
@@ -235,7 +238,7 @@ class FeedbackWait:
         self.timeout = float(timeout)
         self.pending = None           # (awaited stamp ns, payload)
         self.quiet = False
-        self.counts = {'feedback_waits': 0, 'feedback_timeouts': 0, 'feedback_dropped': 0}
+        self.counts = {'feedback_waits': 0, 'feedback_timeouts': 0, 'feedback_late': 0}
 
     def should_hold(self, awaited_ns, localizer_present):
         """Whether to hold a frame that lacks the word on ``awaited_ns`` (None: lacks nothing)."""
@@ -243,25 +246,16 @@ class FeedbackWait:
                 and not self.quiet)
 
     def hold(self, awaited_ns, payload):
-        """
-        Hold ``payload`` for the word on ``awaited_ns``; return the payload it replaces, or None.
-
-        None: the wait starts now (the node starts its timer); a replaced frame is dropped
-        (counted) and the wait goes on to its first deadline.
-        """
-        replaced = self.pending[1] if self.pending is not None else None
-        if self.pending is None:
-            self.counts['feedback_waits'] += 1
-        else:
-            self.counts['feedback_dropped'] += 1
+        """Hold ``payload`` (nothing is held) for the word on ``awaited_ns``; the wait starts."""
+        assert self.pending is None, 'release the held frame first'
+        self.counts['feedback_waits'] += 1
         self.pending = (int(awaited_ns), payload)
-        return replaced
 
-    def drop(self):
-        """Give up the held frame (a newer one came); return its payload, or None."""
+    def release_late(self):
+        """Give up waiting for the held frame (a newer one came); return its payload, or None."""
         if self.pending is None:
             return None
-        self.counts['feedback_dropped'] += 1
+        self.counts['feedback_late'] += 1
         payload, self.pending = self.pending[1], None
         return payload
 

@@ -61,8 +61,7 @@ class BeaconTrackerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, base + '/detection',
                                  self.on_detection, PER_FRAME_SUBSCRIBER_QOS)
         self.feedback = LocalizerFeedback(self, p.feedback_timeout, p.beacon_names, self.core,
-                                          self.process_frame, self.update_counts,
-                                          own_tracker=self.name)
+                                          self.process_frame, own_tracker=self.name)
         subscribe_image(self, image_source, p.image_topic, self.on_image, SENSOR_QOS)
 
     def on_robot_pose(self, msg):
@@ -93,7 +92,7 @@ class BeaconTrackerNode(Node):
             return
         stamp_ns = stamp_to_ns(msg.header.stamp)
         # a frame to predict waits for the localizer's word on the previous one (not blocking)
-        self.feedback.frame(stamp_ns, self.core.awaits_feedback(stamp_ns),
+        self.feedback.frame(stamp_ns, lambda: self.core.awaits_feedback(stamp_ns),
                             (stamp_ns, bgr, msg.header))
         self.update_counts()
 
@@ -154,11 +153,7 @@ class BeaconTrackerNode(Node):
 
     def close(self):
         """Log what the wait for the localizer's word did (run_node calls this at shutdown)."""
-        counts = self.feedback.counts
-        self.get_logger().info(
-            '%s stopping: localizer feedback: %d frames held, %d timed out, %d replaced by a '
-            'newer one' % ('tracker ' + self.name, counts['feedback_waits'],
-                           counts['feedback_timeouts'], counts['feedback_dropped']))
+        self.get_logger().info('tracker %s stopping: %s' % (self.name, self.feedback.summary()))
 
 
 def main(args=None):

@@ -208,17 +208,19 @@ def test_the_detector_waits_only_when_it_has_beacons_to_detect():
     assert core.awaits_feedback(sequence[2].stamp_ns, 0.0) is None
 
 
-def test_a_held_frame_goes_on_with_the_answer_or_the_timeout_and_the_newest_wins():
+def test_a_held_frame_goes_on_with_the_answer_the_timeout_or_the_next_frame():
     from omni_tracker.motion_prediction import FeedbackWait
     wait = FeedbackWait(0.5)
     assert not wait.should_hold(None, True)            # the core lacks nothing
     assert not wait.should_hold(10, False)             # no localizer publishes statuses
     assert not FeedbackWait(0.0).should_hold(10, True)  # waiting switched off
     assert wait.should_hold(10, True)
-    assert wait.hold(10, 'frame 11') is None           # the wait starts
+    wait.hold(10, 'frame 11')                          # the wait starts
     assert wait.on_answer(9) is None                   # an older frame's word releases nothing
-    assert wait.hold(10, 'frame 12') == 'frame 11'     # a newer frame replaces the held one
-    assert wait.on_answer(10) == 'frame 12'
+    assert wait.release_late() == 'frame 11'           # a newer frame came: it goes on late
+    assert wait.release_late() is None
+    wait.hold(11, 'frame 12')
+    assert wait.on_answer(11) == 'frame 12'
     assert wait.pending is None and wait.time_out() is None
     wait.hold(12, 'frame 13')
     assert wait.time_out() == 'frame 13'
@@ -227,5 +229,5 @@ def test_a_held_frame_goes_on_with_the_answer_or_the_timeout_and_the_newest_wins
     wait.on_answer(13)
     assert wait.should_hold(14, True)
     wait.hold(14, 'frame 15')
-    assert wait.drop() == 'frame 15' and wait.drop() is None
-    assert wait.counts == {'feedback_waits': 3, 'feedback_timeouts': 1, 'feedback_dropped': 2}
+    assert wait.release_late() == 'frame 15'
+    assert wait.counts == {'feedback_waits': 4, 'feedback_timeouts': 1, 'feedback_late': 2}
