@@ -268,9 +268,10 @@ def test_a_tracker_holds_a_frame_for_the_localizer_word_on_the_previous_one(
     A tracking tracker predicts a frame from the previous frame's pose: it waits for its status.
 
     The test is the localizer (it publishes /agv/pose_status). Tracker a waits up to 10 s,
-    tracker b 0.5 s: b answers frame 1 after its timeout while a still holds it; frame 2
-    replaces frame 1 in a (dropped) and b, timed out with no word since, takes it at once; a
-    answers frame 2 once the status of frame 0 comes.
+    tracker b 0.5 s: b answers frame 1 after its timeout while a still holds it. Frame 2 comes:
+    a answers frame 1 late (it waits no longer once a newer frame is in) and holds frame 2 for
+    the word on frame 1; b, timed out with no word since, takes frame 2 at once. a answers
+    frame 2 once the status of frame 1 comes.
     """
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from omni_common.frame_status import POSE_STATUS_TOPIC, pose_status_message
@@ -309,25 +310,26 @@ def test_a_tracker_holds_a_frame_for_the_localizer_word_on_the_previous_one(
         node_processes.dump_logs()
     stamps = []
     for frame in frames[1:]:
-        # both trackers hold the frame; b gives up on frame 1 after 0.5 s and, with no word
-        # from the localizer since, takes frame 2 at once; a waits for the word on frame 0
+        # both trackers hold frame 1; b gives up on it after 0.5 s and, with no word from the
+        # localizer since, takes frame 2 at once
         ns = BASE_NS + frame.stamp_ns
         stamps.append(ns)
         graph.pub.publish(bgr_to_image(frame.image, stamp_of(ns), 'omni_camera_optical_frame'))
         assert spin_until(ros_node, lambda: ns in graph.status['b'], 20.0), \
             node_processes.dump_logs()
-        assert not set(stamps) & set(graph.status['a'])
-    localizer.publish(pose_status_message(Header(stamp=stamp_of(ns0), frame_id='map'),
+    # a took frame 1 late when frame 2 came, and holds frame 2 for the word on frame 1
+    assert spin_until(ros_node, lambda: stamps[0] in graph.status['a'], 20.0), \
+        node_processes.dump_logs()
+    assert stamps[1] not in graph.status['a']
+    localizer.publish(pose_status_message(Header(stamp=stamp_of(stamps[0]), frame_id='map'),
                                           'unconfirmed', 2))
     assert spin_until(ros_node, lambda: stamps[1] in graph.status['a'], 20.0), \
         node_processes.dump_logs()
-    assert stamps[0] not in graph.status['a']             # replaced by frame 2 while held
-    assert graph.status['a'][stamps[1]]['state'] == 'tracking'
-    assert all(graph.status['b'][ns]['state'] == 'tracking' for ns in stamps)
-    expected = {'a': ('1', '0', '1'), 'b': ('1', '1', '0')}    # held, timed out, replaced
+    assert all(graph.status[n][ns]['state'] == 'tracking' for n in 'ab' for ns in stamps)
+    expected = {'a': ('2', '0', '1'), 'b': ('1', '1', '0')}    # held, timed out, went on late
 
     def counted():
         return all(tuple(diagnostics.get('beacon_tracker_%s' % n, {}).get('feedback_' + key)
-                         for key in ('waits', 'timeouts', 'dropped')) == expected[n]
+                         for key in ('waits', 'timeouts', 'late')) == expected[n]
                    for n in 'ab')
     assert spin_until(ros_node, counted, 10.0), diagnostics
