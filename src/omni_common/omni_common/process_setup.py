@@ -19,6 +19,7 @@ so their modules have imported it):
 """
 import ctypes
 import ctypes.util
+import functools
 import sys
 
 # mallopt parameter numbers (glibc malloc.h)
@@ -27,15 +28,12 @@ M_MMAP_THRESHOLD = -3
 MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024      # glibc's maximum on 64-bit
 TRIM_THRESHOLD_BYTES = 128 * 1024 * 1024
 
-_applied = []
 
-
+@functools.cache
 def keep_large_buffers():
     """Raise glibc's mmap and trim thresholds, once per process; False where there is no glibc."""
-    if not _applied:
-        _applied.append(_mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
-                        and _mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
-    return _applied[0]
+    return (_mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+            and _mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
 
 
 def _mallopt(parameter, value):

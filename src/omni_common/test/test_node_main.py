@@ -1,4 +1,6 @@
 """The shared node main(): ROS arguments checked before rcl, overrides matched to declarations."""
+import contextlib
+import signal
 from types import SimpleNamespace
 
 import pytest
@@ -86,10 +88,21 @@ def test_bad_arguments_are_refused_before_rcl(argv, message):
         Overrides(['exe', '--ros-args'] + argv)
 
 
+@contextlib.contextmanager
+def signal_handlers_restored():
+    """Give SIGINT/SIGTERM and the wakeup fd back after run_nodes took them (same process)."""
+    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        signal.set_wakeup_fd(-1)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 def test_run_nodes_spins_each_node_on_its_own_thread_and_closes_them_all():
     """Two nodes: each one's callbacks on a thread of its own; SIGTERM stops both, exit 0."""
     import os
-    import signal
     import threading
 
     import rclpy
@@ -114,13 +127,8 @@ def test_run_nodes_spins_each_node_on_its_own_thread_and_closes_them_all():
             stopping.set()
             os.kill(os.getpid(), signal.SIGTERM)
 
-    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with signal_handlers_restored():
         assert run_nodes(factory, ['run_nodes_test']) == 0
-    finally:
-        signal.set_wakeup_fd(-1)
-        for number, handler in previous.items():
-            signal.signal(number, handler)
     assert closed == list(threads)
     (first,), (second,), (polled,) = threads.values()
     assert len({first, second, polled}) == 3
@@ -128,7 +136,6 @@ def test_run_nodes_spins_each_node_on_its_own_thread_and_closes_them_all():
 
 
 def test_a_failing_callback_stops_every_node_and_is_raised():
-    import signal
     import rclpy
     from omni_common.node_main import run_nodes
 
@@ -141,19 +148,13 @@ def test_a_failing_callback_stops_every_node_and_is_raised():
             nodes.append(node)
         nodes[1].create_timer(0.01, lambda: 1 / 0)
 
-    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with signal_handlers_restored():
         with pytest.raises(ZeroDivisionError):
             run_nodes(factory, ['run_nodes_test'])
-    finally:
-        signal.set_wakeup_fd(-1)
-        for number, handler in previous.items():
-            signal.signal(number, handler)
     assert closed == ['quiet', 'failing']
 
 
 def test_a_refusal_destroys_every_node_built_including_the_refusing_one():
-    import signal
     import rclpy
     from rclpy.node import Node
     from omni_common.node_main import run_nodes
@@ -172,16 +173,12 @@ def test_a_refusal_destroys_every_node_built_including_the_refusing_one():
 
     def factory(nodes):
         built = rclpy.create_node('run_nodes_built')
-        built.destroy_node = (lambda node=built: destroyed.append(node.get_name()))
+        real_destroy = built.destroy_node
+        built.destroy_node = (lambda: destroyed.append(built.get_name()) or real_destroy())
         nodes.append(built)
         nodes.append(Refusing())
 
-    previous = {number: signal.getsignal(number) for number in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with signal_handlers_restored():
         # argv given: the code comes back (as the executable, the process ends with it)
         assert run_nodes(factory, ['run_nodes_test']) == 2
-    finally:
-        signal.set_wakeup_fd(-1)
-        for number, handler in previous.items():
-            signal.signal(number, handler)
     assert destroyed == ['run_nodes_built', 'run_nodes_refusing']
