@@ -141,14 +141,15 @@ class HsvHistogram:
         of their bounding box, the part off the image in the 'outside' bin), and each sample
         adds its weight (DISK_KERNEL; 1 on the ring) to its region's histogram, in sample
         order, so each bin sums the same terms in the same order as a histogram per region.
+        The samples are laid out sample-major, (S, P): consecutive additions then go to
+        different regions' bins instead of waiting on each other in one (twice as fast).
         """
         count = centres.shape[0]
         height, width = bgr.shape[:2]
+        radii = np.ascontiguousarray(radii, dtype=float)
         # samples off the image land one pixel beyond its border: all of them 'outside'
-        xs = self._sample_pixels(centres[:, 0], radii, SAMPLE_X, width)
-        ys = self._sample_pixels(centres[:, 1], radii, SAMPLE_Y, height)
-        x0, x1 = int(xs.min()), int(xs.max()) + 1
-        y0, y1 = int(ys.min()), int(ys.max()) + 1
+        xs, x0, x1 = self._sample_pixels(centres[:, 0], radii, SAMPLE_X, width)
+        ys, y0, y1 = self._sample_pixels(centres[:, 1], radii, SAMPLE_Y, height)
         bins = np.full((y1 - y0, x1 - x0), self.outside_bin, np.intp)
         ix0, iy0, ix1, iy1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
         if ix1 > ix0 and iy1 > iy0:
@@ -157,8 +158,7 @@ class HsvHistogram:
         ys *= x1 - x0
         ys += xs
         ys -= y0 * (x1 - x0) + x0
-        ys = ys.astype(np.intp)
-        flat = bins.ravel()[ys]
+        flat = bins.ravel()[ys.astype(np.intp)]
         flat += self._sample_slots(count)
         hist = np.bincount(flat.ravel(), weights=self._sample_weights(count),
                            minlength=count * 2 * self.n_bins).reshape(count, 2, self.n_bins)
@@ -166,27 +166,39 @@ class HsvHistogram:
 
     @staticmethod
     def _sample_pixels(centres, radii, offsets, size):
-        """(P, S) the samples' pixel coordinates along one axis, as whole floats in -1..size."""
-        # contiguous columns: numpy broadcasts strided ones several times slower
-        pixels = np.multiply(np.ascontiguousarray(radii, dtype=float)[:, None], offsets)
-        pixels += np.ascontiguousarray(centres, dtype=float)[:, None]
+        """
+        (S, P) the samples' pixel coordinates along one axis, as whole floats in -1..size.
+
+        With the range they span (first, last + 1), found from each region's extreme offsets:
+        rounding c + r * o is monotonic in o, so the extremes of the samples are those of the
+        extreme offsets, and the clip is needed only when they leave -1..size.
+        """
+        centres = np.ascontiguousarray(centres, dtype=float)
+        extremes = np.rint(np.multiply.outer(offsets[[offsets.argmin(), offsets.argmax()]],
+                                             radii) + centres)
+        first, last = float(extremes.min()), float(extremes.max())
+        pixels = np.multiply.outer(offsets, radii)
+        pixels += centres
         np.rint(pixels, out=pixels)
-        return np.clip(pixels, -1, size, out=pixels)
+        if first < -1 or last > size:
+            np.clip(pixels, -1, size, out=pixels)
+            first, last = min(max(first, -1), size), min(max(last, -1), size)
+        return pixels, int(first), int(last) + 1
 
     def _sample_slots(self, count):
-        # (P, S): where each sample's bin goes in the flat (P, 2, n_bins) histograms
+        # (S, P): where each sample's bin goes in the flat (P, 2, n_bins) histograms
         slots = self._slots.get(count)
         if slots is None:
             per_sample = np.where(np.arange(len(SAMPLE_OFFSETS)) < len(DISK_OFFSETS), 0,
                                   self.n_bins)
-            slots = (np.arange(count)[:, None] * (2 * self.n_bins) + per_sample).astype(np.intp)
+            slots = (per_sample[:, None] + np.arange(count) * (2 * self.n_bins)).astype(np.intp)
             self._slots[count] = slots
         return slots
 
     def _sample_weights(self, count):
         weights = self._weights.get(count)
         if weights is None:
-            weights = np.tile(SAMPLE_WEIGHTS, count)
+            weights = np.repeat(SAMPLE_WEIGHTS, count)
             self._weights[count] = weights
         return weights
 
