@@ -19,6 +19,7 @@ ros_packages:
   - sensor_msgs
   - std_msgs
   - std_srvs
+  - visualization_msgs
 
 # rosdep_keys: system and pip keys. Each was verified in ros/rosdistro rosdep/python.yaml as
 # stored by the reference index (commit 000730dc5f916eb05b15d3f183bd1c17bf1b4722), except where

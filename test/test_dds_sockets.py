@@ -3,8 +3,9 @@ Issue 14.10: DDS stays on this machine, for a running graph of every executable 
 
 One process of every executable that is a DDS participant (the perception graph with both
 trackers, the rectifier, the simulated firmware and the base driver, pose fusion, the navigator,
-the camera simulator, replay, record, image_stream) talks: the replayed bag becomes /agv/pose,
-the driver's odometry, the simulator's and the stream's images and every node's diagnostics reach
+the camera node on a folder of images, the debug view, the camera simulator, replay, record,
+image_stream) talks: the replayed bag becomes /agv/pose, the driver's odometry, the camera's,
+the debug view's, the simulator's and the stream's images and every node's diagnostics reach
 the probe. Meanwhile
 
 - every participant (and the probe in this process) binds UDP only on 127.0.0.1 or the
@@ -26,6 +27,8 @@ executables from a probe like this test's (``DRIVERS``); a new executable fails
 """
 import os
 
+import cv2
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
@@ -44,7 +47,7 @@ BAG = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'bags',
 # started by the test below (the perception graph: detector, trackers a and b, localizer)
 PARTICIPANTS = {'beacon_detector', 'beacon_tracker', 'localizer', 'rectifier', 'firmware_sim',
                 'base_driver', 'pose_fusion', 'navigator', 'camera_sim', 'replay', 'record',
-                'image_stream', 'perception_graph'}
+                'image_stream', 'perception_graph', 'camera', 'debug_view'}
 # start the executables above as separate processes plus an rclpy probe in their own process
 DRIVERS = {'bag_eval', 'demo', 'closed_loop', 'throughput_bench'}
 NO_DDS = {'calibrate', 'generate_bags', 'parameter_docs', 'bench_calibration', 'compare_trackers',
@@ -81,7 +84,8 @@ class TalkProbe:
     """What the graph says to the probe: poses, odometry, images and diagnostics names."""
 
     def __init__(self, node):
-        self.counts = {'pose': 0, 'odom': 0, 'camera_sim': 0, 'image_stream': 0}
+        self.counts = {'pose': 0, 'odom': 0, 'camera_sim': 0, 'image_stream': 0, 'camera': 0,
+                       'debug_view': 0}
         self.diagnostics = set()
 
         def count(key):
@@ -90,6 +94,9 @@ class TalkProbe:
                                  RELIABLE_QOS)
         node.create_subscription(Odometry, '/odom', count('odom'), RELIABLE_QOS)
         node.create_subscription(Image, '/dds_check/camera_sim', count('camera_sim'), SENSOR_QOS)
+        node.create_subscription(Image, '/dds_check_camera/omni/image_raw', count('camera'),
+                                 SENSOR_QOS)
+        node.create_subscription(Image, '/omni/image_debug', count('debug_view'), SENSOR_QOS)
         node.create_subscription(Image, '/dds_check/image_stream', count('image_stream'),
                                  SENSOR_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: self.diagnostics
@@ -118,6 +125,17 @@ def test_a_talking_graph_binds_only_loopback_and_sends_nothing_out(node_processe
         params={'initial_mode': 'remote', 'taught_path_file': str(tmp_path / 'taught.yaml')})
     started['pose_fusion'] = node_processes.start('omni_navigation', 'pose_fusion')
     started['rectifier'] = node_processes.start('omni_calib', 'rectifier')
+    started['debug_view'] = node_processes.start('omni_tracker', 'debug_view',
+                                                 params={'rate': 5.0})
+    # the camera node on a folder of images, in a namespace of its own (its images are not the
+    # replayed ones the perception graph localizes)
+    frames = tmp_path / 'frames'
+    frames.mkdir()
+    for index in range(3):
+        cv2.imwrite(str(frames / ('%d.png' % index)), np.full((32, 32, 3), 50 * index, np.uint8))
+    started['camera'] = node_processes.start(
+        'omni_calib', 'camera', params={'source': str(frames), 'fps': 5.0},
+        ros_args=['-r', '__ns:=/dds_check_camera'])
     started['camera_sim'] = node_processes.start(
         'omni_sim', 'camera_sim', params={'rate': 2.0, 'image_topic': '/dds_check/camera_sim'})
     started['image_stream'] = node_processes.start(

@@ -3,11 +3,12 @@ Issue 6 targets on the full experiment bags: the live graph as separate processe
 
 bag_eval starts the detector, two trackers and the localizer as node processes, replays the bag's
 images in lockstep (each once the graph has finished the previous one, so the machine's load
-cannot change the result; no frame may time out) and records /agv/pose.
-Asserted: mean position error <= 1.5 cm, max <= 4 cm, mean heading error <= 0.5 deg, max <= 1.5
-deg, and a pose for every replayed frame. bag_eval also counts the frames each tracker processed
-(its per-frame status), so a frame lost on the way into the graph under load is reported as such
-instead of being blamed on - or hidden by - the localizer.
+cannot change the result; no frame may time out) and records /agv/pose. Both experiments run
+at once, as two robots in one DDS domain (``--namespace /agv1``, ``/agv2``): each robot's nodes
+see only its own frames. Asserted: mean position error <= 1.5 cm, max <= 4 cm, mean heading
+error <= 0.5 deg, max <= 1.5 deg, and a pose for every replayed frame. bag_eval also counts the
+frames each tracker processed (its per-frame status), so a frame lost on the way into the graph
+under load is reported as such instead of being blamed on - or hidden by - the localizer.
 
 The bags come from omni_sim's cache (rendered once per generator version). Their content is
 pinned by fingerprints in src/omni_lab/test/regression_bags/<bag>.npz (omni_sim.bag_fingerprint:
@@ -25,7 +26,6 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from omni_lab import bag_eval
 from omni_sim.bag_fingerprint import (bag_fingerprint, compare_fingerprints, load_fingerprint,
@@ -69,26 +69,43 @@ def assert_targets(summary, label):
             label, key, value, limit)
 
 
-@pytest.mark.parametrize('name', ['experiment1', 'experiment2'])
-def test_live_graph_meets_the_targets_on_the_full_experiment(name, tmp_path):
-    bag = pinned_bag(name)
-    out_json, logs = tmp_path / 'summary.json', tmp_path / 'logs'
-    result = subprocess.run([find_executable('omni_lab', 'bag_eval'), bag,
-                             '--json', str(out_json), '--quiet', '--log-dir', str(logs)],
-                            capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stdout + result.stderr
-    summary = json.loads(out_json.read_text())
-    frames = summary['frames']
-    context = '%s\n(node logs in %s)' % (result.stdout, logs)
-    assert summary['mode'] == 'live graph, lockstep' and frames > 200, context
-    assert summary['lockstep_timeouts'] == 0, context
-    # every replayed frame reached both trackers (none lost on the way in) ...
-    assert summary['frames_received'] == frames, context
-    # ... and every one of them got its pose, matched to the ground truth by stamp, but the
-    # run's first: the integrity monitor holds it back until the next pose confirms it
-    assert summary['poses'] == summary['matched_poses'] == frames - 1, context
-    assert_targets(summary, name)
-    assert summary['latency_mean_s'] > 0
+def test_two_robots_in_one_domain_each_meet_the_targets_on_their_own_bag(tmp_path):
+    # Two robots' graphs at once in one DDS domain, namespaced (/agv1: experiment 1, /agv2:
+    # experiment 2, of different lengths): each must localize its own bag, and every node must
+    # have received exactly its own robot's frames (one message across would show in the counts).
+    robots = {'/agv1': 'experiment1', '/agv2': 'experiment2'}
+    runs = {}
+    for namespace, name in robots.items():
+        out = tmp_path / namespace.strip('/')
+        out.mkdir()
+        command = [find_executable('omni_lab', 'bag_eval'), pinned_bag(name), '--namespace',
+                   namespace, '--json', str(out / 'summary.json'), '--quiet',
+                   '--log-dir', str(out / 'logs')]
+        runs[namespace] = (out, subprocess.Popen(command, stdout=subprocess.PIPE,
+                                                 stderr=subprocess.STDOUT, text=True))
+    outputs = {namespace: popen.communicate(timeout=900)[0]
+               for namespace, (_, popen) in runs.items()}
+    for namespace, (out, popen) in runs.items():
+        name = robots[namespace]
+        context = '%s %s\n%s\n(node logs in %s)' % (
+            namespace, name, outputs[namespace], out / 'logs')
+        assert popen.returncode == 0, context
+        summary = json.loads((out / 'summary.json').read_text())
+        frames = summary['frames']
+        assert summary['mode'] == 'live graph, lockstep' and frames > 200, context
+        assert summary['lockstep_timeouts'] == 0, context
+        # every replayed frame reached both trackers (none lost on the way in), and no node
+        # saw a frame of the other robot's
+        assert summary['frames_received'] == frames, context
+        for node, counts in summary['nodes'].items():
+            assert counts['received'] == counts['processed'] == frames, (node, counts, context)
+        # every frame got its pose, matched to the ground truth by stamp, but the run's first:
+        # the integrity monitor holds it back until the next pose confirms it
+        assert summary['poses'] == summary['matched_poses'] == frames - 1, context
+        assert_targets(summary, name)
+        assert summary['latency_mean_s'] > 0
+    assert len({json.loads((out / 'summary.json').read_text())['frames']
+                for out, _ in runs.values()}) == 2      # the bags differ in length
 
 
 def test_mirrored_trajectory_localizes_as_well_as_its_mirror_image():

@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'calibrate = omni_calib.calibrate:main',
             'rectifier = omni_calib.rectifier_node:main',
+            'camera = omni_calib.camera_node:main',
         ],
     },
 )

@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'beacon_detector = omni_tracker.detector_node:main',
             'beacon_tracker = omni_tracker.tracker_node:main',
+            'debug_view = omni_tracker.debug_view_node:main',
         ],
     },
 )

@@ -23,6 +23,7 @@ from agv_base_driver.robot_parameters import (RANGE_SENSOR_PARAMETERS, SERVO_PAR
 from agv_base_driver.serial_link import SerialLink
 from omni_common.angles import set_yaw
 from omni_common.diagnostics import ERROR, OK, STALE, WARN, DiagnosticsReporter
+from omni_common.frames import FRAME_PREFIX_PARAMETER, robot_frame
 from omni_common.node_main import run_node
 from omni_common.params import ParamSpec, ParameterError, config_from, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
@@ -42,6 +43,7 @@ SPECS = [
     ParamSpec('poll_rate', 100.0, 'serial read rate (Hz)', 10.0, 1000.0),
     ParamSpec('odom_frame_id', 'odom', 'frame of the odometry pose'),
     ParamSpec('base_frame_id', 'base_link', 'child frame of the odometry'),
+    FRAME_PREFIX_PARAMETER,
 ] + RANGE_SENSOR_PARAMETERS + [
     ParamSpec('bumper_distance', 0.01,
               'bumper switch travel, a fixed-distance Range (m)', 0.0, 1.0),
@@ -195,8 +197,8 @@ class BaseDriverNode(Node):
         stamp = self.get_clock().now().to_msg()
         msg = Odometry()
         msg.header.stamp = stamp
-        msg.header.frame_id = self.prm.odom_frame_id
-        msg.child_frame_id = self.prm.base_frame_id
+        msg.header.frame_id = robot_frame(self.prm.frame_prefix, self.prm.odom_frame_id)
+        msg.child_frame_id = robot_frame(self.prm.frame_prefix, self.prm.base_frame_id)
         msg.pose.pose.position.x = float(odom_state.x)
         msg.pose.pose.position.y = float(odom_state.y)
         set_yaw(msg.pose.pose.orientation, odom_state.yaw)
@@ -219,7 +221,7 @@ class BaseDriverNode(Node):
                         field_of_view=self.prm.range_field_of_view,
                         min_range=self.prm.range_min, max_range=self.prm.range_max)
             msg.header.stamp = stamp
-            msg.header.frame_id = 'range_%s_link' % name
+            msg.header.frame_id = robot_frame(self.prm.frame_prefix, 'range_%s_link' % name)
             msg.range = math.inf if mm == p.NO_ECHO_MM else mm / 1000.0  # REP-117: +inf = no echo
             publisher.publish(msg)
         for bit, (name, publisher) in enumerate(zip(p.BUMPER_NAMES, self.bumper_pubs)):
@@ -227,7 +229,7 @@ class BaseDriverNode(Node):
             msg = Range(radiation_type=Range.INFRARED, field_of_view=0.0,
                         min_range=self.prm.bumper_distance, max_range=self.prm.bumper_distance)
             msg.header.stamp = stamp
-            msg.header.frame_id = 'bumper_%s_link' % name
+            msg.header.frame_id = robot_frame(self.prm.frame_prefix, 'bumper_%s_link' % name)
             msg.range = -math.inf if ranges.bumpers & (1 << bit) else math.inf
             publisher.publish(msg)
 

@@ -88,10 +88,10 @@ class FirmwareSimNode(Node):
         self.want_plugged = prm.plugged
         if self.want_plugged:
             self._plug()
-        self.odom_pub = self.create_publisher(Odometry, '/firmware_sim/true_odom', RELIABLE_QOS)
-        self.wheels_pub = self.create_publisher(JointState, '/firmware_sim/wheels', RELIABLE_QOS)
+        self.odom_pub = self.create_publisher(Odometry, 'firmware_sim/true_odom', RELIABLE_QOS)
+        self.wheels_pub = self.create_publisher(JointState, 'firmware_sim/wheels', RELIABLE_QOS)
         self.command_pub = self.create_publisher(JointState,
-                                                 '/firmware_sim/wheel_command', RELIABLE_QOS)
+                                                 'firmware_sim/wheel_command', RELIABLE_QOS)
         self.create_service(Trigger, '~/unplug', self._on_unplug)
         self.create_service(Trigger, '~/replug', self._on_replug)
         self.create_service(Trigger, '~/clear_obstacles', self._on_clear_obstacles)

@@ -1,6 +1,6 @@
 # Default parameters of base_driver; each line: value  # description [range].
 # Load with: base_driver --ros-args --params-file config/base_driver.yaml
-base_driver:
+/**/base_driver:
   ros__parameters:
     port: /dev/ttyACM0  # serial device of the motor controller (a stable symlink is best)
     baudrate: 115200  # serial baud rate [range 1200 .. 4000000]
@@ -23,6 +23,7 @@ base_driver:
     poll_rate: 100.0  # serial read rate (Hz) [range 10.0 .. 1000.0]
     odom_frame_id: odom  # frame of the odometry pose
     base_frame_id: base_link  # child frame of the odometry
+    frame_prefix: ''  # prefix of this robot's own frames, e.g. 'agv1/' for agv1/odom, agv1/base_link and the camera and sensor frames (tf2 style); map stays shared
     wheel_variance_per_meter: 0.0001  # wheel travel variance per metre rolled (m^2/m), drives the odom covariance [range 0.0 .. 1.0]
     wheel_speed_variance: 0.0001  # wheel speed measurement variance ((rad/s)^2) [range 0.0 .. 100.0]
     auto_enable: true  # enable the drive after each handshake

@@ -1,6 +1,6 @@
 # Default parameters of firmware_sim; each line: value  # description [range].
 # Load with: firmware_sim --ros-args --params-file config/firmware_sim.yaml
-firmware_sim:
+/**/firmware_sim:
   ros__parameters:
     link_path: ''  # symlink created to the pty slave (the driver's port); empty: none
     seed: 0  # seed of every random process (noise, faults) [range 0 .. 2147483647]

@@ -13,7 +13,7 @@ CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
                                          ('firmware_sim', firmware_sim_node.SPECS)])
 def test_default_yaml_matches_declared_parameters(node, specs):
     with open(os.path.join(CONFIG, '%s.yaml' % node)) as f:
-        params = yaml.safe_load(f)[node]['ros__parameters']
+        params = yaml.safe_load(f)['/**/' + node]['ros__parameters']
     assert params == {spec.name: spec.default for spec in specs}
     for spec in specs:
         spec.check(spec.default)  # every default is inside its own range

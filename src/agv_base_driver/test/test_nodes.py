@@ -286,7 +286,9 @@ def _set_obstacles(node, values):
 
 def test_obstacle_placed_live_reaches_range_and_bumper_topics(node_processes, tmp_path, ros_node):
     """An obstacle set on firmware_sim travels the wire (Ranges frame) to base_driver's topics."""
-    sim, driver = _start_pair(node_processes, tmp_path, ros_node, sim_params={'range_noise': 0.0})
+    # as robot agv1 of a fleet: its frames carry its prefix
+    sim, driver = _start_pair(node_processes, tmp_path, ros_node, sim_params={'range_noise': 0.0},
+                              driver_params={'frame_prefix': 'agv1'})
     graph = Graph(ros_node)
     bumper = {}
     ros_node.create_subscription(Range, '/bumper/front', lambda m: bumper.__setitem__('front', m),
@@ -295,6 +297,11 @@ def test_obstacle_placed_live_reaches_range_and_bumper_topics(node_processes, tm
     assert spin_until(ros_node, lambda: 'front' in graph.ranges and 'front' in bumper, 15.0), \
         node_processes.dump_logs()
     assert graph.ranges['front'].range == pytest.approx(wall, abs=0.002)
+    assert graph.ranges['front'].header.frame_id == 'agv1/range_front_link'
+    assert bumper['front'].header.frame_id == 'agv1/bumper_front_link'
+    assert spin_until(ros_node, lambda: graph.odom is not None, 15.0)
+    assert (graph.odom.header.frame_id, graph.odom.child_frame_id) == ('agv1/odom',
+                                                                       'agv1/base_link')
 
     def front_becomes(expected, timeout=3.0):
         graph.ranges.clear()

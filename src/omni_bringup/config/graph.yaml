@@ -17,33 +17,34 @@
     camera_k: [0.018, -0.0021]
     image_width: 800
     image_height: 800
-
-beacon_detector:
-  ros__parameters:
     beacon_colours: [40.0, 40.0, 220.0, 220.0, 90.0, 30.0]   # BGR per beacon: A red, B blue
+    frame_prefix: ''                                       # the robot's frames: 'agv1/' -> agv1/base_link
+
+/**/beacon_detector:
+  ros__parameters:
     use_geometry: true
 
-beacon_tracker_a:
+/**/beacon_tracker_a:
   ros__parameters:
     beacon_name: a
     beacon_colour: [40.0, 40.0, 220.0]
     n_particles: 500
     seed: 0
 
-beacon_tracker_b:
+/**/beacon_tracker_b:
   ros__parameters:
     beacon_name: b
     beacon_colour: [220.0, 90.0, 30.0]
     n_particles: 500
     seed: 1
 
-localizer:
+/**/localizer:
   ros__parameters:
     map_frame: map
     path_max_length: 2000
     path_period: 1.0
 
-rectifier:
+/**/rectifier:
   ros__parameters:
     rect_width: 640
     rect_height: 640

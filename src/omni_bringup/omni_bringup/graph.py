@@ -25,7 +25,9 @@ GRAPH_PARAMS = os.path.join('config', 'graph.yaml')
 WITH_RECTIFIER = 'with_rectifier'
 WITH_BASE_DRIVER = 'with_base_driver'
 WITH_NAVIGATION = 'with_navigation'
-OPTIONS = (WITH_RECTIFIER, WITH_BASE_DRIVER, WITH_NAVIGATION)
+WITH_CAMERA = 'with_camera'
+WITH_DEBUG_VIEW = 'with_debug_view'
+OPTIONS = (WITH_CAMERA, WITH_RECTIFIER, WITH_BASE_DRIVER, WITH_NAVIGATION, WITH_DEBUG_VIEW)
 # Launch argument: the nodes with a component run in one process (the perception_graph
 # executable of this package) instead of a process each.
 SINGLE_PROCESS = 'single_process'
@@ -52,6 +54,8 @@ class GraphNode:
 
 
 NODES = (
+    # the images: a V4L2 camera on the robot (a bag or the simulator otherwise)
+    GraphNode('omni_calib', 'camera', 'camera', option=WITH_CAMERA),
     GraphNode('omni_tracker', 'beacon_detector', 'beacon_detector',
               component='omni_tracker.detector_node:BeaconDetectorNode'),
     GraphNode('omni_tracker', 'beacon_tracker', 'beacon_tracker_a',
@@ -70,14 +74,17 @@ NODES = (
               takes_calibration=False),
     GraphNode('omni_navigation', 'navigator', 'navigator', option=WITH_NAVIGATION,
               takes_calibration=False),
+    # pictures and markers of what the graph sees (omni/image_debug, agv/markers)
+    GraphNode('omni_tracker', 'debug_view', 'debug_view', option=WITH_DEBUG_VIEW,
+              takes_calibration=False),
 )
 
 
 # (publisher node, topic relative to the graph's namespace, subscriber nodes): the feedback edges
 FEEDBACK = (
     ('localizer', 'agv/pose', ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b')),
-    ('localizer', '/agv/pose_status', ('beacon_detector', 'beacon_tracker_a',
-                                       'beacon_tracker_b')),
+    ('localizer', 'agv/pose_status', ('beacon_detector', 'beacon_tracker_a',
+                                      'beacon_tracker_b')),
     ('base_driver', 'odom', ('beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b')),
 )
 
@@ -134,7 +141,13 @@ def default_params_file():
 
 
 def load_params_file(path):
-    """Read a ROS 2 parameter file -> {node name: {param: value}}; '/**' is stored as '**'."""
+    """
+    Read a ROS 2 parameter file -> {node name: {param: value}}; '/**' is stored as '**'.
+
+    A section for ``/**/name`` (the node called ``name`` in any namespace, as the workspace's
+    files address nodes so that ``__ns`` moves a robot) is stored as ``name``, merged with one
+    for ``name`` or ``/name`` in the file's order.
+    """
     from omni_common.safe_files import load_yaml_file, SafeFileError
     try:
         data = load_yaml_file(path)       # a regular file, bounded size and nesting
@@ -150,8 +163,14 @@ def load_params_file(path):
                 or not isinstance(section.get('ros__parameters', {}), dict):
             raise GraphParamsError("parameter file %s: entry '%s' needs a ros__parameters "
                                    'mapping' % (path, name))
-        nodes[str(name).lstrip('/')] = dict(section.get('ros__parameters') or {})
+        nodes.setdefault(section_node(name), {}).update(section.get('ros__parameters') or {})
     return nodes
+
+
+def section_node(key):
+    """Return the node name a parameter file's section addresses ('/**/name', '/name': 'name')."""
+    name = str(key).lstrip('/')
+    return name[len('**/'):] if name.startswith('**/') else name
 
 
 def resolved_parameters(node, entries):

@@ -116,6 +116,7 @@ def test_the_launch_file_starts_exactly_the_graph_description(launched, options)
     configuration = kinds[2]
     for action, node in zip(nodes, expected):
         assert action.kwargs['remappings'] == list(node.remappings)
+        assert action.kwargs['namespace'].args == ('namespace',)
         params, *rest = action.kwargs['parameters']
         # every node reads the params_file argument; the camera nodes get the calibration
         assert isinstance(params, configuration) and params.args == ('params_file',)
@@ -127,8 +128,9 @@ def test_the_launch_file_starts_exactly_the_graph_description(launched, options)
     declared = {a.args[0]: a.kwargs.get('default_value') for a in actions
                 if isinstance(a, kinds[0])}
     assert declared['params_file'] == '/share/omni_bringup/config/graph.yaml'
-    assert set(declared) == {'params_file', 'calibration', 'single_process'} | set(graph.OPTIONS)
-    assert declared['single_process'] == 'false'
+    assert set(declared) == {'namespace', 'params_file', 'calibration', 'single_process'} \
+        | set(graph.OPTIONS)
+    assert declared['single_process'] == 'false' and declared['namespace'] == ''
 
 
 @pytest.mark.parametrize('options', [{}, {graph.WITH_RECTIFIER: True},
@@ -168,9 +170,21 @@ def test_the_description_has_the_perception_graph_and_its_options():
     names = [n.name for n in graph.graph_nodes()]
     assert names == ['beacon_detector', 'beacon_tracker_a', 'beacon_tracker_b', 'localizer']
     everything = [n.name for n in graph.graph_nodes(**{o: True for o in graph.OPTIONS})]
-    assert everything == names + ['rectifier', 'base_driver', 'pose_fusion', 'navigator']
+    assert everything == ['camera'] + names + ['rectifier', 'base_driver', 'pose_fusion',
+                                               'navigator', 'debug_view']
     with pytest.raises(ValueError, match='unknown graph option'):
         graph.graph_nodes(with_lidar=True)
+
+
+def test_a_section_for_the_node_in_any_namespace_is_its_own(tmp_path):
+    path = tmp_path / 'graph.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    seed: 5\n'
+                    '/**/beacon_tracker_b:\n  ros__parameters:\n    seed: 7\n    n: 1\n'
+                    'beacon_tracker_b:\n  ros__parameters:\n    n: 2\n')
+    assert graph.load_params_file(str(path)) == {'**': {'seed': 5},
+                                                 'beacon_tracker_b': {'seed': 7, 'n': 2}}
+    assert graph.resolved_parameters(graph.graph_node('beacon_tracker_b'), [str(path)]) == {
+        'seed': 7, 'n': 2}
 
 
 def test_node_parameters_are_file_then_calibration_then_overrides(tmp_path):
@@ -197,9 +211,8 @@ def test_the_feedback_edges_are_the_topics_the_predicting_nodes_subscribe():
     topics = {}
     for publisher, topic, subscribers in graph.FEEDBACK:
         assert publisher in everything and set(subscribers) <= everything
-        # relative: follows a namespaced graph; the per-frame statuses are absolute (the
-        # localizer publishes them there, the lockstep replay waits on them there)
-        assert not topic.startswith('/') or topic == POSE_STATUS_TOPIC
+        # relative: follows a namespaced graph (-r __ns:=/agv1 moves the whole robot)
+        assert not topic.startswith('/')
         topics.setdefault(publisher, set()).add(topic)
     assert topics == {'localizer': {ROBOT_POSE_TOPIC, POSE_STATUS_TOPIC},
                       'base_driver': {ODOMETRY_TOPIC}}

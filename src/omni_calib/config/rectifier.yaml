@@ -1,5 +1,5 @@
 # Default parameters of the rectifier node (paper setup; the simulator's true lens as fallback).
-rectifier:
+/**/rectifier:
   ros__parameters:
     calibration_file: ''          # calibration YAML from `calibrate`; empty = camera_* below
     use_svr: false                # maps from the SVR mapping instead of the radius->angle model

@@ -11,6 +11,9 @@ from omni_common.params import ParameterError, ParamSpec
 from omni_calib.calibration_file import load_calibration, load_camera_model
 from omni_calib.fisheye_model import FULL_FIELD_DEG, NOMINAL_LENS, FisheyeModel
 
+# The camera's optical frame (z up along the optical axis, image right = base +y).
+OPTICAL_FRAME = 'omni_camera_optical_frame'
+
 CAMERA_PARAMETERS = [
     ParamSpec('calibration_file', '',
               'camera calibration YAML written by `calibrate`; empty: use the camera_* '

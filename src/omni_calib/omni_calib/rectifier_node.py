@@ -1,8 +1,9 @@
 """
 rectifier node: /omni/image_raw -> rectified images and camera info.
 
-Publishes /omni/image_rect (perspective), /omni/image_panorama (cylindrical unwrap) and
-/omni/camera_info. Maps are built once at start; each frame is a remap.
+Publishes /omni/image_rect (perspective) with /omni/image_rect/camera_info (its pinhole model),
+/omni/image_panorama (cylindrical unwrap) and /omni/camera_info (the raw image's). Maps are
+built once at start; each frame is a remap.
 
 Bad frames (wrong encoding, size not matching the calibration, truncated data) are reported on
 /diagnostics with a throttled log line and skipped.
@@ -11,15 +12,16 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from omni_calib.calibration_file import CalibrationFileError, load_calibration
-from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
-from omni_calib.rectify import camera_info_fields, panorama_maps, perspective_maps, remap
+from omni_calib.camera_params import (CAMERA_PARAMETERS, camera_model_from_parameters,
+                                      OPTICAL_FRAME)
+from omni_calib.camera_node import camera_info_message
+from omni_calib.rectify import (camera_info_fields, panorama_maps,
+                                perspective_camera_info_fields, perspective_maps, remap)
 from omni_common.diagnostics import OK, DiagnosticsReporter
 from omni_common.image_codec import ImageDecodeError, bgr_to_image, image_to_bgr
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import SENSOR_QOS
 from omni_common.shared_image import subscribe_image
-
-OPTICAL_FRAME = 'omni_camera_optical_frame'
 
 PARAMS = CAMERA_PARAMETERS + [
     ParamSpec('use_svr', False, 'build the maps from the SVR mapping in the calibration file '
@@ -53,18 +55,19 @@ class Rectifier(Node):
         self.panorama_maps = panorama_maps(mapper, self.p.panorama_width, self.p.panorama_height,
                                            self.p.panorama_min_elevation_deg,
                                            self.p.panorama_max_elevation_deg)
-        fields = camera_info_fields(self.model)
-        self.camera_info = CameraInfo(width=fields['width'], height=fields['height'],
-                                      distortion_model=fields['distortion_model'], d=fields['d'],
-                                      k=fields['k'], r=fields['r'], p=fields['p'])
+        self.camera_info = camera_info_message(camera_info_fields(self.model))
+        self.rect_info = camera_info_message(perspective_camera_info_fields(
+            self.p.rect_width, self.p.rect_height, self.p.rect_fov_deg))
         self.expected_size = (self.model.width, self.model.height)
         self.diagnostics = DiagnosticsReporter(self, 'rectifier')
         self.diagnostics.set(OK, 'waiting for images', frames=0)
         self.frames = 0
-        self.rect_pub = self.create_publisher(Image, '/omni/image_rect', SENSOR_QOS)
-        self.panorama_pub = self.create_publisher(Image, '/omni/image_panorama', SENSOR_QOS)
-        self.info_pub = self.create_publisher(CameraInfo, '/omni/camera_info', SENSOR_QOS)
-        subscribe_image(self, image_source, '/omni/image_raw', self.on_image, SENSOR_QOS)
+        self.rect_pub = self.create_publisher(Image, 'omni/image_rect', SENSOR_QOS)
+        self.panorama_pub = self.create_publisher(Image, 'omni/image_panorama', SENSOR_QOS)
+        self.info_pub = self.create_publisher(CameraInfo, 'omni/camera_info', SENSOR_QOS)
+        self.rect_info_pub = self.create_publisher(CameraInfo, 'omni/image_rect/camera_info',
+                                                   SENSOR_QOS)
+        subscribe_image(self, image_source, 'omni/image_raw', self.on_image, SENSOR_QOS)
         self.get_logger().info('rectifier ready: %r, maps %dx%d and %dx%d' % (
             self.model, self.p.rect_width, self.p.rect_height, self.p.panorama_width,
             self.p.panorama_height))
@@ -90,12 +93,15 @@ class Rectifier(Node):
             self.diagnostics.bad_input(str(exc))
             return
         header = msg.header
-        self.rect_pub.publish(bgr_to_image(remap(image, self.rect_maps),
-                                           header.stamp, OPTICAL_FRAME))
+        # the camera's own views: in the image's frame (a robot's frame_prefix included)
+        frame = header.frame_id or OPTICAL_FRAME
+        self.rect_pub.publish(bgr_to_image(remap(image, self.rect_maps), header.stamp, frame))
         self.panorama_pub.publish(bgr_to_image(remap(image, self.panorama_maps),
-                                               header.stamp, OPTICAL_FRAME))
+                                               header.stamp, frame))
         self.camera_info.header = header
         self.info_pub.publish(self.camera_info)
+        self.rect_info.header.stamp, self.rect_info.header.frame_id = header.stamp, frame
+        self.rect_info_pub.publish(self.rect_info)
         self.frames += 1
         self.diagnostics.set(OK, 'rectifying', frames=self.frames)
 

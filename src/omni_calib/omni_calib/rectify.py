@@ -84,3 +84,18 @@ def camera_info_fields(model):
             'k': [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
             'r': [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
             'p': [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}
+
+
+def perspective_camera_info_fields(width, height, fov_deg):
+    """
+    sensor_msgs/CameraInfo fields of the perspective view (perspective_maps): a pinhole.
+
+    No distortion (``plumb_bob``, D = 0), focal length from the horizontal field of view,
+    principal point in the middle (pixel centres at integer u, v), as perspective_rays builds it.
+    """
+    f = perspective_focal(width, fov_deg)
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    return {'width': int(width), 'height': int(height), 'distortion_model': 'plumb_bob',
+            'd': [0.0] * 5, 'k': [f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+            'r': [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            'p': [f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}

@@ -1,4 +1,5 @@
 """The rectifier as its own process: rectifies live and recorded input, survives bad frames."""
+import cv2
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -24,9 +25,12 @@ def calibration_path(tmp_path, true_lens):
 class Outputs:
     def __init__(self, node):
         self.rect, self.panorama, self.info, self.diagnostics = [], [], [], []
+        self.rect_info = []
         node.create_subscription(Image, '/omni/image_rect', self.rect.append, SENSOR_QOS)
         node.create_subscription(Image, '/omni/image_panorama', self.panorama.append, SENSOR_QOS)
         node.create_subscription(CameraInfo, '/omni/camera_info', self.info.append, SENSOR_QOS)
+        node.create_subscription(CameraInfo, '/omni/image_rect/camera_info',
+                                 self.rect_info.append, SENSOR_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 10)
 
     def bad_input_count(self):
@@ -118,6 +122,18 @@ def test_rectifies_live_frames_and_survives_bad_ones(node_processes, ros_node, c
                                [[model.f, 0, model.cx], [0, model.f, model.cy], [0, 0, 1]])
     np.testing.assert_allclose(list(info.d), list(model.k) + [0.0, 0.0])
     assert info.header.stamp.sec in (1, 6) and info.header.frame_id == 'omni_camera_optical_frame'
+    # The rectified view's CameraInfo is its pinhole: the rays its K gives each pixel, imaged
+    # through the true lens, rebuild the rectified frame that came out.
+    assert spin_until(ros_node, lambda: len(outputs.rect_info) >= 1, 5)
+    rect_info = outputs.rect_info[0]
+    assert (rect_info.width, rect_info.height) == (320, 320) and not any(rect_info.d)
+    assert rect_info.header.stamp == outputs.rect[0].header.stamp
+    u, v = np.meshgrid(np.arange(320.0), np.arange(320.0))
+    rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(
+        np.array(rect_info.k).reshape(3, 3)).T
+    pixels = true_lens.ray_to_pixel(rays.reshape(-1, 3)).reshape(320, 320, 2).astype(np.float32)
+    rebuilt = cv2.remap(image, pixels[..., 0], pixels[..., 1], cv2.INTER_LINEAR)
+    assert np.mean(np.abs(rect.astype(int) - rebuilt)) < 0.5
 
 
 def test_rectifies_a_replayed_bag_with_corrupt_frames(node_processes, ros_node, calibration_path,

@@ -44,7 +44,7 @@ class DiagnosticsReporter:
         self._last_bad_time = None
         self._bad_input_hold = bad_input_hold
         self._log_throttle = log_throttle
-        self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_QOS)
+        self._publisher = node.create_publisher(DiagnosticArray, 'diagnostics', RELIABLE_QOS)
         self._timer = node.create_timer(period, self.publish)
 
     @property

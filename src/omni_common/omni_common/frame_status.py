@@ -16,10 +16,10 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from omni_common.stamps import stamp_to_ns
 
-TRACKER_STATUS_TOPIC = '/omni/beacon_%s/status'   # % beacon name; built by omni_tracker.messages
-DETECTOR_STATUS_TOPIC = '/omni/detector/status'
+TRACKER_STATUS_TOPIC = 'omni/beacon_%s/status'   # % beacon name; built by omni_tracker.messages
+DETECTOR_STATUS_TOPIC = 'omni/detector/status'
 DETECTOR_STATUS_NAME = 'beacon_detector'
-POSE_STATUS_TOPIC = '/agv/pose_status'
+POSE_STATUS_TOPIC = 'agv/pose_status'
 POSE_STATUS_NAME = 'localizer'
 
 

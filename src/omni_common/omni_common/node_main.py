@@ -147,8 +147,10 @@ class Overrides:
         names = {node.get_name(), node.get_fully_qualified_name()}
         names |= {name.lstrip('/') for name in names}
         addressed = {name for target, name in self.rules if target is None or target in names}
+        # '/**/name' addresses the node by name in any namespace, as the workspace's files do
+        names |= {'/**/' + node.get_name(), '**/' + node.get_name()}
         for pattern, parameters in self.sections:
-            if '*' not in pattern and pattern in names:
+            if pattern in names:
                 addressed.update(parameters)
         return addressed
 

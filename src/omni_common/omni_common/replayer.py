@@ -19,7 +19,7 @@ ACK_TIMEOUT_S = 5.0    # at the end: how long reliable subscribers get to acknow
 IMAGE_TOPIC = '/omni/image_raw'
 # Topics the workspace's nodes subscribe with one type: replaying another type there is a mistake.
 EXPECTED_TYPES = {IMAGE_TOPIC: 'sensor_msgs/msg/Image'}
-_TRACKER_STATUS = re.compile(r'^/omni/beacon_(\w+)/status$')
+_TRACKER_STATUS = re.compile(r'^omni/beacon_(\w+)/status$')   # in the node's namespace
 
 
 @dataclass
@@ -40,6 +40,17 @@ class ReplayOptions:
     lockstep_topic: str = IMAGE_TOPIC        # the recorded topic whose messages are gated
     lockstep_trackers: tuple = ()            # beacon names; empty: the trackers on the graph
     lockstep_timeout: float = 10.0           # s one frame may take before it is counted late
+
+
+def published_name(recorded):
+    """
+    Return the name a recorded topic is published under: relative to the replaying node.
+
+    A bag holds names as they resolved where it was recorded (``/omni/image_raw`` in the root
+    namespace); replayed from a node in ``/agv1`` they go to ``/agv1/omni/image_raw``, where that
+    robot's graph listens, and in the root namespace to the same name as recorded.
+    """
+    return recorded.lstrip('/')
 
 
 def header_stamp_ns(cdr):
@@ -79,7 +90,7 @@ class Replayer:
                 raise BagError("message type '%s' of %s is not installed"
                                % (info.msgtype, topic)) from None
             qos = qos_from_bag(info.qos[0]) if info.qos else _default_qos()
-            name = self.options.remap.get(topic, topic)
+            name = self.options.remap.get(topic, published_name(topic))
             self.publishers[topic] = node.create_publisher(msg_class, name, qos)
         self.clock_publisher = None
         if self.options.publish_clock:
@@ -93,8 +104,7 @@ class Replayer:
 
     def _check_types(self):
         for topic in self.topics:
-            name = self.options.remap.get(topic, topic)
-            expected = EXPECTED_TYPES.get(name)
+            expected = EXPECTED_TYPES.get(self.options.remap.get(topic, topic))
             actual = self.reader.topics[topic].msgtype
             if expected is not None and actual != expected:
                 raise BagError('%s in %s is %s, not %s: the nodes would ignore it (leave it out '
@@ -136,8 +146,9 @@ class Replayer:
     def trackers_on_graph(self):
         """List the beacon names of the tracker status topics that have a publisher."""
         names = []
+        prefix = self.node.get_namespace().rstrip('/') + '/'
         for topic, _ in self.node.get_topic_names_and_types():
-            match = _TRACKER_STATUS.match(topic)
+            match = topic.startswith(prefix) and _TRACKER_STATUS.match(topic[len(prefix):])
             if match and self.node.count_publishers(topic) > 0:
                 names.append(match.group(1))
         return sorted(names)
@@ -150,7 +161,7 @@ class Replayer:
             self._poll(lambda: self.trackers_on_graph(), deadline)
             trackers = self.trackers_on_graph()
         if not trackers:
-            raise BagError('lockstep: no tracker status topic (/omni/beacon_<name>/status) on '
+            raise BagError('lockstep: no tracker status topic (omni/beacon_<name>/status) on '
                            'the graph to wait on')
         self.gate = GraphGate(
             self.node, trackers, detector=self.node.count_publishers(DETECTOR_STATUS_TOPIC) > 0,

@@ -77,6 +77,19 @@ def test_only_overrides_addressed_to_the_node_are_checked(tmp_path):
     assert unmatched_overrides(localizer, overrides) == ['map_frmae', 'oops', 'sed']
 
 
+def test_a_section_for_the_node_in_any_namespace_is_its_own(tmp_path):
+    # how the workspace's files address nodes ('/**/name'), so that __ns moves a robot
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**/localizer:\n  ros__parameters: {map_frmae: m, map_frame: m}\n'
+                    '/**:\n  ros__parameters: {lens_hieght: 1.0}\n')
+    overrides = Overrides(['exe', '--ros-args', '--params-file', str(path)])
+    namespaced = SimpleNamespace(get_name=lambda: 'localizer',
+                                 get_fully_qualified_name=lambda: '/agv1/localizer',
+                                 _parameters=dict.fromkeys(['map_frame']))
+    assert unmatched_overrides(namespaced, overrides) == ['map_frmae']
+    assert unmatched_overrides(_node('beacon_detector', []), overrides) == []
+
+
 @pytest.mark.parametrize('argv, message', [
     (['--params-file'], '--params-file needs a file name'),
     (['-p'], '-p needs name:=value'),

@@ -4,7 +4,7 @@ bag_eval: localize a recorded bag and compare with its ground truth (paper §6, 
     ros2 run omni_lab bag_eval BAG [--params FILE] [--calibration FILE] [--json FILE]
                                          [--plot FILE] [--offline | --geometry-only]
                                          [--realtime [--rate R]] [--paper-experiment {1,2}]
-                                         [--overwrite]
+                                         [--overwrite] [--namespace NS]
 
 Live (default): starts the perception graph of omni_bringup.graph (detector, one tracker per
 beacon, localizer) as separate node processes with the whole-graph parameter file (``--params``,
@@ -19,10 +19,13 @@ skips detection and tracking and solves the simulator's exact beacon pixels (iso
 model + solver). Live, it also counts the frames every tracker processed (their per-frame
 status; JSON ``frames_received``), so frames lost on the way into the graph are told apart from
 frames the localizer did not solve. Prints the paper's table layout at the waypoints (or notes
-their absence), the error summary, and writes the JSON summary and the plot.
+their absence), the error summary, and writes the JSON summary and the plot. ``--namespace
+/agv1`` runs the live graph as that robot (``__ns``; topics relative): several bag_evals in one
+DDS domain each localize their own robot.
 """
 import argparse
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -32,13 +35,14 @@ import numpy as np
 
 from omni_calib.camera_params import camera_model_from_parameters
 from omni_common.beacon_map import beacon_map_from_parameters
-from omni_lab import evaluation, offline_eval
+from omni_lab import evaluation, fleet_eval, offline_eval
 from omni_lab.bag_truth import IMAGE_TOPIC, read_ground_truth
 
 PROGRAM = 'bag_eval'
 SETTLE_S = 3.0           # after the last image: wait this long without a new pose before stopping
 MAX_DRAIN_S = 20.0
 DISCOVERY_SETTLE_S = 2.0
+NAMESPACE = re.compile(r'(/[A-Za-z_][A-Za-z0-9_]*)+')   # --namespace: absolute, e.g. /agv1
 
 
 class EvalError(Exception):
@@ -153,9 +157,12 @@ def run_geometry_only(ground_truth, values):
 
 # ---------------------------------------------------------------- live graph
 def run_live(bag_path, ground_truth, params_file, overrides, values, calibration, rate,
-             progress=True, log_dir=None, realtime=False):
+             progress=True, log_dir=None, realtime=False, namespace=None):
     """
     Start the graph, replay the images, record /agv/pose.
+
+    ``namespace`` (``/agv1``): the graph runs there, as one robot of a fleet (``__ns``), and
+    the images go to it, the poses come from it; nothing outside it is read.
 
     Lockstep (default): each image goes out once the graph has finished the previous one, so the
     result does not depend on the machine's load; ``realtime``: at ``rate`` x recorded speed.
@@ -197,11 +204,12 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
     try:
         for graph_node in graph.graph_nodes():
             processes.start_graph_node(graph_node, graph.node_parameters(
-                graph_node, params_file, calibration, overrides.get(graph_node.name)))
+                graph_node, params_file, calibration, overrides.get(graph_node.name)),
+                namespace=namespace)
 
         context = rclpy.Context()
         rclpy.init(context=context)
-        node = rclpy.create_node('bag_eval', context=context)
+        node = rclpy.create_node('bag_eval', context=context, namespace=namespace)
 
         def on_pose(msg):
             received.append((stamp_to_ns(msg.header.stamp),) + pose_row(msg)
@@ -216,15 +224,15 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
                 if status.name in nodes:
                     counters[status.name] = (time.monotonic(),
                                              {kv.key: kv.value for kv in status.values})
-        watched = [node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', on_pose,
+        watched = [node.create_subscription(PoseWithCovarianceStamped, 'agv/pose', on_pose,
                                             RELIABLE_QOS),
                    node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC, on_pose_status,
                                             RELIABLE_QOS)]
-        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, RELIABLE_QOS)
+        node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, RELIABLE_QOS)
         # each tracker publishes one status per image it processed: which frames reached the graph
         for name in names:
             node.create_subscription(
-                DiagnosticArray, '/omni/beacon_%s/status' % name,
+                DiagnosticArray, 'omni/beacon_%s/status' % name,
                 lambda msg, name=name: processed[name].add(stamp_to_ns(msg.header.stamp)),
                 RELIABLE_QOS)
         executor = SingleThreadedExecutor(context=context)
@@ -240,9 +248,9 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
         def graph_ready():
             return (_subscriber_count(replayer) >= 1 + len(names)
                     and all(s.get_publisher_count() >= 1 for s in watched)
-                    and all(node.count_subscribers('/omni/beacon_%s/detection' % n) >= 1
-                            and node.count_subscribers('/omni/beacon_%s/track' % n) >= 1
-                            and node.count_publishers('/omni/beacon_%s/track' % n) >= 1
+                    and all(node.count_subscribers('omni/beacon_%s/detection' % n) >= 1
+                            and node.count_subscribers('omni/beacon_%s/track' % n) >= 1
+                            and node.count_publishers('omni/beacon_%s/track' % n) >= 1
                             for n in names))
         if not _wait_for(graph_ready, 60.0, processes):
             raise EvalError('the graph did not come up within 60 s (logs in %s)' % log_dir)
@@ -442,7 +450,8 @@ def _check_output(path, overwrite):
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.strip().split('\n\n')[0])
-    parser.add_argument('bag', help='bag folder (with metadata.yaml) or its .mcap file')
+    parser.add_argument('bag', help='bag folder (with metadata.yaml) or its .mcap file; or a '
+                        'folder of bags: each evaluated, one table (omni_lab.fleet_eval)')
     parser.add_argument('--params',
                         help='whole-graph parameter file (node name -> ros__parameters)')
     parser.add_argument('--calibration', help='camera calibration YAML for every node')
@@ -464,10 +473,23 @@ def parse_args(argv):
                         help='replace existing --json / --plot files')
     parser.add_argument('--log-dir',
                         help='live mode: keep the node logs here (default: a new temp folder)')
+    parser.add_argument('--namespace', metavar='NS',
+                        help='live mode: run the graph in this namespace (e.g. /agv1, one robot '
+                        'of a fleet sharing the DDS domain)')
+    parser.add_argument('--jobs', type=int, default=1, metavar='N',
+                        help='a folder of bags: evaluate N at once (each live graph in a '
+                        'namespace of its own)')
+    parser.add_argument('--markdown', metavar='FILE',
+                        help='a folder of bags: write the table here (Markdown)')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error('--jobs must be at least 1')
     if not args.rate > 0:
         parser.error('--rate must be positive')
+    if args.namespace is not None and not NAMESPACE.fullmatch(args.namespace):
+        parser.error('--namespace must be an absolute ROS namespace such as /agv1, got %r'
+                     % args.namespace)
     return args
 
 
@@ -475,6 +497,9 @@ def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     from omni_common.bag_io import BagError
     from omni_common.params import ParameterError
+    if os.path.isdir(args.bag) and not fleet_eval.is_bag(args.bag) \
+            and fleet_eval.find_bags(args.bag):
+        return main_folder(args)        # a folder of bags (else: this one is not a bag)
     try:
         _check_output(args.json, args.overwrite)
         _check_output(args.plot, args.overwrite)
@@ -494,7 +519,8 @@ def main(argv=None):
             mode = 'live graph, rate %g' % args.rate if args.realtime else 'live graph, lockstep'
             estimates, latencies, frames_received, live = run_live(
                 args.bag, ground_truth, params_file, overrides, values, args.calibration,
-                args.rate, progress=not args.quiet, log_dir=args.log_dir, realtime=args.realtime)
+                args.rate, progress=not args.quiet, log_dir=args.log_dir, realtime=args.realtime,
+                namespace=args.namespace)
         summary, text = report(args.bag, ground_truth, estimates, latencies, mode,
                                args.paper_experiment, frames_received, live)
         print(text, end='', flush=True)
@@ -518,6 +544,45 @@ def main(argv=None):
               flush=True)
         return 0
     return 0
+
+
+# the options every bag of a folder is evaluated with (omni_lab.fleet_eval)
+PASSED_ON = (('params', '--params'), ('calibration', '--calibration'), ('rate', '--rate'))
+PASSED_FLAGS = (('offline', '--offline'), ('geometry_only', '--geometry-only'),
+                ('realtime', '--realtime'))
+
+
+def main_folder(args):
+    """Evaluate every bag under the folder ``args.bag``; print and write the one table."""
+    try:
+        for path in (args.json, args.markdown):
+            _check_output(path, args.overwrite)
+        if args.plot or args.namespace or args.paper_experiment:
+            raise EvalError('--plot, --namespace and --paper-experiment are per bag: not with a '
+                            'folder of bags')
+        passed = [item for key, flag in PASSED_ON if getattr(args, key) is not None
+                  for item in (flag, str(getattr(args, key)))]
+        passed += [flag for key, flag in PASSED_FLAGS if getattr(args, key)]
+        rows, total = fleet_eval.evaluate_folder(
+            args.bag, passed, jobs=args.jobs, offline=args.offline or args.geometry_only,
+            progress=not args.quiet)
+    except (EvalError, ValueError) as exc:
+        print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr, flush=True)
+        return 1
+    except KeyboardInterrupt:
+        print('%s: interrupted; nodes stopped, no results written' % PROGRAM, file=sys.stderr,
+              flush=True)
+        return 0
+    table = fleet_eval.markdown(rows, total)
+    print(table, end='', flush=True)
+    if args.json:
+        evaluation.write_json(args.json, {'bags': rows, 'totals': total}, overwrite=True)
+        print('summary: %s' % args.json)
+    if args.markdown:
+        with open(args.markdown, 'w') as f:
+            f.write(table)
+        print('table: %s' % args.markdown)
+    return 1 if total['failed'] else 0
 
 
 if __name__ == '__main__':

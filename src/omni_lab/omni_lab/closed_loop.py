@@ -78,26 +78,26 @@ class Monitor:
         self.front_ranges, self.bumper_contacts = [], []  # (wall time, m); times of -inf
         self.mode = None
         self.navigator = {}
-        node.create_subscription(Odometry, '/firmware_sim/true_odom', self._on_truth, RELIABLE_QOS)
-        node.create_subscription(PoseWithCovarianceStamped, '/agv/pose_fused',
+        node.create_subscription(Odometry, 'firmware_sim/true_odom', self._on_truth, RELIABLE_QOS)
+        node.create_subscription(PoseWithCovarianceStamped, 'agv/pose_fused',
                                  lambda m: self.fused.append(
                                      self._pose_row(m.header, m.pose.pose)),
                                  RELIABLE_QOS)
-        node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
+        node.create_subscription(PoseWithCovarianceStamped, 'agv/pose',
                                  lambda m: self.camera.append(
                                      self._pose_row(m.header, m.pose.pose)),
                                  RELIABLE_QOS)
-        node.create_subscription(Twist, '/cmd_vel', lambda m: self.commands.append(
+        node.create_subscription(Twist, 'cmd_vel', lambda m: self.commands.append(
             (time.time(), m.linear.x, m.angular.z)), RELIABLE_QOS)
-        node.create_subscription(String, '/navigator/mode',
+        node.create_subscription(String, 'navigator/mode',
                                  lambda m: setattr(self, 'mode', m.data),
                                  LATCHED_QOS)
-        node.create_subscription(DiagnosticArray, '/diagnostics',
+        node.create_subscription(DiagnosticArray, 'diagnostics',
                                  self._on_diagnostics, RELIABLE_QOS)
-        node.create_subscription(Range, '/range/front', lambda m: self.front_ranges.append(
+        node.create_subscription(Range, 'range/front', lambda m: self.front_ranges.append(
             (time.time(), m.range)), SENSOR_QOS)
         for side in ('front', 'rear'):
-            node.create_subscription(Range, '/bumper/%s' % side, lambda m, side=side: (
+            node.create_subscription(Range, 'bumper/%s' % side, lambda m, side=side: (
                 self.bumper_contacts.append((time.time(), side))
                 if m.range == -math.inf else None),
                 SENSOR_QOS)
@@ -164,7 +164,7 @@ def set_obstacles(node, discs, timeout=10.0):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from omni_testing.graph_probe import spin_until
-    client = node.create_client(SetParameters, '/firmware_sim/set_parameters')
+    client = node.create_client(SetParameters, 'firmware_sim/set_parameters')
     if not spin_until(node, lambda: client.service_is_ready(), timeout):
         return None
     flat = [float(v) for disc in discs for v in disc]
@@ -177,7 +177,7 @@ def set_obstacles(node, discs, timeout=10.0):
 
 def clear_obstacles(node, timeout=10.0):
     """Remove every firmware_sim obstacle (std_srvs/Trigger); returns the response or None."""
-    return call_trigger(node, '/firmware_sim/clear_obstacles', timeout)
+    return call_trigger(node, 'firmware_sim/clear_obstacles', timeout)
 
 
 def start_graph(processes, specs):
@@ -225,7 +225,7 @@ def run(args):
             print('closed_loop: error: no localized pose within %.0f s (see logs in %s)'
                   % (args.startup_timeout, workdir), file=sys.stderr)
             return 1
-        response = call_trigger(node, '/navigator/mode/autonomous')
+        response = call_trigger(node, 'navigator/mode/autonomous')
         if response is None or not response.success:
             print('closed_loop: error: navigator refused autonomous mode: %s'
                   % (response.message if response else 'no service'), file=sys.stderr)

@@ -20,7 +20,7 @@ def main(argv=None):
     parser.add_argument('--count', type=int, default=90)
     parser.add_argument('--width', type=int, default=800)
     parser.add_argument('--height', type=int, default=800)
-    parser.add_argument('--topic', default='/omni/image_raw')
+    parser.add_argument('--topic', default='omni/image_raw')
     parser.add_argument('--wait', action='store_true', help='wait for a subscriber first')
     options = parser.parse_args(sys.argv[1:] if argv is None else argv)
     from omni_common.image_codec import bgr_to_image

@@ -12,9 +12,11 @@ import sys
 
 # (package, executable, module, attribute of the ParamSpec list)
 NODES = [
+    ('omni_calib', 'camera', 'omni_calib.camera_node', 'PARAMS'),
     ('omni_calib', 'rectifier', 'omni_calib.rectifier_node', 'PARAMS'),
     ('omni_tracker', 'beacon_detector', 'omni_tracker.detector_node', 'PARAMS'),
     ('omni_tracker', 'beacon_tracker', 'omni_tracker.tracker_node', 'PARAMS'),
+    ('omni_tracker', 'debug_view', 'omni_tracker.debug_view_node', 'PARAMS'),
     ('omni_localizer', 'localizer', 'omni_localizer.localizer_node', 'PARAMETERS'),
     ('agv_base_driver', 'base_driver', 'agv_base_driver.base_driver_node', 'SPECS'),
     ('agv_base_driver', 'firmware_sim', 'agv_base_driver.firmware_sim_node', 'SPECS'),

@@ -36,7 +36,7 @@ class PoseCollector:
         self.poses = []
         self.outcomes = []          # (stamp_ns, result, beacons)
         self.subscriptions = [
-            node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', self.poses.append,
+            node.create_subscription(PoseWithCovarianceStamped, 'agv/pose', self.poses.append,
                                      RELIABLE_QOS, raw=True),
             node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC, self._on_status,
                                      RELIABLE_QOS)]

@@ -91,14 +91,14 @@ class GraphBench:
                     self.counters[status.name] = (time.monotonic(),
                                                   {kv.key: kv.value for kv in status.values})
         self.watched = [
-            self.node.create_subscription(PoseWithCovarianceStamped, '/agv/pose', on_pose,
+            self.node.create_subscription(PoseWithCovarianceStamped, 'agv/pose', on_pose,
                                           RELIABLE_QOS),
-            self.node.create_subscription(PoseWithCovarianceStamped, '/agv/pose',
+            self.node.create_subscription(PoseWithCovarianceStamped, 'agv/pose',
                                           lambda data: self.pose_bytes.append(bytes(data)),
                                           RELIABLE_QOS, raw=True),
             self.node.create_subscription(DiagnosticArray, POSE_STATUS_TOPIC, on_outcome,
                                           RELIABLE_QOS)]
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics,
                                       RELIABLE_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

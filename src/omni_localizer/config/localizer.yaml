@@ -1,6 +1,6 @@
 # Default parameters of the `localizer` node: the paper's setup (§6).
 #   install/omni_localizer/lib/omni_localizer/localizer --ros-args --params-file <this file>
-localizer:
+/**/localizer:
   ros__parameters:
     beacon_names: [a, b]
     # x, y, z per beacon in map (m): A at the origin, B 1.67 m along +X

@@ -50,13 +50,13 @@ class LocalizerNode(Node):
         # Volatile, not per-frame: the detector and the trackers get every pose they predict
         # from in its frame's status below, so no node misses one; a navigator or pose_fusion
         # (re)started later must not be handed poses from before it started.
-        self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, '/agv/pose',
+        self.pose_publisher = self.create_publisher(PoseWithCovarianceStamped, 'agv/pose',
                                                     RELIABLE_QOS)
         self.rejected_publisher = None
         if self.values.publish_rejected:
             self.rejected_publisher = self.create_publisher(
                 PoseWithCovarianceStamped, 'agv/pose_rejected', RELIABLE_QOS)
-        self.path_publisher = self.create_publisher(Path, '/agv/path', LATCHED_QOS)
+        self.path_publisher = self.create_publisher(Path, 'agv/path', LATCHED_QOS)
         # one per solved or rejected frame, with how many beacons it had (lockstep replay)
         self.pose_status_publisher = self.create_publisher(DiagnosticArray, POSE_STATUS_TOPIC,
                                                            PER_FRAME_PUBLISHER_QOS)
@@ -72,10 +72,10 @@ class LocalizerNode(Node):
         self.diagnostics = DiagnosticsReporter(self, 'localizer')
         self.absurd_stamps = AbsurdStamps.from_parameters(self.values)
         for name in self.names:
-            self.create_subscription(Odometry, '/omni/beacon_%s/track' % name,
+            self.create_subscription(Odometry, 'omni/beacon_%s/track' % name,
                                      lambda msg, name=name: self.on_track(name, msg),
                                      PER_FRAME_SUBSCRIBER_QOS)
-            self.create_subscription(DiagnosticArray, '/omni/beacon_%s/status' % name,
+            self.create_subscription(DiagnosticArray, 'omni/beacon_%s/status' % name,
                                      lambda msg, name=name: self.on_status(name, msg),
                                      PER_FRAME_SUBSCRIBER_QOS)
         # timed-out frames (a tracker that stays silent) are released from here

@@ -19,7 +19,7 @@ def _defaults():
 def test_default_yaml_matches_declared_defaults():
     with open(CONFIG) as f:
         data = yaml.safe_load(f)
-    values = data['localizer']['ros__parameters']
+    values = data['/**/localizer']['ros__parameters']
     declared = {spec.name: spec.default for spec in PARAMETERS}
     assert set(values) == set(declared)
     for name, default in declared.items():

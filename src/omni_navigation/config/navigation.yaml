@@ -1,13 +1,14 @@
 # omni_navigation defaults (the paper's setup); each line: value  # description [range].
 #   navigator --ros-args --params-file config/navigation.yaml  (same for pose_fusion)
-pose_fusion:
+/**/pose_fusion:
   ros__parameters:
-    odom_topic: /odom  # wheel odometry input (nav_msgs/Odometry, frame odom)
-    pose_topic: /agv/pose  # beacon localizer pose input (PoseWithCovarianceStamped, map)
-    fused_topic: /agv/pose_fused  # fused pose output (PoseWithCovarianceStamped, map)
-    correction_topic: /agv/map_to_odom  # map->odom correction (TransformStamped)
+    odom_topic: odom  # wheel odometry input (nav_msgs/Odometry, frame odom)
+    pose_topic: agv/pose  # beacon localizer pose input (PoseWithCovarianceStamped, map)
+    fused_topic: agv/pose_fused  # fused pose output (PoseWithCovarianceStamped, map)
+    correction_topic: agv/map_to_odom  # map->odom correction (TransformStamped)
     map_frame: map  # global frame of the localizer pose
     odom_frame: odom  # frame of the odometry
+    frame_prefix: ''  # prefix of this robot's own frames (agv1/ -> agv1/odom); map stays shared
     translation_variance_per_m: 0.0001  # odometry position variance per metre travelled (m^2/m) [range 0.0 .. 1.0]
     rotation_variance_per_rad: 0.0001  # odometry yaw variance per radian turned (rad^2/rad) [range 0.0 .. 1.0]
     yaw_variance_per_m: 0.0001  # odometry yaw variance per metre travelled (rad^2/m) [range 0.0 .. 1.0]
@@ -23,7 +24,7 @@ pose_fusion:
     camera_timeout: 1.0  # no accepted pose for this long -> diagnostics WARN (s) [range 0.05 .. 60.0]
     camera_only_publish_age: 0.5  # publish on pose updates when odometry is older than this (s) [range 0.01 .. 60.0]
 
-navigator:
+/**/navigator:
   ros__parameters:
     initial_mode: idle  # mode at start: one of idle, remote, teach, playback, autonomous
     path_file: ''  # waypoint YAML followed in autonomous mode (empty: wait for the path topic)
@@ -31,15 +32,15 @@ navigator:
     auto_save_taught_path: true  # save the taught path when teach mode ends
     teach_spacing: 0.05  # distance between recorded teach points (m) [range 0.005 .. 5.0]
     teach_smoothing_window: 7  # moving-average window over taught points (points, odd) [range 1 .. 101]
-    pose_topic: /agv/pose_fused  # robot pose in map (PoseWithCovarianceStamped)
-    odom_topic: /odom  # odometry, for the measured speed
-    teleop_topic: /cmd_vel_teleop  # hand-driving input (geometry_msgs/Twist)
-    cmd_vel_topic: /cmd_vel  # velocity command output (geometry_msgs/Twist)
-    path_topic: /navigator/path  # path input for autonomous mode (nav_msgs/Path, map)
-    front_range_topics: [/range/front]  # forward-looking range sensors (sensor_msgs/Range)
-    rear_range_topics: [/range/rear]  # backward-looking range sensors (sensor_msgs/Range)
-    front_bumper_topics: [/bumper/front]  # front bumpers (Range, -inf = contact)
-    rear_bumper_topics: [/bumper/rear]  # rear bumpers (Range, -inf = contact)
+    pose_topic: agv/pose_fused  # robot pose in map (PoseWithCovarianceStamped)
+    odom_topic: odom  # odometry, for the measured speed
+    teleop_topic: cmd_vel_teleop  # hand-driving input (geometry_msgs/Twist)
+    cmd_vel_topic: cmd_vel  # velocity command output (geometry_msgs/Twist)
+    path_topic: navigator/path  # path input for autonomous mode (nav_msgs/Path, map)
+    front_range_topics: [range/front]  # forward-looking range sensors (sensor_msgs/Range)
+    rear_range_topics: [range/rear]  # backward-looking range sensors (sensor_msgs/Range)
+    front_bumper_topics: [bumper/front]  # front bumpers (Range, -inf = contact)
+    rear_bumper_topics: [bumper/rear]  # rear bumpers (Range, -inf = contact)
     range_timeout: 1.0  # range readings older than this are ignored (s) [range 0.05 .. 60.0]
     map_frame: map  # frame of the pose and the paths
     control_rate: 20.0  # command rate (Hz) [range 1.0 .. 200.0]

@@ -57,9 +57,9 @@ class NavigatorNode(Node):
         self.diagnostics = DiagnosticsReporter(self, 'navigator')
 
         self.cmd_pub = self.create_publisher(Twist, prm.cmd_vel_topic, RELIABLE_QOS)
-        self.mode_pub = self.create_publisher(String, '/navigator/mode', LATCHED_QOS)
-        self.taught_pub = self.create_publisher(Path, '/navigator/taught_path', LATCHED_QOS)
-        self.active_pub = self.create_publisher(Path, '/navigator/active_path', LATCHED_QOS)
+        self.mode_pub = self.create_publisher(String, 'navigator/mode', LATCHED_QOS)
+        self.taught_pub = self.create_publisher(Path, 'navigator/taught_path', LATCHED_QOS)
+        self.active_pub = self.create_publisher(Path, 'navigator/active_path', LATCHED_QOS)
         self.create_subscription(PoseWithCovarianceStamped, prm.pose_topic,
                                  self.on_pose, RELIABLE_QOS)
         self.create_subscription(Odometry, prm.odom_topic, self.on_odom, RELIABLE_QOS)

@@ -14,6 +14,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 from omni_common.diagnostics import OK, WARN, DiagnosticsReporter
+from omni_common.frames import FRAME_PREFIX_PARAMETER, robot_frame
 from omni_common.node_main import run_node
 from omni_common.params import ParamSpec, config_from, declare_parameters
 from omni_common.qos import RELIABLE_QOS
@@ -23,14 +24,15 @@ from omni_navigation.messages import (MessageError, fused_pose_message, planar_p
                                       pose_with_covariance, transform_message)
 
 PARAMETERS = [
-    ParamSpec('odom_topic', '/odom', 'wheel odometry input (nav_msgs/Odometry, frame odom)'),
-    ParamSpec('pose_topic', '/agv/pose',
+    ParamSpec('odom_topic', 'odom', 'wheel odometry input (nav_msgs/Odometry, frame odom)'),
+    ParamSpec('pose_topic', 'agv/pose',
               'beacon localizer pose input (PoseWithCovarianceStamped, map)'),
-    ParamSpec('fused_topic', '/agv/pose_fused',
+    ParamSpec('fused_topic', 'agv/pose_fused',
               'fused pose output (PoseWithCovarianceStamped, map)'),
-    ParamSpec('correction_topic', '/agv/map_to_odom', 'map->odom correction (TransformStamped)'),
+    ParamSpec('correction_topic', 'agv/map_to_odom', 'map->odom correction (TransformStamped)'),
     ParamSpec('map_frame', 'map', 'global frame of the localizer pose'),
     ParamSpec('odom_frame', 'odom', 'frame of the odometry'),
+    FRAME_PREFIX_PARAMETER,
 ] + EKF_PARAMETERS + [
     ParamSpec('camera_timeout', 1.0,
               'no accepted pose for this long -> diagnostics WARN (s)', 0.05, 60.0),
@@ -43,6 +45,7 @@ class PoseFusionNode(Node):
     def __init__(self):
         super().__init__('pose_fusion')
         self.prm = prm = declare_parameters(self, PARAMETERS)
+        self.odom_frame = robot_frame(prm.frame_prefix, prm.odom_frame)
         self.ekf = PoseEkf(config_from(EkfConfig, prm))
         self.diagnostics = DiagnosticsReporter(self, 'pose_fusion')
         self.diagnostics.set(WARN, 'waiting for a localizer pose')
@@ -61,9 +64,9 @@ class PoseFusionNode(Node):
 
     def on_odom(self, msg):
         try:
-            if msg.header.frame_id and msg.header.frame_id != self.prm.odom_frame:
+            if msg.header.frame_id and msg.header.frame_id != self.odom_frame:
                 raise MessageError("odometry frame is '%s', expected '%s'"
-                                   % (msg.header.frame_id, self.prm.odom_frame))
+                                   % (msg.header.frame_id, self.odom_frame))
             pose = planar_pose(msg.pose.pose)
         except MessageError as exc:
             self.diagnostics.bad_input('odometry: %s' % exc)
@@ -97,7 +100,7 @@ class PoseFusionNode(Node):
         correction = self.ekf.map_to_odom()
         if correction is not None:
             self.correction_pub.publish(transform_message(stamp, self.prm.map_frame,
-                                                          self.prm.odom_frame, correction))
+                                                          self.odom_frame, correction))
 
     def update_health(self):
         ekf = self.ekf

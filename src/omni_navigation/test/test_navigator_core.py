@@ -33,7 +33,7 @@ def test_teleop_is_limited_and_stopped_by_an_obstacle_ahead():
     navigator.on_teleop(2.0, -5.0, now)
     control = navigator.control(now)
     assert (control.v, control.w) == (0.5, -1.5)          # teleop_max_* limits
-    navigator.on_range('/range/front', 0.2, now)          # nearer than stop_distance
+    navigator.on_range('range/front', 0.2, now)          # nearer than stop_distance
     control = navigator.control(now)
     assert control.v == 0.0 and 'obstacle' in control.message
     assert navigator.control(now + 1.0).message.endswith('no teleop (watchdog)')

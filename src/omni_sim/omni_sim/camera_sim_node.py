@@ -34,9 +34,9 @@ PARAMETERS = [
     ParamSpec('scene_file', '',
               'scene YAML (empty: the paper room, omni_sim/config/paper_room.yaml)'),
     ParamSpec('rate', 10.0, 'frame rate (Hz)', 0.1, 60.0),
-    ParamSpec('truth_topic', '/firmware_sim/true_odom',
+    ParamSpec('truth_topic', 'firmware_sim/true_odom',
               'true robot pose in map (nav_msgs/Odometry)'),
-    ParamSpec('image_topic', '/omni/image_raw', 'rendered image output (bgr8)'),
+    ParamSpec('image_topic', 'omni/image_raw', 'rendered image output (bgr8)'),
     ParamSpec('frame_id', 'omni_camera_optical_frame', 'frame_id of the images'),
     ParamSpec('truth_timeout', 0.5,
               'no frame when the newest true pose is older than this (s)', 0.01, 60.0),
@@ -66,8 +66,11 @@ class CameraSimNode(Node):
         self.diagnostics.set(WARN, 'waiting for the true pose on %s' % prm.truth_topic)
         self.image_pub = self.create_publisher(Image, prm.image_topic, SENSOR_QOS)
         if prm.publish_truth:
-            self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC, RELIABLE_QOS)
-            self.pixels_pub = self.create_publisher(PoseArray, BEACON_PIXELS_TOPIC, RELIABLE_QOS)
+            # relative, as every node's: the bag names resolved in the root namespace
+            self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC.lstrip('/'),
+                                                  RELIABLE_QOS)
+            self.pixels_pub = self.create_publisher(PoseArray, BEACON_PIXELS_TOPIC.lstrip('/'),
+                                                    RELIABLE_QOS)
         self.create_subscription(Odometry, prm.truth_topic, self.on_truth, RELIABLE_QOS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0 / prm.rate, self.render)

@@ -130,20 +130,21 @@ class NodeProcesses:
             cmd += ['--ros-args'] + extra_ros
         return self.start_command(cmd, name=name, env=env)
 
-    def start_graph_node(self, node, parameters, args=(), env=None):
+    def start_graph_node(self, node, parameters, args=(), env=None, namespace=None):
         """
         Run one node of omni_bringup.graph with its parameter list (files and dicts).
 
         Dicts go in through generated parameter files, in order, so later entries win as they do
-        in launch_ros; remappings and the node name are passed as --ros-args.
+        in launch_ros; remappings, the node name and ``namespace`` (``__ns``: the robot the node
+        belongs to) are passed as --ros-args.
         """
-        ros_args = []
+        ros_args = ['-r', '__ns:=%s' % namespace] if namespace else []
         for index, entry in enumerate(parameters):
             if isinstance(entry, dict):
                 entry = write_params_file(
                     os.path.join(self.log_dir, '%s-%d-%d.params.yaml'
                                  % (node.name, len(self.processes), index)),
-                    node.name, entry)
+                    '/**/' + node.name, entry)
             ros_args += ['--params-file', str(entry)]
         for source, target in node.remappings:
             ros_args += ['-r', '%s:=%s' % (source, target)]

@@ -1,12 +1,12 @@
 # omni_tracker defaults: the paper's two beacons (A red, B blue). Load with
 #   beacon_detector --ros-args --params-file config/tracker.yaml
 #   beacon_tracker --ros-args -r __node:=beacon_tracker_a --params-file config/tracker.yaml
-beacon_detector:
+/**/beacon_detector:
   ros__parameters:
     beacon_names: [a, b]
     beacon_colours: [40.0, 40.0, 220.0, 220.0, 90.0, 30.0]   # BGR per beacon
     initial_pixels: [-1.0, -1.0, -1.0, -1.0]                 # unknown
-    image_topic: /omni/image_raw
+    image_topic: omni/image_raw
     min_radius: 2.0
     max_radius: 30.0
     mask_threshold: 0.35
@@ -37,11 +37,11 @@ beacon_detector:
     prediction_gate: 20.0
     prediction_gate_growth: 0.5
 
-beacon_tracker_a:
+/**/beacon_tracker_a:
   ros__parameters:
     beacon_name: a
     beacon_colour: [40.0, 40.0, 220.0]
-    image_topic: /omni/image_raw
+    image_topic: omni/image_raw
     publish_particles: false
     backfill_frames: 3
     buffer_frames: 20
@@ -73,11 +73,11 @@ beacon_tracker_a:
     prediction_gate: 20.0
     prediction_gate_growth: 0.5
 
-beacon_tracker_b:
+/**/beacon_tracker_b:
   ros__parameters:
     beacon_name: b
     beacon_colour: [220.0, 90.0, 30.0]
-    image_topic: /omni/image_raw
+    image_topic: omni/image_raw
     publish_particles: false
     backfill_frames: 3
     buffer_frames: 20

@@ -27,13 +27,17 @@ from omni_tracker.detector import DETECTOR_PARAMETERS, BeaconDetector, DetectorC
 from omni_tracker.motion_prediction import (make_prediction, PREDICTION_PARAMETERS,
                                             PredictionInputs, predictor_from_parameters)
 
+# Declared by the detector and the debug view (the beacons' colours, drawn).
+BEACON_COLOURS_PARAMETER = ParamSpec(
+    'beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
+    'beacon colours, BGR 0..255, three values per beacon in beacon order', 0.0, 255.0)
+
 PARAMS = BEACON_MAP_PARAMETERS + CAMERA_PARAMETERS + [
-    ParamSpec('beacon_colours', [40.0, 40.0, 220.0, 220.0, 90.0, 30.0],
-              'beacon colours, BGR 0..255, three values per beacon in beacon order', 0.0, 255.0),
+    BEACON_COLOURS_PARAMETER,
     ParamSpec('initial_pixels', [-1.0, -1.0, -1.0, -1.0],
               "optional (u, v) px per beacon where each is expected at start (the paper sets the "
               "landmarks' original image positions); negative = unknown"),
-    ParamSpec('image_topic', '/omni/image_raw', 'input image topic (bgr8 preferred)'),
+    ParamSpec('image_topic', 'omni/image_raw', 'input image topic (bgr8 preferred)'),
 ] + DETECTOR_PARAMETERS + [
     ParamSpec('status_timeout', 1.0,
               's without a tracker status after which its beacon is detected anyway', 0.05, 60.0),
@@ -61,19 +65,25 @@ def build_geometry(p, names):
         raise ParameterError('beacon geometry: %s' % exc) from None
 
 
-def build_detector(p):
-    """(beacon names, BeaconDetector) from the parameter namespace; ParameterError if bad."""
+def beacon_colours(p):
+    """Return {beacon name: (b, g, r)} from the parameter namespace; ParameterError if bad."""
     names = list(p.beacon_names)
     if len(p.beacon_colours) != 3 * len(names):
         raise ParameterError("parameter 'beacon_colours' needs 3 values per beacon (%d names, "
                              '%d values)' % (len(names), len(p.beacon_colours)))
+    return {n: tuple(p.beacon_colours[3 * i:3 * i + 3]) for i, n in enumerate(names)}
+
+
+def build_detector(p):
+    """(beacon names, BeaconDetector) from the parameter namespace; ParameterError if bad."""
+    names = list(p.beacon_names)
+    colours = beacon_colours(p)
     if len(p.initial_pixels) not in (0, 2 * len(names)):
         raise ParameterError("parameter 'initial_pixels' needs 2 values per beacon")
     if p.min_radius >= p.max_radius:
         raise ParameterError("parameter 'min_radius' must be below 'max_radius'")
     try:
-        appearances = [BeaconAppearance(n, tuple(p.beacon_colours[3 * i:3 * i + 3]))
-                       for i, n in enumerate(names)]
+        appearances = [BeaconAppearance(n, colours[n]) for n in names]
         return names, BeaconDetector(appearances, config_from(DetectorConfig, p),
                                      geometry=build_geometry(p, names))
     except ParameterError:

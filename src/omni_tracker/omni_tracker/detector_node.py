@@ -53,11 +53,11 @@ class BeaconDetectorNode(Node):
         self.frame_status_pub = self.create_publisher(DiagnosticArray, DETECTOR_STATUS_TOPIC,
                                                       PER_FRAME_PUBLISHER_QOS)
         self.publishers_ = {n: self.create_publisher(PoseWithCovarianceStamped,
-                                                     '/omni/beacon_%s/detection' % n,
+                                                     'omni/beacon_%s/detection' % n,
                                                      PER_FRAME_PUBLISHER_QOS)
                             for n in self.names}
         for n in self.names:
-            self.create_subscription(Odometry, '/omni/beacon_%s/track' % n,
+            self.create_subscription(Odometry, 'omni/beacon_%s/track' % n,
                                      lambda msg, n=n: self.on_track(n, msg),
                                      PER_FRAME_SUBSCRIBER_QOS)
         self.create_subscription(PoseWithCovarianceStamped, ROBOT_POSE_TOPIC,

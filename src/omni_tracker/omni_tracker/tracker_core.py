@@ -30,7 +30,7 @@ from omni_tracker.particle_filter import PARTICLE_FILTER_PARAMETERS, ParticleFil
 PARAMS = STAMP_PARAMETERS + CAMERA_PARAMETERS + [MIN_RADIUS_PARAMETER] + [
     ParamSpec('beacon_name', 'a', 'beacon identity; topics are /omni/beacon_<name>/...'),
     ParamSpec('beacon_colour', [40.0, 40.0, 220.0], 'beacon colour, BGR 0..255', 0.0, 255.0),
-    ParamSpec('image_topic', '/omni/image_raw', 'input image topic'),
+    ParamSpec('image_topic', 'omni/image_raw', 'input image topic'),
     ParamSpec('publish_particles', False,
               'publish the particle cloud as geometry_msgs/PoseArray'),
     ParamSpec('backfill_frames', 3, 'at start-up, frames before the first detection that are '

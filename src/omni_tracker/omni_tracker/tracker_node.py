@@ -45,7 +45,7 @@ class BeaconTrackerNode(Node):
         self.camera_model = camera_model_from_parameters(p)
         self.image_size_mismatches = 0
         self.absurd_stamps = AbsurdStamps.from_parameters(p)
-        base = '/omni/beacon_%s' % self.name
+        base = 'omni/beacon_%s' % self.name
         self.track_pub = self.create_publisher(Odometry, base + '/track', PER_FRAME_PUBLISHER_QOS)
         self.status_pub = self.create_publisher(DiagnosticArray, base + '/status',
                                                 PER_FRAME_PUBLISHER_QOS)
