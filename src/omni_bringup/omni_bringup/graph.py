@@ -8,9 +8,9 @@ this package unless another is given), then the calibration file when one is giv
 per-node overrides; later entries win, as in launch_ros. No rclpy here.
 
 One feedback edge closes the perception loop: the detector and both trackers subscribe to the
-localizer's poses (``agv/pose``, relative, i.e. ``/agv/pose`` in the root namespace the graph runs
-in), to its per-frame status (``/agv/pose_status``, with the frame's pose in it: a frame to
-predict waits for the previous frame's) and to the base driver's ``odom`` when it runs, and
+localizer's poses (``agv/pose``: relative, as every topic, so ``/agv1/agv/pose`` for a graph in
+``/agv1``), to its per-frame status (``agv/pose_status``, with the frame's pose in it: a frame
+to predict waits for the previous frame's) and to the base driver's ``odom`` when it runs, and
 predict both beacons' pixels from them (omni_tracker.motion_prediction). FEEDBACK lists these
 edges; the offline graph (omni_bringup.offline_graph) hands its poses and statuses back the same
 way before the next frame.

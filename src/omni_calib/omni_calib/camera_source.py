@@ -357,5 +357,5 @@ class FrameGrabber:
             self.reconnects += 1
             self._failed = False
         self.connected = True
-        if self.on_frame is not None:
+        if self.on_frame is not None and not self._stop.is_set():   # not after the node closed
             self.on_frame()

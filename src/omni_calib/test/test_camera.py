@@ -29,7 +29,7 @@ SIZE = 64
 def distinct_frame(index, size=SIZE):
     """Return an image that tells its index: a grey level and a square at an index-wide place."""
     image = np.full((size, size, 3), 10 + 20 * index, np.uint8)
-    image[4:12, 4 + 4 * index:12 + 4 * index] = (255, 255 - 30 * index, 30 * index)
+    image[4:12, 4 + 4 * index:12 + 4 * index] = (255, 255 - 20 * index, 20 * index)
     return image
 
 
@@ -180,10 +180,15 @@ class CameraOutputs:
         node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: self.status.extend(
             s for s in msg.status if s.name == 'camera'), 10)
 
-    def published(self):
+    def counter(self, key):
         values = [{v.key: v.value for v in s.values} for s in self.status]
-        return max([int(v['frames_published']) for v in values if 'frames_published' in v],
-                   default=0)
+        return max([int(v[key]) for v in values if key in v], default=0)
+
+    def dropped(self):
+        return self.counter('frames_dropped')
+
+    def published(self):
+        return self.counter('frames_published')
 
 
 def test_the_node_publishes_a_folder_newest_first_and_stops_cleanly(node_processes, ros_node,
@@ -216,3 +221,23 @@ def test_a_missing_source_is_refused_in_one_line(node_processes, tmp_path):
     assert proc.wait_for_exit(60) == 2, proc.log()
     log = proc.log()
     assert 'source' in log and 'nowhere.avi' in log and 'Traceback' not in log
+
+
+def test_a_lower_publish_rate_serves_the_newest_frame_never_a_queued_one(node_processes,
+                                                                         ros_node, tmp_path):
+    # 12 frames at 20 frames/s, published at 4 Hz: each published frame is about 5 frames after
+    # the one before (the newest at that moment), never the next one in line, and the frames in
+    # between are counted as dropped
+    count = 12
+    folder = write_folder(tmp_path / 'frames', count, size=SIZE)
+    outputs = CameraOutputs(ros_node)
+    proc = node_processes.start('omni_calib', 'camera', params={
+        'source': str(folder), 'fps': 20.0, 'publish_rate': 4.0, 'image_width': SIZE,
+        'image_height': SIZE, 'camera_cx': SIZE / 2, 'camera_cy': SIZE / 2, 'camera_f': 20.0})
+    assert wait_for_node(ros_node, '/camera', timeout=60), node_processes.dump_logs()
+    assert spin_until(ros_node, lambda: len(outputs.images) >= 8 and outputs.dropped() > 0,
+                      120), (len(outputs.images), proc.log())
+    indices = [index_of(image_to_bgr(msg), count) for msg in outputs.images]
+    steps = np.diff(indices) % count
+    assert np.all(steps >= 2), indices
+    assert proc.stop() == 0, proc.log()

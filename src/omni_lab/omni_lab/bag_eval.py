@@ -536,13 +536,21 @@ def main(argv=None):
                 truth_stamps=ground_truth.truth_stamps[order], estimate_stamps=estimates.stamps)
             print('plot: %s' % args.plot)
     except (EvalError, BagError, ParameterError, FileNotFoundError, ValueError) as exc:
-        print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr, flush=True)
-        return 1
+        return _failed(exc)
     except KeyboardInterrupt:
-        # a stop the user asked for, like every executable's: nodes stopped, exit 0
-        print('%s: interrupted; nodes stopped, no results written' % PROGRAM, file=sys.stderr,
-              flush=True)
-        return 0
+        return _interrupted()
+    return 0
+
+
+def _failed(exc):
+    print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr, flush=True)
+    return 1
+
+
+def _interrupted():
+    # a stop the user asked for, like every executable's: nodes stopped, exit 0
+    print('%s: interrupted; nodes stopped, no results written' % PROGRAM, file=sys.stderr,
+          flush=True)
     return 0
 
 
@@ -567,12 +575,9 @@ def main_folder(args):
             args.bag, passed, jobs=args.jobs, offline=args.offline or args.geometry_only,
             progress=not args.quiet)
     except (EvalError, ValueError) as exc:
-        print('%s: error: %s' % (PROGRAM, exc), file=sys.stderr, flush=True)
-        return 1
+        return _failed(exc)
     except KeyboardInterrupt:
-        print('%s: interrupted; nodes stopped, no results written' % PROGRAM, file=sys.stderr,
-              flush=True)
-        return 0
+        return _interrupted()
     table = fleet_eval.markdown(rows, total)
     print(table, end='', flush=True)
     if args.json:

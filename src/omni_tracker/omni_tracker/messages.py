@@ -15,8 +15,8 @@ from nav_msgs.msg import Odometry
 from omni_common.angles import quaternion_to_yaw
 from omni_common.stamps import stamp_to_ns
 
-# Inputs of the motion prediction, relative names (the graph runs in the root namespace, where
-# they are the localizer's /agv/pose and the base driver's /odom).
+# Inputs of the motion prediction: the localizer's agv/pose and the base driver's odom, in the
+# robot's namespace (like every topic of the graph).
 ROBOT_POSE_TOPIC = 'agv/pose'
 ODOMETRY_TOPIC = 'odom'
 
