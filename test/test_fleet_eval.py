@@ -69,6 +69,10 @@ def test_offline_every_bag_gets_its_row_and_a_failure_is_reported(fleet, tmp_pat
     assert totals['position_error_mean_m'] == pytest.approx(
         sum(w * r['position_error_mean_m'] for w, r in zip(weights, good)) / sum(weights))
     assert totals['position_error_max_m'] == max(r['position_error_max_m'] for r in good)
+    # availability pooled over the frames with every beacon in view, as each bag counts it
+    visible = [r['frames_all_beacons_visible'] for r in good]
+    assert totals['availability'] == pytest.approx(
+        sum(n * r['availability'] for n, r in zip(visible, good)) / sum(visible))
     text = table.read_text()
     assert text == result.stdout.split('summary:')[0]
     assert text.count('\n') == 2 + 3 + 1 and '| site_b/cut_short | failed: ' in text

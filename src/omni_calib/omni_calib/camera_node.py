@@ -29,7 +29,7 @@ from omni_calib.camera_source import (FrameGrabber, open_source, SOURCE_PARAMETE
 from omni_calib.rectify import camera_info_fields
 from omni_common.diagnostics import DiagnosticsReporter, ERROR, OK, WARN
 from omni_common.frames import FRAME_PREFIX_PARAMETER, robot_frame
-from omni_common.image_codec import bgr_to_image
+from omni_common.image_codec import bgr_to_image, camera_info_message
 from omni_common.params import config_from, declare_parameters, ParameterError, ParamSpec
 from omni_common.qos import SENSOR_QOS
 from omni_common.stamps import ns_to_stamp
@@ -48,13 +48,6 @@ PARAMS = CAMERA_PARAMETERS + SOURCE_PARAMETERS + [
               0.05, 60.0),
     ParamSpec('publish_camera_info', True, 'also publish omni/camera_info with every frame'),
 ]
-
-
-def camera_info_message(fields):
-    """Return the CameraInfo of rectify's camera info fields (camera_info_fields of a model)."""
-    return CameraInfo(width=fields['width'], height=fields['height'],
-                      distortion_model=fields['distortion_model'], d=fields['d'], k=fields['k'],
-                      r=fields['r'], p=fields['p'])
 
 
 def source_config(p, model):

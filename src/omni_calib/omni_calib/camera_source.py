@@ -98,7 +98,6 @@ class DeviceSource:
                               % config.fourcc)
         self.config = config
         self.capture = None
-        self.settings = {}        # what the driver reports after the settings were asked for
 
     @property
     def device(self):
@@ -125,9 +124,6 @@ class DeviceSource:
         if cfg.gain >= 0:
             capture.set(cv2.CAP_PROP_GAIN, cfg.gain)
         capture.set(cv2.CAP_PROP_BUFFERSIZE, 1)           # where the driver allows it
-        self.settings = {'width': capture.get(cv2.CAP_PROP_FRAME_WIDTH),
-                         'height': capture.get(cv2.CAP_PROP_FRAME_HEIGHT),
-                         'fps': capture.get(cv2.CAP_PROP_FPS)}
         self.capture = capture
         return True
 
@@ -146,7 +142,7 @@ class DeviceSource:
 
 
 class FolderFrames:
-    """The images of a folder in name order; an unreadable file is skipped (counted)."""
+    """The images of a folder in name order; an unreadable file is skipped."""
 
     def __init__(self, folder):
         self.paths = sorted(os.path.join(folder, name) for name in os.listdir(folder)
@@ -155,7 +151,6 @@ class FolderFrames:
             raise SourceError('image folder %s holds no images (%s)'
                               % (folder, ' '.join(IMAGE_SUFFIXES)))
         self.index = 0
-        self.unreadable = 0
         self.rate = 0.0           # a folder has no rate of its own
 
     def rewind(self):
@@ -169,7 +164,6 @@ class FolderFrames:
             frame = cv2.imread(path, cv2.IMREAD_COLOR)
             if frame is not None:
                 return frame
-            self.unreadable += 1
         return None
 
     def close(self):
@@ -185,7 +179,6 @@ class VideoFrames:
         if not self.capture.isOpened():
             raise SourceError('%s is not a video OpenCV can read' % path)
         self.rate = float(self.capture.get(cv2.CAP_PROP_FPS) or 0.0)
-        self.unreadable = 0
 
     def rewind(self):
         self.capture.release()
@@ -214,7 +207,6 @@ class PacedSource:
         self.rate = config.fps or frames.rate or DEFAULT_FILE_RATE
         self.clock, self.sleep = clock, sleep
         self.next_time = None
-        self.settings = {'fps': self.rate}
 
     def open(self):
         self.next_time = self.clock()
@@ -260,11 +252,10 @@ class FrameGrabber:
     ``reconnects`` counts the times a source that had failed delivered again.
     """
 
-    def __init__(self, source, reconnect_period=1.0, on_frame=None, clock=time.monotonic):
+    def __init__(self, source, reconnect_period=1.0, on_frame=None):
         self.source = source
         self.reconnect_period = reconnect_period
         self.on_frame = on_frame
-        self.clock = clock
         self.grabbed = 0
         self.dropped = 0
         self.taken = 0

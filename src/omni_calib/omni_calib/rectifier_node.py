@@ -14,11 +14,11 @@ from sensor_msgs.msg import CameraInfo, Image
 from omni_calib.calibration_file import CalibrationFileError, load_calibration
 from omni_calib.camera_params import (CAMERA_PARAMETERS, camera_model_from_parameters,
                                       OPTICAL_FRAME)
-from omni_calib.camera_node import camera_info_message
 from omni_calib.rectify import (camera_info_fields, panorama_maps,
                                 perspective_camera_info_fields, perspective_maps, remap)
 from omni_common.diagnostics import OK, DiagnosticsReporter
-from omni_common.image_codec import ImageDecodeError, bgr_to_image, image_to_bgr
+from omni_common.image_codec import (ImageDecodeError, bgr_to_image, camera_info_message,
+                                     image_to_bgr)
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import SENSOR_QOS
 from omni_common.shared_image import subscribe_image

@@ -58,6 +58,14 @@ def image_to_bgr(msg, expected_size=None):
     return pixels
 
 
+def camera_info_message(fields):
+    """Return the sensor_msgs/CameraInfo of its fields in a dict (omni_calib.rectify builds it)."""
+    from sensor_msgs.msg import CameraInfo
+    return CameraInfo(width=fields['width'], height=fields['height'],
+                      distortion_model=fields['distortion_model'], d=fields['d'], k=fields['k'],
+                      r=fields['r'], p=fields['p'])
+
+
 def bgr_to_image(pixels, stamp=None, frame_id=''):
     """Build a bgr8 sensor_msgs/Image from an (H, W, 3) uint8 array."""
     from sensor_msgs.msg import Image

@@ -497,9 +497,10 @@ def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     from omni_common.bag_io import BagError
     from omni_common.params import ParameterError
-    if os.path.isdir(args.bag) and not fleet_eval.is_bag(args.bag) \
-            and fleet_eval.find_bags(args.bag):
-        return main_folder(args)        # a folder of bags (else: this one is not a bag)
+    bags = fleet_eval.find_bags(args.bag) if os.path.isdir(args.bag) \
+        and not fleet_eval.is_bag(args.bag) else []
+    if bags:
+        return main_folder(args, bags)  # a folder of bags (else: this one is not a bag)
     try:
         _check_output(args.json, args.overwrite)
         _check_output(args.plot, args.overwrite)
@@ -560,8 +561,8 @@ PASSED_FLAGS = (('offline', '--offline'), ('geometry_only', '--geometry-only'),
                 ('realtime', '--realtime'))
 
 
-def main_folder(args):
-    """Evaluate every bag under the folder ``args.bag``; print and write the one table."""
+def main_folder(args, bags):
+    """Evaluate ``bags``, found under the folder ``args.bag``; print and write the one table."""
     try:
         for path in (args.json, args.markdown):
             _check_output(path, args.overwrite)
@@ -573,7 +574,7 @@ def main_folder(args):
         passed += [flag for key, flag in PASSED_FLAGS if getattr(args, key)]
         rows, total = fleet_eval.evaluate_folder(
             args.bag, passed, jobs=args.jobs, offline=args.offline or args.geometry_only,
-            progress=not args.quiet)
+            progress=not args.quiet, bags=bags)
     except (EvalError, ValueError) as exc:
         return _failed(exc)
     except KeyboardInterrupt:

@@ -73,10 +73,11 @@ def run_bag(command, bag, options, namespace, out_dir):
     return summary
 
 
-def evaluate_folder(folder, passed, jobs=1, offline=False, progress=True, command=None):
-    """Run every bag of ``folder``; return (rows, totals)."""
+def evaluate_folder(folder, passed, jobs=1, offline=False, progress=True, command=None,
+                    bags=None):
+    """Run every bag of ``folder`` (``bags``: find_bags' list if known); return (rows, totals)."""
     from tqdm import tqdm
-    bags = find_bags(folder)
+    bags = find_bags(folder) if bags is None else bags
     if not bags:
         raise ValueError('no bags under %s (a bag is a folder with metadata.yaml or an .mcap '
                          'file)' % folder)
@@ -102,10 +103,12 @@ def totals(rows):
                 'lockstep_timeouts'):
         values = [r.get(key) for r in ran if r.get(key) is not None]
         total[key] = int(sum(values)) if values else None
-    visible = total['frames_all_beacons_visible']
-    total['availability'] = (total['poses'] / visible if visible else None)
+    # each bag's availability counts only its posed frames with every beacon in view
+    seen = [(r['frames_all_beacons_visible'], r['availability']) for r in ran
+            if r.get('frames_all_beacons_visible') and r.get('availability') is not None]
+    visible = sum(n for n, _ in seen)
+    total['availability'] = sum(n * a for n, a in seen) / visible if visible else None
     weighted = [(r['matched_poses'], r) for r in ran if r.get('matched_poses')]
-    matched = sum(n for n, _ in weighted)
     for key in ('position_error_mean_m', 'heading_error_mean_deg', 'nees_coverage'):
         parts = [(n, r[key]) for n, r in weighted if r.get(key) is not None]
         count = sum(n for n, _ in parts)
@@ -113,7 +116,6 @@ def totals(rows):
     for key in ('position_error_max_m', 'heading_error_max_deg'):
         values = [r[key] for _, r in weighted if r.get(key) is not None]
         total[key] = max(values) if values else None
-    total['matched_poses'] = matched
     return total
 
 

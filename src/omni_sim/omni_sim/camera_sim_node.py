@@ -26,6 +26,7 @@ from omni_common.image_codec import bgr_to_image
 from omni_common.node_main import run_node
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.qos import RELIABLE_QOS, SENSOR_QOS
+from omni_common.replayer import published_name
 from omni_sim.renderer import Renderer
 from omni_sim.scene import SceneError, load_scene
 from omni_common.stamps import stamp_to_seconds
@@ -66,11 +67,11 @@ class CameraSimNode(Node):
         self.diagnostics.set(WARN, 'waiting for the true pose on %s' % prm.truth_topic)
         self.image_pub = self.create_publisher(Image, prm.image_topic, SENSOR_QOS)
         if prm.publish_truth:
-            # relative, as every node's: the bag names resolved in the root namespace
-            self.pose_pub = self.create_publisher(PoseStamped, POSE_TOPIC.lstrip('/'),
+            # the bag's names, relative to this node as a replay publishes them
+            self.pose_pub = self.create_publisher(PoseStamped, published_name(POSE_TOPIC),
                                                   RELIABLE_QOS)
-            self.pixels_pub = self.create_publisher(PoseArray, BEACON_PIXELS_TOPIC.lstrip('/'),
-                                                    RELIABLE_QOS)
+            self.pixels_pub = self.create_publisher(
+                PoseArray, published_name(BEACON_PIXELS_TOPIC), RELIABLE_QOS)
         self.create_subscription(Odometry, prm.truth_topic, self.on_truth, RELIABLE_QOS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(1.0 / prm.rate, self.render)

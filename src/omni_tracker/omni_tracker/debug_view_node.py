@@ -21,10 +21,12 @@ from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import Image
+from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, BEACON_RADIUS, beacon_map_from_parameters
 from omni_common.diagnostics import DiagnosticsReporter, OK
+from omni_common.frame_status import status_values
 from omni_common.image_codec import bgr_to_image, ImageDecodeError, image_to_bgr
 from omni_common.params import declare_parameters, ParamSpec
 from omni_common.qos import PER_FRAME_SUBSCRIBER_QOS, RELIABLE_QOS, SENSOR_QOS
@@ -44,19 +46,18 @@ PARAMS = BEACON_MAP_PARAMETERS + [
 
 def status_report(msg, name):
     """Return (state, confidence) of beacon ``name`` in a tracker status array, or None."""
-    for status in msg.status:
-        if status.name == 'beacon_%s' % name:
-            values = {kv.key: kv.value for kv in status.values}
-            try:
-                return values.get('state', status.message), float(values.get('confidence', 0))
-            except ValueError:
-                return values.get('state', status.message), 0.0
-    return None
+    values = status_values(msg, 'beacon_%s' % name)
+    if values is None:
+        return None
+    try:
+        confidence = float(values.get('confidence', 0.0))
+    except ValueError:
+        confidence = 0.0
+    return values.get('state', ''), confidence
 
 
 def rgba(bgr, alpha=1.0):
     """Return a marker colour (r, g, b, a in 0..1) of a BGR 0..255 colour."""
-    from std_msgs.msg import ColorRGBA
     return ColorRGBA(r=bgr[2] / 255.0, g=bgr[1] / 255.0, b=bgr[0] / 255.0, a=float(alpha))
 
 
@@ -104,7 +105,6 @@ class DebugViewNode(Node):
         self.names, self.positions = beacon_map_from_parameters(self.p)
         self.colours = beacon_colours(self.p)
         self.view = DebugView(self.colours, 1.0 / self.p.rate)
-        self.latest_pose = None
         self.pictures = 0
         self.image_pub = self.create_publisher(Image, 'omni/image_debug', SENSOR_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, 'agv/markers', RELIABLE_QOS)
@@ -147,7 +147,6 @@ class DebugViewNode(Node):
         c = msg.pose.covariance
         pose = (x, y, yaw, [[c[0], c[1], c[5]], [c[6], c[7], c[11]], [c[30], c[31], c[35]]])
         self.view.on_pose(stamp_ns, *pose)
-        self.latest_pose = self.view.poses[stamp_ns]
 
     def on_status(self, name, msg):
         """Take a beacon's word on a frame: the picture is drawn once every beacon's is in."""
@@ -162,8 +161,9 @@ class DebugViewNode(Node):
         picture = self.view.draw(stamp, now)
         header_stamp = ns_to_stamp(stamp)
         self.image_pub.publish(bgr_to_image(picture, header_stamp, msg.header.frame_id))
+        latest_pose = next(reversed(self.view.poses.values()), None)
         self.marker_pub.publish(markers_message(self.names, self.positions, self.colours,
-                                                self.latest_pose, header_stamp, self.p.map_frame))
+                                                latest_pose, header_stamp, self.p.map_frame))
         self.pictures += 1
         self.diagnostics.set(OK, 'drawing', pictures=self.pictures)
 
