@@ -17,6 +17,7 @@ CASES = [
     ('omni_lab', 'evaluate_tracking', ['/no/such/bag']),
     ('omni_sim', 'generate_bags', ['--bags', 'no_such_bag', '--out', '/tmp']),
     ('omni_lab', 'closed_loop', ['--width', '-1']),
+    ('omni_bringup', 'calibrate_mounting', ['/no/such/bag', '--out', '/tmp/omni-never.yaml']),
 ]
 
 

@@ -16,6 +16,8 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>omni_calib</exec_depend>
   <exec_depend>omni_tracker</exec_depend>
   <exec_depend>omni_localizer</exec_depend>
@@ -32,7 +34,6 @@
   <test_depend>nav_msgs</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
-  <test_depend>python3-numpy</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
 
   <export>

@@ -27,6 +27,7 @@ setup(
             'replay = omni_bringup.replay:main',
             'record = omni_bringup.record:main',
             'perception_graph = omni_bringup.perception_graph:main',
+            'calibrate_mounting = omni_bringup.calibrate_mounting:main',
         ],
     },
 )

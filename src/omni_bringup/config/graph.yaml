@@ -10,6 +10,12 @@
     beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]   # m, x y z per beacon in map
     beacon_radii: [0.08]                                   # m, one for all or one per beacon
     lens_height: 0.88                                      # m above the floor
+    # how the lens sits on the robot (calibrate_mounting estimates them from a short drive)
+    lens_offset_x: 0.0                                     # m, lens centre ahead of base_link
+    lens_offset_y: 0.0                                     # m, lens centre left of base_link
+    lens_roll_deg: 0.0                                     # optical axis tilt about base +x
+    lens_pitch_deg: 0.0                                    # optical axis tilt about base +y
+    image_yaw_deg: 0.0                                     # image up direction from base +x
     calibration_file: ''                                   # from `calibrate`; empty: camera_* below
     camera_f: 236.0                                        # px/rad
     camera_cx: 403.7

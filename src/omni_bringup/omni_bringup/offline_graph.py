@@ -9,7 +9,7 @@ conversions as on the wire, so a bag gives the poses a lockstep live replay give
 from dataclasses import dataclass
 
 from omni_bringup import graph
-from omni_common.params import values_from_parameters
+from omni_common.params import ParameterError, values_from_parameters
 from omni_common.stamps import ns_to_stamp
 from omni_localizer.localizer_core import LocalizerCore, PARAMETERS as LOCALIZER_PARAMETERS
 from omni_localizer.localizer_messages import (frame_status, pose_message, status_confidence,
@@ -56,6 +56,41 @@ def graph_values(params_file, calibration=None, overrides=None):
         detector=values[DETECTOR], localizer=values[LOCALIZER],
         trackers=[values[node.name] for node in nodes
                   if node.executable == TRACKER_EXECUTABLE])
+
+
+def tracker_overrides(params_file):
+    """
+    Per-node parameters the graph needs that the parameter file does not give.
+
+    A tracker node beacon_tracker_<name> without beacon_name / beacon_colour in the file tracks
+    beacon <name> in the colour the detector's parameters give it.
+    """
+    detector = node_values(graph.graph_node('beacon_detector'), params_file)
+    names, colours = list(detector.beacon_names), list(detector.beacon_colours)
+    table = {n: colours[3 * i:3 * i + 3] for i, n in enumerate(names)}
+    overrides = {}
+    for node in graph.graph_nodes():
+        if node.executable != 'beacon_tracker':
+            continue
+        given = graph.resolved_parameters(node, graph.node_parameters(node, params_file))
+        beacon = given.get('beacon_name', node.name[len('beacon_tracker_'):])
+        section = {}
+        if 'beacon_name' not in given:
+            section['beacon_name'] = beacon
+        if 'beacon_colour' not in given:
+            if beacon not in table:
+                raise ParameterError('no colour for beacon %s in the detector parameters' % beacon)
+            section['beacon_colour'] = [float(c) for c in table[beacon]]
+        if section:
+            overrides[node.name] = section
+    return overrides
+
+
+def graph_setup(params_file=None, calibration=None):
+    """(parameter file, overrides, GraphValues) of the graph run on bags, live or offline."""
+    params_file = params_file or graph.default_params_file()
+    overrides = tracker_overrides(params_file)
+    return params_file, overrides, graph_values(params_file, calibration, overrides)
 
 
 class OfflineGraph:
@@ -116,3 +151,14 @@ class OfflineGraph:
             if state is not None:
                 self.results += self.localizer.on_status(
                     name, stamp_ns, state, now, status_confidence(msg, 'beacon_%s' % name))
+
+
+def run_bag(bag_path, values, progress=True):
+    """Return the OfflineGraph of ``values`` run over a bag's camera images, finished."""
+    from omni_common.bag_io import image_frames
+    from omni_common.ground_truth import IMAGE_TOPIC
+    offline = OfflineGraph(values)
+    for bgr, stamp_ns in image_frames(bag_path, IMAGE_TOPIC, progress):
+        offline.process(stamp_ns, bgr)
+    offline.finish()
+    return offline

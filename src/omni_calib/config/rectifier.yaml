@@ -10,6 +10,13 @@
     image_width: 800
     image_height: 800
     camera_max_incidence_deg: 92.5
+    # the lens's mounting (calibrate_mounting measures it): offset in base_link (m), the
+    # optical axis's roll/pitch and the image top's yaw from base +x (deg); 0 = centred, vertical
+    lens_offset_x: 0.0
+    lens_offset_y: 0.0
+    lens_roll_deg: 0.0
+    lens_pitch_deg: 0.0
+    image_yaw_deg: 0.0
     rect_width: 640
     rect_height: 640
     rect_fov_deg: 120.0

@@ -2,14 +2,17 @@
 The camera-model parameters every image-geometry node declares, and the model they give.
 
 One table so the rectifier, the detector and the localizer agree on names, ranges and defaults
-(the simulator's true lens) and a whole-graph parameter file can set them once under ``/**``.
+(the simulator's true lens) and a whole-graph parameter file can set them once under ``/**``;
+the lens's mounting on the robot (omni_common.mounting) belongs to it.
 """
 import math
 
+from omni_common.mounting import MOUNTING_PARAMETERS, Mounting
 from omni_common.params import ParameterError, ParamSpec
 
 from omni_calib.calibration_file import load_calibration, load_camera_model
 from omni_calib.fisheye_model import FULL_FIELD_DEG, NOMINAL_LENS, FisheyeModel
+from omni_calib.mounted_camera import mounted
 
 # The camera's optical frame (z up along the optical axis, image right = base +y).
 OPTICAL_FRAME = 'omni_camera_optical_frame'
@@ -30,7 +33,7 @@ CAMERA_PARAMETERS = [
               'image height the lens model describes, px', 16, 20000),
     ParamSpec('camera_max_incidence_deg', FULL_FIELD_DEG / 2.0,
               'half field of view of the nominal lens, deg', 10.0, 179.0),
-]
+] + MOUNTING_PARAMETERS
 
 
 def camera_model_from_parameters(values):
@@ -43,6 +46,23 @@ def camera_model_from_parameters(values):
                             math.radians(values.camera_max_incidence_deg))
     except (OSError, ValueError) as exc:
         raise ParameterError('camera model: %s' % ' '.join(str(exc).split())) from None
+
+
+def mounting_from_parameters(values):
+    """Return the lens's Mounting (omni_common.mounting) from the parameter namespace."""
+    try:
+        return Mounting.from_parameters(values)
+    except ValueError as exc:
+        raise ParameterError('mounting: %s' % exc) from None
+
+
+def mounted_camera_from_parameters(values):
+    """
+    Return the camera model seen through the mounting: rays in the levelled optical frame.
+
+    The bare lens (camera_model_from_parameters) when the lens is not tilted or turned.
+    """
+    return mounted(camera_model_from_parameters(values), mounting_from_parameters(values))
 
 
 def calibration_uncertainty_from_parameters(values):

@@ -3,7 +3,9 @@ rectifier node: /omni/image_raw -> rectified images and camera info.
 
 Publishes /omni/image_rect (perspective) with /omni/image_rect/camera_info (its pinhole model),
 /omni/image_panorama (cylindrical unwrap) and /omni/camera_info (the raw image's). Maps are
-built once at start; each frame is a remap.
+built once at start, through the lens's mounting (a tilted lens's views come out levelled: the
+perspective view looks straight up with its top toward robot forward, the panorama's horizon is
+the robot's); each frame is a remap.
 
 Bad frames (wrong encoding, size not matching the calibration, truncated data) are reported on
 /diagnostics with a throttled log line and skipped.
@@ -13,7 +15,8 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from omni_calib.calibration_file import CalibrationFileError, load_calibration
 from omni_calib.camera_params import (CAMERA_PARAMETERS, camera_model_from_parameters,
-                                      OPTICAL_FRAME)
+                                      mounting_from_parameters, OPTICAL_FRAME)
+from omni_calib.mounted_camera import mounted
 from omni_calib.rectify import (camera_info_fields, panorama_maps,
                                 perspective_camera_info_fields, perspective_maps, remap)
 from omni_common.diagnostics import OK, DiagnosticsReporter
@@ -73,6 +76,12 @@ class Rectifier(Node):
             self.p.panorama_height))
 
     def _load_model(self):
+        """Return the lens model and what the maps are built from: levelled by the mounting."""
+        mounting = mounting_from_parameters(self.p)
+        model, mapper = self._lens_and_mapper()
+        return model, mounted(mapper, mounting)
+
+    def _lens_and_mapper(self):
         if not (self.p.calibration_file and self.p.use_svr):
             model = camera_model_from_parameters(self.p)
             return model, model

@@ -375,3 +375,23 @@ class BagReader:
 def _one_line(exc):
     text = ' '.join(str(exc).split())
     return text or type(exc).__name__
+
+
+def image_frames(bag_path, topic, progress=True):
+    """
+    Yield (bgr, stamp ns) of every decodable image on ``topic``; others are skipped.
+
+    A tqdm bar counts the frames when ``progress``. BagError when the bag cannot be read.
+    """
+    from tqdm import tqdm
+    from omni_common.image_codec import ImageDecodeError, image_to_bgr
+    from omni_common.stamps import stamp_to_ns
+    with BagReader(bag_path) as reader:
+        total = reader.topics[topic].count if topic in reader.topics else None
+        for _, _, msg in tqdm(reader.decoded([topic]), total=total, desc='frames', unit='frame',
+                              disable=not progress, leave=False):
+            try:
+                bgr = image_to_bgr(msg)
+            except ImageDecodeError:
+                continue
+            yield bgr, stamp_to_ns(msg.header.stamp)

@@ -65,3 +65,13 @@ def bag_frames(path, names=('a', 'b')):
             key = stamp_to_ns(msg.header.stamp)
             if key in truth_by_stamp:
                 yield np.ascontiguousarray(image_to_bgr(msg)), key * 1e-9, truth_by_stamp[key]
+
+
+def ground_truth_poses(path):
+    """Return {stamp ns: (x, y, yaw)} of the bag's /ground_truth/pose ({} when it has none)."""
+    from omni_common.bag_io import BagReader
+    with BagReader(path) as reader:
+        if POSE_TOPIC not in reader.topics:
+            return {}
+        return {stamp_to_ns(msg.header.stamp): planar_pose(msg.pose)
+                for _, _, msg in reader.decoded([POSE_TOPIC])}

@@ -33,6 +33,7 @@ import time
 
 import numpy as np
 
+from omni_bringup.offline_graph import graph_setup
 from omni_calib.camera_params import camera_model_from_parameters
 from omni_common.beacon_map import beacon_map_from_parameters
 from omni_lab import evaluation, fleet_eval, offline_eval
@@ -49,74 +50,11 @@ class EvalError(Exception):
     """One line for the user on stderr, exit code 1."""
 
 
-# ---------------------------------------------------------------- parameters
-def tracker_overrides(params_file):
-    """
-    Per-node parameters the graph needs that the parameter file does not give.
-
-    A tracker node beacon_tracker_<name> without beacon_name / beacon_colour in the file tracks
-    beacon <name> in the colour the detector's parameters give it.
-    """
-    from omni_bringup import graph
-    from omni_bringup.offline_graph import node_values
-    detector = node_values(graph.graph_node('beacon_detector'), params_file)
-    names, colours = list(detector.beacon_names), list(detector.beacon_colours)
-    table = {n: colours[3 * i:3 * i + 3] for i, n in enumerate(names)}
-    overrides = {}
-    for node in graph.graph_nodes():
-        if node.executable != 'beacon_tracker':
-            continue
-        given = graph.resolved_parameters(node, graph.node_parameters(node, params_file))
-        beacon = given.get('beacon_name', node.name[len('beacon_tracker_'):])
-        section = {}
-        if 'beacon_name' not in given:
-            section['beacon_name'] = beacon
-        if 'beacon_colour' not in given:
-            if beacon not in table:
-                raise EvalError('no colour for beacon %s in the detector parameters' % beacon)
-            section['beacon_colour'] = [float(c) for c in table[beacon]]
-        if section:
-            overrides[node.name] = section
-    return overrides
-
-
-def graph_setup(params_file=None, calibration=None):
-    """(parameter file, overrides, GraphValues) of the graph bag_eval runs, live or offline."""
-    from omni_bringup import graph
-    from omni_bringup.offline_graph import graph_values
-    params_file = params_file or graph.default_params_file()
-    overrides = tracker_overrides(params_file)
-    return params_file, overrides, graph_values(params_file, calibration, overrides)
-
-
 # ---------------------------------------------------------------- offline modes
-def image_frames(bag_path, progress=True):
-    """Yield (bgr, stamp_s, stamp_ns) of every decodable image; others are skipped (counted)."""
-    from tqdm import tqdm
-    from omni_common.bag_io import BagReader
-    from omni_common.image_codec import ImageDecodeError, image_to_bgr
-    from omni_common.stamps import stamp_to_ns
-    with BagReader(bag_path) as reader:
-        total = reader.topics[IMAGE_TOPIC].count if IMAGE_TOPIC in reader.topics else None
-        for _, _, msg in tqdm(reader.decoded([IMAGE_TOPIC]), total=total, desc='frames',
-                              unit='frame',
-                              disable=not progress, leave=False):
-            try:
-                bgr = image_to_bgr(msg)
-            except ImageDecodeError:
-                continue
-            stamp_ns = stamp_to_ns(msg.header.stamp)
-            yield bgr, stamp_ns * 1e-9, stamp_ns
-
-
 def offline_graph(bag_path, values, progress=True):
     """Return the OfflineGraph (omni_bringup.offline_graph) run over the bag's images, finished."""
-    from omni_bringup.offline_graph import OfflineGraph
-    offline = OfflineGraph(values)
-    for bgr, _, stamp_ns in image_frames(bag_path, progress):
-        offline.process(stamp_ns, bgr)
-    offline.finish()
-    return offline
+    from omni_bringup.offline_graph import run_bag
+    return run_bag(bag_path, values, progress)
 
 
 def run_offline(bag_path, values, progress=True):

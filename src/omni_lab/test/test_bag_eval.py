@@ -142,5 +142,5 @@ def test_graph_parameter_file_is_validated(tmp_path):
             bag_eval.graph_setup(str(path))
     path.write_text(yaml.safe_dump({'beacon_detector': {'ros__parameters': {
         'beacon_names': ['a', 'c']}}}))
-    with pytest.raises(bag_eval.EvalError, match='no colour'):
+    with pytest.raises(ValueError, match='no colour'):
         bag_eval.graph_setup(str(path))

@@ -18,6 +18,13 @@
     image_width: 800
     image_height: 800
     camera_max_incidence_deg: 92.5
+    # the lens's mounting (calibrate_mounting measures it): offset in base_link (m), the
+    # optical axis's roll/pitch and the image top's yaw from base +x (deg); 0 = centred, vertical
+    lens_offset_x: 0.0
+    lens_offset_y: 0.0
+    lens_roll_deg: 0.0
+    lens_pitch_deg: 0.0
+    image_yaw_deg: 0.0
     pixel_sigma_floor: 0.005                # px, every direction: the pixel grid
     pixel_sigma_radial: 0.010               # px, along the image radius: the lens model's error
     pixel_sigma_radial_length: 50.0         # px: radii this far apart err alike by exp(-1/2)

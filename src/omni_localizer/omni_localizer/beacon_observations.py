@@ -157,18 +157,24 @@ class ScalarLens:
     """
     FisheyeModel.pixel_to_ray for one pixel at a time (math module, warm-started Newton).
 
-    Only for the plain FisheyeModel: another model class may map pixels differently, and then
-    observe_frame goes through its vectorised pixel_to_ray instead.
+    Only for the plain FisheyeModel, bare or through a MountedCamera (``rotation``:
+    base_from_lens, then observe gives way to differences): another model class may map pixels
+    differently, and then observe_frame goes through its vectorised pixel_to_ray instead.
     """
 
-    def __init__(self, model):
+    def __init__(self, model, rotation=None):
         self.f, self.cx, self.cy = float(model.f), float(model.cx), float(model.cy)
         self.k = tuple(float(c) for c in model.k)
         self.derivative_k = tuple((2 * i + 1) * c for i, c in enumerate(self.k, start=1))
+        self.rotation = None if rotation is None else tuple(
+            tuple(float(c) for c in row) for row in np.asarray(rotation, dtype=float))
 
     @staticmethod
     def for_model(model):
         from omni_calib.fisheye_model import FisheyeModel
+        from omni_calib.mounted_camera import MountedCamera
+        if type(model) is MountedCamera and type(model.lens) is FisheyeModel:
+            return ScalarLens(model.lens, model.mounting.rotation())
         return ScalarLens(model) if type(model) is FisheyeModel else None
 
     def incidence(self, radius, start=None):
@@ -199,7 +205,7 @@ class ScalarLens:
         """
         du, dv = u - self.cx, v - self.cy
         radius = math.hypot(du, dv)
-        if not radius >= ANALYTIC_MIN_RADIUS:
+        if not radius >= ANALYTIC_MIN_RADIUS or self.rotation is not None:
             return None
         omega = self.incidence(radius)
         w2 = omega * omega
@@ -223,7 +229,7 @@ class ScalarLens:
                 tangent, tangent_jac)
 
     def base_ray(self, u, v, start=None):
-        """Pixel -> (ray x, y, z in base_link, incidence) for one pixel."""
+        """Pixel -> (ray x, y, z in base_link, the lens's incidence) for one pixel."""
         du, dv = u - self.cx, v - self.cy
         radius = math.hypot(du, dv)
         omega = self.incidence(radius, start)
@@ -233,7 +239,12 @@ class ScalarLens:
         else:
             x_opt = y_opt = 0.0
         # optical -> base_link: x_base = -y_opt, y_base = x_opt
-        return -y_opt, x_opt, math.cos(omega), omega
+        if self.rotation is None:
+            return -y_opt, x_opt, math.cos(omega), omega
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self.rotation
+        x, y, z = -y_opt, x_opt, math.cos(omega)
+        return (r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z,
+                r20 * x + r21 * y + r22 * z, omega)
 
 
 def _angles(ray):

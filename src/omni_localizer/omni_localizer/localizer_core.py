@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from omni_calib.camera_params import (CAMERA_PARAMETERS, calibration_uncertainty_from_parameters,
-                                      camera_model_from_parameters)
+                                      camera_model_from_parameters, mounted_camera_from_parameters,
+                                      mounting_from_parameters)
 from omni_common.beacon_map import (BEACON_MAP_PARAMETERS, BEACON_RADII_PARAMETER,
                                     beacon_map_from_parameters, beacon_radii_from_parameters)
 from omni_common.params import ParameterError, ParamSpec, config_from
@@ -95,7 +96,8 @@ def build_solver(values):
     """Build the PoseSolver from the parameter namespace (shared with the offline evaluation)."""
     _, positions = beacon_map_from_parameters(values)
     try:
-        return PoseSolver(positions, values.lens_height, config_from(SolverConfig, values))
+        return PoseSolver(positions, values.lens_height, config_from(SolverConfig, values),
+                          mounting_from_parameters(values).offset)
     except ValueError as exc:
         raise ParameterError('localizer parameters: %s' % exc) from None
 
@@ -166,7 +168,10 @@ class LocalizerCore:
         self.calibration_error = CalibrationError(
             self.camera_model, calibration_uncertainty_from_parameters(values),
             values.pixel_sigma_radial, values.pixel_sigma_radial_length)
-        self.lens = ScalarLens.for_model(self.camera_model)
+        # the solver's observations are levelled through the mounting; the lens's own error
+        # model and blob correction stay the bare lens's
+        self.observed_camera = mounted_camera_from_parameters(values)
+        self.lens = ScalarLens.for_model(self.observed_camera)
         self.silhouette = SilhouetteCorrection(
             self.camera_model, positions[:, 2] - values.lens_height,
             beacon_radii_from_parameters(values))
@@ -250,15 +255,25 @@ class LocalizerCore:
                                            % (frame.stamp_ns, exc)))
         return results
 
-    def solve_frame(self, frame):
-        """One synchronised frame -> FrameResult (rejections counted by reason)."""
-        # the scalar one-frame path: the batch path's results at a tenth of its cost
+    def measurements(self, frame):
+        """
+        Return what a frame's tracks measure, ready to observe.
+
+        The beacon centres' pixels (N, 2), their pixel covariance (N, 2, 2) with the camera
+        model's error, that error's joint covariance (N, N, 2, 2) and which tracks are precise
+        enough to use (N,).
+        """
         centres = self.silhouette.centres(frame.pixels)
         shared = self.calibration_error.joint(centres)
         pixel_cov = np.asarray(frame.pixel_cov, dtype=float).reshape(-1, 2, 2) \
             + shared[np.arange(len(shared)), np.arange(len(shared))]
-        usable = self._precise(frame, pixel_cov)
-        obs = observe_frame(self.camera_model, centres, pixel_cov, usable,
+        return centres, pixel_cov, shared, self._precise(frame, pixel_cov)
+
+    def solve_frame(self, frame):
+        """One synchronised frame -> FrameResult (rejections counted by reason)."""
+        # the scalar one-frame path: the batch path's results at a tenth of its cost
+        centres, pixel_cov, shared, usable = self.measurements(frame)
+        obs = observe_frame(self.observed_camera, centres, pixel_cov, usable,
                             self.values.pixel_sigma_floor, self.lens)
         cross_cov = self._angle_cross_covariance(obs, shared)
         result = self.solver.solve_frame(obs, cross_cov)

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.stats import chi2 as chi2_distribution
 
 from omni_common.angles import wrap_angle
+from omni_common.mounting import Mounting
 from omni_common.params import ParamSpec, defaults_from
 from omni_localizer.beacon_observations import (BeaconObservations, FrameObservations,
                                                 observe_frame, observe_pixels)
@@ -183,10 +184,13 @@ class PoseSolver:
     """
     Solve base_link (x, y, yaw) in `map` for beacons at ``beacon_positions`` (N, 3) metres.
 
-    The lens is ``lens_height`` above the floor at the base_link origin, pointing straight up.
+    The lens is ``lens_height`` above the floor at ``lens_offset`` (x, y) in base_link, and the
+    observations' angles are in base_link's axes (a tilted lens's rays levelled first:
+    omni_calib.mounted_camera). The least squares solve the lens centre's pose; the results are
+    base_link's, the covariance carried through the offset's lever arm.
     """
 
-    def __init__(self, beacon_positions, lens_height, config=None):
+    def __init__(self, beacon_positions, lens_height, config=None, lens_offset=(0.0, 0.0)):
         positions = np.asarray(beacon_positions, dtype=float)
         if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] < 2:
             raise ValueError('beacon_positions must be an (N, 3) array with N >= 2, got shape %s'
@@ -203,6 +207,10 @@ class PoseSolver:
         if np.any(baselines[~np.eye(len(positions), dtype=bool)] < 1e-3):
             raise ValueError('two beacons share the same floor point; they cannot fix a position')
         self.config = config or SolverConfig()
+        offset = tuple(float(v) for v in lens_offset)
+        if len(offset) != 2 or not all(math.isfinite(v) for v in offset):
+            raise ValueError('lens_offset must be two finite numbers (x, y) in m')
+        self.mounting = Mounting(lens_offset_x=offset[0], lens_offset_y=offset[1])
         # chi-square thresholds by degrees of freedom (index = dof), up to 2N - 3
         dofs = np.arange(2 * len(positions) + 1)
         if self.config.consistency_p_value > 0:
@@ -258,17 +266,30 @@ class PoseSolver:
             result = self._solve_frame(obs)
             if cross_cov and result.ok:
                 result = self._with_shared_errors(result, obs, cross_cov)
-            return result
         except (ValueError, OverflowError, ZeroDivisionError):
             # only for pathological numbers (an infinite angle into math.sin, ...): numpy's
             # IEEE semantics then decide, exactly as for a batch
             return self.solve_batch(_batch_of_one(obs)).frame(0)
+        if result.ok and not self.mounting.ideal:
+            jacobian = self.mounting.base_from_lens_jacobian(result.yaw)
+            result.x, result.y, _ = self.mounting.base_pose(result.x, result.y, result.yaw)
+            result.cov = jacobian @ result.cov @ jacobian.T
+        return result
 
     def solve_batch(self, obs):
         """Solve BeaconObservations over P frames to a PoseBatch."""
         # Extreme inputs may overflow in one frame; the finiteness gates reject that frame.
         with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
-            return self._solve_batch(obs)
+            batch = self._solve_batch(obs)
+        if not self.mounting.ideal:
+            # lens centre -> base_link; d base / d lens = I + lever arm in the yaw column
+            batch.x, batch.y, _ = self.mounting.base_pose(batch.x, batch.y, batch.yaw)
+            (ox, oy), cos_yaw, sin_yaw = self.mounting.offset, np.cos(batch.yaw), np.sin(batch.yaw)
+            jacobian = np.broadcast_to(np.eye(3), batch.cov.shape).copy()
+            jacobian[:, 0, 2] = sin_yaw * ox + cos_yaw * oy
+            jacobian[:, 1, 2] = sin_yaw * oy - cos_yaw * ox
+            batch.cov = jacobian @ batch.cov @ np.swapaxes(jacobian, -1, -2)
+        return batch
 
     def _solve_batch(self, obs):
         cfg = self.config
@@ -584,8 +605,8 @@ class PoseSolver:
 
     def predict_angles(self, x, y, yaw):
         """Predict noise-free (omega, alpha) (P, N) of each beacon from poses (P,): tests, sims."""
-        state = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float),
-                                             np.asarray(yaw, float)), axis=-1).reshape(-1, 3)
+        x, y, yaw = self.mounting.lens_pose(*(np.asarray(v, float) for v in (x, y, yaw)))
+        state = np.stack(np.broadcast_arrays(x, y, yaw), axis=-1).reshape(-1, 3)
         dx = self.positions[:, 0] - state[:, 0:1]
         dy = self.positions[:, 1] - state[:, 1:2]
         return (np.arctan2(np.hypot(dx, dy), self.heights),

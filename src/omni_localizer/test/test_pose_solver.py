@@ -252,3 +252,36 @@ def test_singular_information_in_one_frame_does_not_fail_the_batch():
     batch = solver.solve_batch(BeaconObservations(omega, alpha, cov, np.ones(omega.shape, bool)))
     assert batch.ok.tolist() == [True, False, True]
     assert batch.reason[1] in (ps.UNDERDETERMINED, ps.UNCERTAIN)
+
+
+def test_a_lens_off_base_link_gives_base_link_poses_and_the_lever_arms_covariance():
+    model = lens_model()
+    offset = np.array([0.06, -0.04])
+    poses = grid_poses(seed=5, count=120)
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    lens_poses = poses + np.stack([c * offset[0] - s * offset[1],
+                                   s * offset[0] + c * offset[1], np.zeros_like(c)], axis=-1)
+    pixels = render_pixels(model, lens_poses)
+    cov = isotropic_cov(len(poses), 2, 0.4)
+    mounted = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT, lens_offset=offset)
+    result = mounted.solve_pixels(model, pixels, cov)
+    assert_poses_match(result, poses, 1e-6, 1e-6)
+    # the lens's covariance carried to base_link through the heading's lever arm
+    at_lens = ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT).solve_pixels(model, pixels, cov)
+    assert_poses_match(at_lens, lens_poses, 1e-6, 1e-6)
+    for k in range(len(poses)):
+        jacobian = np.eye(3)
+        jacobian[0, 2] = s[k] * offset[0] + c[k] * offset[1]
+        jacobian[1, 2] = -c[k] * offset[0] + s[k] * offset[1]
+        np.testing.assert_allclose(result.cov[k], jacobian @ at_lens.cov[k] @ jacobian.T,
+                                   rtol=1e-6, atol=1e-14)
+    # predict_angles sees the beacons from the lens too
+    omega, alpha = mounted.predict_angles(poses[:, 0], poses[:, 1], poses[:, 2])
+    exact = observe_pixels(model, pixels, cov)
+    np.testing.assert_allclose(omega, exact.omega, atol=1e-9)
+    np.testing.assert_allclose(wrap_angle(alpha - exact.alpha), 0.0, atol=1e-9)
+    # the single-frame path agrees
+    single = mounted.solve_pixels_frame(model, pixels[3], cov[3])
+    assert single.ok and abs(single.x - poses[3, 0]) < 1e-6 and abs(single.y - poses[3, 1]) < 1e-6
+    with pytest.raises(ValueError, match='lens_offset'):
+        ps.PoseSolver(PAPER_BEACONS, LENS_HEIGHT, lens_offset=(float('nan'), 0.0))

@@ -34,7 +34,8 @@ import yaml
 from omni_sim.lens_families import STRESS_LENS, lens_from_dict
 from omni_sim.renderer import Renderer
 from omni_sim.scene import Scene, SceneError, default_scene_path, load_scene
-from omni_sim.trajectories import EXPERIMENTS, Trajectory, figure_eight, mirrored
+from omni_sim.trajectories import (EXPERIMENTS, Trajectory, figure_eight, mirrored,
+                                   mounting_drive)
 from omni_common.ground_truth import (BEACON_PIXELS_TOPIC, IMAGE_TOPIC, POSE_TOPIC,
                                       WAYPOINT_TOPIC, beacon_pixels_message, pose_message)
 from omni_common.plain_data import to_plain
@@ -297,10 +298,67 @@ def _integrity_plans(base):
     return plans
 
 
+# ------------------------------------------------------------------------------ mounting bags
+# A robot whose lens is off the rotation axis and tilted (issue 17), each mounting with a
+# calibration drive (a turn in place and a straight line under the beacons: what
+# calibrate_mounting needs) and an evaluation run of paper experiment 1 (against `experiment1`,
+# the same path with the ideal mounting). Tilts of 1-3 deg, offsets of 2-8 cm.
+MOUNTINGS = {
+    'mounting_a': {'offset': [0.05, -0.03], 'roll_deg': 1.5, 'pitch_deg': -2.0,
+                   'image_yaw_deg': 0.6},
+    'mounting_b': {'offset': [-0.02, 0.07], 'roll_deg': -0.8, 'pitch_deg': 0.7,
+                   'image_yaw_deg': -1.5},
+}
+MOUNTING_DRIVE = dict(start=(0.35, 1.0), heading_deg=0.0, turn_deg=360.0, line=1.8)
+
+
+def mounting_truth(mounting):
+    """Return a scene's mounting section as the graph's parameters (omni_common.mounting's)."""
+    return {'lens_offset_x': mounting['offset'][0], 'lens_offset_y': mounting['offset'][1],
+            'lens_roll_deg': mounting['roll_deg'], 'lens_pitch_deg': mounting['pitch_deg'],
+            'image_yaw_deg': mounting['image_yaw_deg']}
+
+
+def _mounted_scene(base, run, mounting):
+    data = _seeded_scene(base, run)
+    data['mounting'] = copy.deepcopy(MOUNTINGS[mounting])
+    return data
+
+
+def _plan_mounting_drive(name, base, mounting):
+    trajectory = Trajectory(mounting_drive(**MOUNTING_DRIVE), stop_at_waypoints=True)
+    return BagPlan(name, 'mounting calibration drive (lens %s): a full turn in place, then %g m '
+                   'straight ahead' % (mounting, MOUNTING_DRIVE['line']),
+                   Scene(_mounted_scene(base, name, mounting)), trajectory,
+                   list(range(trajectory.frame_count)),
+                   extra_truth={'mounting': mounting_truth(MOUNTINGS[mounting])})
+
+
+def _plan_mounting_eval(name, base, mounting):
+    trajectory = Trajectory(EXPERIMENTS['experiment1'])
+    return BagPlan(name, 'paper experiment 1 with lens %s (offset and tilted)' % mounting,
+                   Scene(_mounted_scene(base, name, mounting)), trajectory,
+                   list(range(trajectory.frame_count)),
+                   extra_truth={'mounting': mounting_truth(MOUNTINGS[mounting])})
+
+
+def _mounting_plans(base):
+    plans = {}
+    for mounting in MOUNTINGS:
+        drive, evaluation = mounting + '_drive', mounting + '_experiment1'
+        plans[drive] = lambda d=drive, m=mounting: _plan_mounting_drive(d, base, m)
+        plans[evaluation] = lambda e=evaluation, m=mounting: _plan_mounting_eval(e, base, m)
+    return plans
+
+
+MOUNTING_BAGS = tuple(name for mounting in MOUNTINGS
+                      for name in (mounting + '_drive', mounting + '_experiment1'))
+
+
 COMMITTED = ('calibration', 'experiment1_waypoints', 'stress_occlusion_short')
 FULL = ('calibration_full', 'experiment1', 'experiment2', 'experiment1_mirrored',
         'experiment2_mirrored', 'stress_occlusion', 'stress_decoy', 'stress_fast_blur',
-        'stress_lighting', 'stress_dropped_frames')
+        'stress_lighting', 'stress_dropped_frames') + MOUNTING_BAGS
 # Rendered on demand only (not by --warm-cache): the integrity stress bags and their lens's
 # calibration images.
 INTEGRITY = tuple(SPEED_CLASSES) + ('integrity_noise', 'integrity_poster_lights',
@@ -460,6 +518,7 @@ def generate_bag(name, path, scene_path=None, progress=True):
         return write_calibration_bag(path, model, CALIBRATION_VIEWS[name], progress)
     plans = _trajectory_plans(base)
     plans.update(_integrity_plans(base))
+    plans.update(_mounting_plans(base))
     if name not in plans:
         raise LibraryError('unknown bag %r; known: %s' % (name, ', '.join(bag_names())))
     return write_trajectory_bag(path, plans[name](), progress)

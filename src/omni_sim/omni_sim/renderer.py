@@ -2,9 +2,11 @@
 Vectorised fisheye renderer of a Scene: the upward lens on the robot, looking at the ceiling.
 
 Per-pixel rays in base_link are computed once from the scene's true lens (omni_calib
-FisheyeModel.pixel_to_ray + optical_to_base). A horizontal plane at height h above the lens is hit
-at a base-frame offset h * (ray_x, ray_y) / ray_z, so ceiling, fixture and occluder hits need no
-per-frame ray casting: only a rotation by the robot's yaw. Walls and floor are intersected
+FisheyeModel.pixel_to_ray + optical_to_base) turned by the lens's mounting (tilt and image yaw);
+they start at the lens centre, which the mounting may set off base_link's origin. A horizontal
+plane at height h above the lens is hit at a base-frame offset h * (ray_x, ray_y) / ray_z, so
+ceiling, fixture and occluder hits need no per-frame ray casting: only a rotation by the robot's
+yaw. Walls and floor are intersected
 analytically. Small objects (beacons, decoys, fixtures, panels, occluders) are drawn only inside
 their projected bounding window with analytic edge coverage (signed distance to the edge in
 pixels -> a one-pixel soft ramp), which anti-aliases them without supersampling.
@@ -16,6 +18,7 @@ import math
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from omni_calib.fisheye_model import base_to_optical, optical_to_base
 
@@ -63,10 +66,19 @@ class Renderer:
         safe = np.where(radius_px > 0, radius_px, 1.0)
         clipped_pixels = np.stack([model.cx + (u_grid - model.cx) * clipped / safe,
                                    model.cy + (v_grid - model.cy) * clipped / safe], axis=-1)
-        rays = optical_to_base(model.pixel_to_ray(clipped_pixels))
+        lens_rays = optical_to_base(model.pixel_to_ray(clipped_pixels))
+        # the lens's incidence angle (the lens's own properties: pixel size, vignetting)
+        omega = np.arccos(np.clip(lens_rays[..., 2], -1.0, 1.0))
+        # The mounting, built here on its own (scipy's extrinsic z-x-y Euler angles: image yaw
+        # about the lens axis, then roll about base x, then pitch about base y) so the bags'
+        # truth does not come from the product's omni_common.mounting.
+        self.mount_rotation = Rotation.from_euler(
+            'zxy', [scene.image_yaw_deg, scene.lens_tilt_deg[0], scene.lens_tilt_deg[1]],
+            degrees=True).as_matrix()                      # base_from_lens
+        self.mount_offset = np.array([scene.lens_offset[0], scene.lens_offset[1], 0.0])
+        rays = lens_rays @ self.mount_rotation.T
         rays[~self.field] = (0.0, 0.0, -1.0)
         self.rays = rays                                   # (H, W, 3) float64 base_link
-        omega = np.arccos(np.clip(rays[..., 2], -1.0, 1.0))
 
         # Angular size of one pixel: radial d(omega)/dr
         # and tangential sin(omega)/r, geometric mean.
@@ -119,13 +131,18 @@ class Renderer:
             - scene.lens_height
 
     # ---------------------------------------------------------------- geometry helpers
-    def _lens(self, x, y):
-        return np.array([x, y, self.scene.lens_height])
+    def _lens(self, x, y, yaw):
+        """Return the lens centre in map for the robot at (x, y, yaw)."""
+        return np.array([x, y, self.scene.lens_height]) + _rotation(yaw) @ self.mount_offset
+
+    def _lens_optical(self, base_vectors):
+        """(N, 3) base_link vectors -> the lens's optical frame (through the mounting)."""
+        return base_to_optical(np.asarray(base_vectors, dtype=float) @ self.mount_rotation)
 
     def _to_pixels(self, points_map, x, y, yaw):
         """(N, 3) map points -> (N, 2) pixels and (N,) incidence angles."""
-        rel = (np.asarray(points_map, dtype=float) - self._lens(x, y)) @ _rotation(yaw)
-        optical = base_to_optical(rel)
+        rel = (np.asarray(points_map, dtype=float) - self._lens(x, y, yaw)) @ _rotation(yaw)
+        optical = self._lens_optical(rel)
         omega = np.arctan2(np.hypot(optical[:, 0], optical[:, 1]), optical[:, 2])
         return self.model.ray_to_pixel(optical), omega
 
@@ -144,7 +161,7 @@ class Renderer:
 
     def sphere_view(self, centre, radius, x, y, yaw):
         """Base-frame unit direction to a sphere's centre and its angular radius."""
-        rel = (np.asarray(centre, dtype=float) - self._lens(x, y)) @ _rotation(yaw)
+        rel = (np.asarray(centre, dtype=float) - self._lens(x, y, yaw)) @ _rotation(yaw)
         distance = np.linalg.norm(rel)
         return rel / distance, math.asin(min(radius / distance, 1.0))
 
@@ -160,6 +177,7 @@ class Renderer:
     # ---------------------------------------------------------------- drawing
     def _background(self, x, y, yaw):
         scene = self.scene
+        x, y = self._lens(x, y, yaw)[:2]          # the rays start at the lens centre
         c, s = np.float32(math.cos(yaw)), np.float32(math.sin(yaw))
         ox, oy = self._ceiling_ox, self._ceiling_oy
         map_x = c * ox
@@ -267,7 +285,7 @@ class Renderer:
 
     def _draw_spheres(self, image, x, y, yaw):
         scene = self.scene
-        lens = self._lens(x, y)
+        lens = self._lens(x, y, yaw)
         spheres = sorted(scene.beacons + scene.decoys,
                          key=lambda sph: -np.linalg.norm(sph.position - lens))  # far first
         for sphere in spheres:
@@ -301,7 +319,9 @@ class Renderer:
             window = self._window(boundary, x, y, yaw)
             if window is None:
                 continue
-            rel = (np.array([centre[0] - x, centre[1] - y, 0.0]) @ _rotation(yaw))[:2]
+            lens = self._lens(x, y, yaw)
+            rel = (np.array([centre[0] - lens[0], centre[1] - lens[1], 0.0])
+                   @ _rotation(yaw))[:2]
             offset = rise * self.plane_offset[window]
             distance = np.hypot(offset[..., 0] - rel[0], offset[..., 1] - rel[1]) - occluder.radius
             coverage = np.clip(0.5 - distance / (rise * self.plane_footprint[window]), 0.0, 1.0)
@@ -382,16 +402,17 @@ class Renderer:
         """
         scene = self.scene
         out = np.full((len(scene.beacons), 3), np.nan)
-        lens = self._lens(pose_x, pose_y)
+        lens = self._lens(pose_x, pose_y, yaw)
         rotation = _rotation(yaw)
         for i, beacon in enumerate(scene.beacons):
             direction, alpha = self.sphere_view(beacon.position, beacon.radius,
                                                 pose_x, pose_y, yaw)
-            optical = base_to_optical(direction[None, :])
-            if math.acos(max(-1.0, min(1.0, direction[2]))) <= self.model.max_incidence:
+            optical = self._lens_optical(direction[None, :])
+            if math.acos(max(-1.0, min(1.0, optical[0, 2]))) <= self.model.max_incidence:
                 out[i, :2] = self.model.ray_to_pixel(optical)[0]
             samples = self._cone_directions(direction, alpha, self._cone)
-            visible = np.arccos(np.clip(samples[:, 2], -1, 1)) <= self.model.max_incidence
+            visible = np.arccos(np.clip(self._lens_optical(samples)[:, 2], -1, 1)) \
+                <= self.model.max_incidence
             samples_map = samples @ rotation.T
             for occluder in scene.occluders:
                 centre = occluder.position_at(t)

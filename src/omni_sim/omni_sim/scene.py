@@ -117,8 +117,9 @@ def _colour(data, key, where):
 
 
 _KNOWN_KEYS = {
-    'scene': {'camera', 'lens_height', 'room', 'ceiling', 'beacons', 'decoys', 'occluders',
-              'sensor'},
+    'scene': {'camera', 'lens_height', 'mounting', 'room', 'ceiling', 'beacons', 'decoys',
+              'occluders', 'sensor'},
+    'mounting': {'offset', 'roll_deg', 'pitch_deg', 'image_yaw_deg'},
     'room': {'x_range', 'y_range', 'ceiling_height', 'wall_colour', 'skirting_colour',
              'skirting_height', 'floor_colour'},
     'ceiling': {'tile_size', 'tile_offset', 'tile_colour', 'grout_colour', 'grout_width',
@@ -144,7 +145,7 @@ class Scene:
         if not isinstance(data, dict):
             raise SceneError('scene must be a mapping at the top level')
         _reject_unknown(data, 'scene')
-        for section in ('room', 'ceiling', 'sensor'):
+        for section in ('room', 'ceiling', 'sensor', 'mounting'):
             if isinstance(data.get(section), dict):
                 _reject_unknown(data[section], section)
         self._data = copy.deepcopy(data)
@@ -153,6 +154,19 @@ class Scene:
         except ValueError as exc:
             raise SceneError('scene.camera: %s' % exc) from None
         self.lens_height = _number(data, 'lens_height', 'scene', 0.0, 10.0)
+        # How the lens sits on the robot (omni_common.mounting's convention): offset (x, y) of the
+        # lens centre in base_link, m; tilt of the optical axis about base x (roll) and y
+        # (pitch) and the image's turn about it, deg. Absent: centred and vertical.
+        mounting = data.get('mounting') or {}
+        if not isinstance(mounting, dict):
+            raise SceneError('scene.mounting must be a mapping')
+        self.lens_offset = (_vector(mounting, 'offset', 'mounting', 2, -2.0, 2.0)
+                            if 'offset' in mounting else np.zeros(2))
+        self.lens_tilt_deg = tuple(
+            _number(mounting, key, 'mounting', -30.0, 30.0) if key in mounting else 0.0
+            for key in ('roll_deg', 'pitch_deg'))
+        self.image_yaw_deg = (_number(mounting, 'image_yaw_deg', 'mounting', -180.0, 180.0)
+                              if 'image_yaw_deg' in mounting else 0.0)
 
         room = _mapping(data, 'room', 'scene')
         self.x_range = _vector(room, 'x_range', 'room', 2)

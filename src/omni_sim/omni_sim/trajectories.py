@@ -43,11 +43,15 @@ class Trajectory:
     Smooth path through waypoints [(x, y, heading_deg), ...].
 
     ``speed`` (m/s) and ``max_yaw_rate`` (rad/s) set each leg's duration; the robot holds still
-    for ``lead_in`` s before the first waypoint and ``lead_out`` s after the last.
+    for ``lead_in`` s before the first waypoint and ``lead_out`` s after the last. With
+    ``stop_at_waypoints`` the robot comes to rest at every waypoint and each leg is its own
+    clamped spline: a leg between two waypoints at the same place is a turn in place, a leg
+    between two of the same heading a straight line (what a mounting calibration drives); the
+    headings are then taken as written, so 0 -> 360 deg is one full turn.
     """
 
     def __init__(self, waypoints, speed=0.3, max_yaw_rate=0.6, rate_hz=10.0, lead_in=1.0,
-                 lead_out=1.0):
+                 lead_out=1.0, stop_at_waypoints=False):
         table = np.asarray(waypoints, dtype=float)
         if table.ndim != 2 or table.shape[1] != 3 or len(table) < 2 \
                 or not np.all(np.isfinite(table)):
@@ -57,8 +61,11 @@ class Trajectory:
         self.waypoints = table
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
-        # Shortest turn between consecutive table headings.
-        self._yaw_knots = np.unwrap(np.radians(table[:, 2]))
+        # Shortest turn between consecutive table headings; stopping at each, the headings as
+        # written (0 -> 360 is a full turn in place).
+        self._yaw_knots = np.radians(table[:, 2])
+        if not stop_at_waypoints:
+            self._yaw_knots = np.unwrap(self._yaw_knots)
         legs = np.hypot(np.diff(table[:, 0]), np.diff(table[:, 1]))
         turns = np.abs(np.diff(self._yaw_knots))
         # A clamped spline peaks above the mean leg speed; 1.3 keeps the peak near `speed`.
@@ -69,8 +76,14 @@ class Trajectory:
         self.frame_count = int(self.waypoint_frames[-1] + round(lead_out * self.rate_hz) + 1)
         knot_times = self.waypoint_frames * self.dt
         self._t0, self._t1 = knot_times[0], knot_times[-1]
-        self._splines = [CubicSpline(knot_times, values, bc_type='clamped')
-                         for values in (table[:, 0], table[:, 1], self._yaw_knots)]
+        self._knot_times = knot_times
+        columns = (table[:, 0], table[:, 1], self._yaw_knots)
+        if stop_at_waypoints:
+            self._legs = [[CubicSpline(knot_times[i:i + 2], values[i:i + 2], bc_type='clamped')
+                           for values in columns] for i in range(len(table) - 1)]
+        else:
+            self._legs = [[CubicSpline(knot_times, values, bc_type='clamped')
+                           for values in columns]]
 
     @property
     def duration(self):
@@ -84,8 +97,14 @@ class Trajectory:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         moving = (t > self._t0) & (t < self._t1)
         clamped = np.clip(t, self._t0, self._t1)
-        position = [spline(clamped) for spline in self._splines]
-        rates = [np.where(moving, spline(clamped, 1), 0.0) for spline in self._splines]
+        leg = np.clip(np.searchsorted(self._knot_times, clamped, side='right') - 1, 0,
+                      len(self._legs) - 1)
+        position, rates = np.zeros((3, t.size)), np.zeros((3, t.size))
+        for index, splines in enumerate(self._legs):
+            mine = leg == index
+            for axis, spline in enumerate(splines):
+                position[axis, mine] = spline(clamped[mine])
+                rates[axis, mine] = np.where(moving[mine], spline(clamped[mine], 1), 0.0)
         return TrajectorySample(t, position[0], position[1], position[2], *rates)
 
     def waypoint_headings(self):
@@ -108,3 +127,17 @@ def figure_eight(centre=(0.83, 1.5), half_size=(1.3, 0.8), loops=1, points_per_l
     legs = np.hypot(np.diff(x), np.diff(y))
     heading = np.degrees(turn_per_metre * np.concatenate([[0.0], np.cumsum(legs)]))
     return tuple((float(a), float(b), float(c)) for a, b, c in zip(x, y, heading))
+
+
+def mounting_drive(start=(0.83, 1.0), heading_deg=0.0, turn_deg=360.0, line=1.8):
+    """
+    Waypoints of a mounting calibration drive: a turn in place, then a straight line forward.
+
+    Drive them with ``Trajectory(..., stop_at_waypoints=True)``. The defaults stand the robot
+    between the paper's beacons, 1 m off their line, and drive parallel to it.
+    """
+    x, y = start
+    end = heading_deg + turn_deg
+    along = math.radians(end)
+    return ((x, y, heading_deg), (x, y, end),
+            (x + line * math.cos(along), y + line * math.sin(along), end))

@@ -27,6 +27,13 @@
     image_width: 800
     image_height: 800
     camera_max_incidence_deg: 92.5
+    # the lens's mounting (calibrate_mounting measures it): offset in base_link (m), the
+    # optical axis's roll/pitch and the image top's yaw from base +x (deg); 0 = centred, vertical
+    lens_offset_x: 0.0
+    lens_offset_y: 0.0
+    lens_roll_deg: 0.0
+    lens_pitch_deg: 0.0
+    image_yaw_deg: 0.0
     geometry_pixel_sigma: 1.5
     geometry_distance_sigma: 0.05
     geometry_gate: 3.0
@@ -67,6 +74,11 @@
     beacon_names: [a, b]               # the beacon map, for the motion prediction
     beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]
     lens_height: 0.88
+    lens_offset_x: 0.0                 # the mounting (calibrate_mounting), for the prediction
+    lens_offset_y: 0.0
+    lens_roll_deg: 0.0
+    lens_pitch_deg: 0.0
+    image_yaw_deg: 0.0
     use_prediction: true               # beacons' pixels from agv/pose (and odom)
     prediction_max_age: 0.35
     prediction_sigma: 3.0
@@ -103,6 +115,11 @@
     beacon_names: [a, b]               # the beacon map, for the motion prediction
     beacon_positions: [0.0, 0.0, 2.43, 1.67, 0.0, 2.46]
     lens_height: 0.88
+    lens_offset_x: 0.0                 # the mounting (calibrate_mounting), for the prediction
+    lens_offset_y: 0.0
+    lens_roll_deg: 0.0
+    lens_pitch_deg: 0.0
+    image_yaw_deg: 0.0
     use_prediction: true               # beacons' pixels from agv/pose (and odom)
     prediction_max_age: 0.35
     prediction_sigma: 3.0

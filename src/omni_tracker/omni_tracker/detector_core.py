@@ -18,7 +18,7 @@ until then, see omni_tracker.motion_prediction).
 import math
 from collections import deque
 
-from omni_calib.camera_params import CAMERA_PARAMETERS, camera_model_from_parameters
+from omni_calib.camera_params import CAMERA_PARAMETERS, mounted_camera_from_parameters
 from omni_common.beacon_map import BEACON_MAP_PARAMETERS, beacon_map_from_parameters
 from omni_common.params import ParameterError, ParamSpec, config_from
 from omni_tracker.appearance import BeaconAppearance
@@ -56,7 +56,7 @@ def build_geometry(p, names):
     if not p.use_geometry:
         return None
     _, positions = beacon_map_from_parameters(p)
-    model = camera_model_from_parameters(p)
+    model = mounted_camera_from_parameters(p)    # the spacing test needs levelled rays
     try:
         beacon_map = BeaconMap(dict(zip(names, positions.tolist())), p.lens_height)
         return PairConsistency(model, beacon_map, p.geometry_pixel_sigma,

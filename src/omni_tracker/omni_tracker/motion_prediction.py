@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from omni_common.angles import wrap_angle
+from omni_common.mounting import Mounting
 from omni_common.params import ParamSpec
 
 # The trackers and the detector declare these.
@@ -52,9 +53,15 @@ PREDICTION_PARAMETERS = [
 ANSWERS_KEPT = 32
 
 
-def beacon_pixels(camera_model, beacons, lens_height, pose):
-    """Return the (N, 2) pixels of the (N, 3) map points ``beacons`` seen from (x, y, yaw)."""
-    x, y, yaw = pose
+def beacon_pixels(camera_model, beacons, lens_height, pose, lens_offset=(0.0, 0.0)):
+    """
+    Return the (N, 2) pixels of the (N, 3) map points ``beacons`` seen from (x, y, yaw).
+
+    The lens is at ``lens_offset`` (x, y) in base_link; ``camera_model`` maps rays in the
+    levelled optical frame (a MountedCamera for a tilted lens).
+    """
+    x, y, yaw = Mounting(lens_offset_x=lens_offset[0], lens_offset_y=lens_offset[1]).lens_pose(
+        *pose)
     beacons = np.asarray(beacons, dtype=float).reshape(-1, 3)
     dx, dy = beacons[:, 0] - x, beacons[:, 1] - y
     cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
@@ -68,8 +75,10 @@ def beacon_pixels(camera_model, beacons, lens_height, pose):
 class MotionPredictor:
     """Poses and odometry in; the robot pose and the beacons' pixels at a frame's stamp out."""
 
-    def __init__(self, camera_model, names, positions, lens_height, max_age):
+    def __init__(self, camera_model, names, positions, lens_height, max_age,
+                 lens_offset=(0.0, 0.0)):
         self.model = camera_model
+        self.lens_offset = tuple(float(v) for v in lens_offset)
         self.names = list(names)
         self.positions = np.asarray(positions, dtype=float).reshape(-1, 3)
         self.lens_height = float(lens_height)
@@ -184,8 +193,10 @@ class MotionPredictor:
         if pose is None:
             return {}
         newest = self._recent(self.poses, stamp_ns, self.through_ns)[-1][1:]
-        pixels = beacon_pixels(self.model, self.positions, self.lens_height, pose)
-        before = beacon_pixels(self.model, self.positions, self.lens_height, newest)
+        pixels = beacon_pixels(self.model, self.positions, self.lens_height, pose,
+                               self.lens_offset)
+        before = beacon_pixels(self.model, self.positions, self.lens_height, newest,
+                               self.lens_offset)
         moves = np.hypot(*(pixels - before).T)
         return {name: (float(u), float(v), float(move))
                 for name, (u, v), move in zip(self.names, pixels, moves)
@@ -281,11 +292,11 @@ def predictor_from_parameters(p):
     """Build the MotionPredictor of a node's parameters, or None when use_prediction is off."""
     if not p.use_prediction:
         return None
-    from omni_calib.camera_params import camera_model_from_parameters
+    from omni_calib.camera_params import mounted_camera_from_parameters, mounting_from_parameters
     from omni_common.beacon_map import beacon_map_from_parameters
     names, positions = beacon_map_from_parameters(p)
-    return MotionPredictor(camera_model_from_parameters(p), names, positions, p.lens_height,
-                           p.prediction_max_age)
+    return MotionPredictor(mounted_camera_from_parameters(p), names, positions, p.lens_height,
+                           p.prediction_max_age, mounting_from_parameters(p).offset)
 
 
 @dataclass(frozen=True)
