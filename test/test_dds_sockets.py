@@ -50,8 +50,8 @@ PARTICIPANTS = {'beacon_detector', 'beacon_tracker', 'localizer', 'rectifier', '
                 'image_stream', 'perception_graph', 'camera', 'debug_view'}
 # start the executables above as separate processes plus an rclpy probe in their own process
 DRIVERS = {'bag_eval', 'demo', 'closed_loop', 'throughput_bench'}
-NO_DDS = {'calibrate', 'generate_bags', 'parameter_docs', 'bench_calibration', 'compare_trackers',
-          'evaluate_tracking'}
+NO_DDS = {'calibrate', 'calibrate_mounting', 'generate_bags', 'parameter_docs',
+          'bench_calibration', 'compare_trackers', 'evaluate_tracking'}
 ANNOUNCEMENT_PERIOD = 3.0    # s, Fast DDS's participant announcement period (default)
 WINDOWS = 6                  # quiet windows tried when other programs' traffic moved the counters
 

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from omni_common.safe_files import output_problem
+
 PROGRAM = 'calibrate_mounting'
 TRUTH_FILE = 'truth.yaml'
 UNITS = {'lens_offset_x': ('m', 1000.0, 'mm'), 'lens_offset_y': ('m', 1000.0, 'mm'),
@@ -53,13 +55,9 @@ def parse_args(argv):
 
 
 def _check_output(path, force):
-    if path is None:
-        return
-    if os.path.exists(path) and not force:
-        raise UsageError('%s exists; refusing to overwrite it (use --force)' % path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise UsageError('cannot write %s: folder %s does not exist' % (path, folder))
+    problem = output_problem(path, force, '--force')
+    if problem:
+        raise UsageError(problem)
 
 
 def drive_observations(bag, values, progress=True):

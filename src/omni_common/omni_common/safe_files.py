@@ -39,6 +39,23 @@ def check_regular_file(path):
         raise SafeFileError('%s is %s, not a regular file' % (path, _kind(mode)))
 
 
+def output_problem(path, replace, option):
+    """
+    Say in one line why an output file cannot be written, or None when it can.
+
+    A file already there is kept unless ``replace`` (the tool's ``option`` says so): nothing
+    the user recorded is lost. A missing folder is named before any work is done.
+    """
+    if path is None:
+        return None
+    if os.path.exists(path) and not replace:
+        return '%s exists; not overwriting it (pass %s)' % (path, option)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        return 'cannot write %s: folder %s does not exist' % (path, folder)
+    return None
+
+
 def open_regular_file(path, max_bytes=None):
     """
     Open ``path`` for binary reading, refusing anything but a regular file of at most max_bytes.

@@ -3,8 +3,8 @@ import os
 
 import pytest
 
-from omni_common.safe_files import (MAX_YAML_DEPTH, SafeFileError, check_regular_file,
-                                    load_yaml_file, open_regular_file, parse_yaml)
+from omni_common.safe_files import (MAX_YAML_DEPTH, check_regular_file, load_yaml_file,
+                                    open_regular_file, output_problem, parse_yaml, SafeFileError)
 
 DEPTH = 25_000  # 100 kB of nesting
 
@@ -65,3 +65,15 @@ def test_missing_huge_binary_and_invalid_files(tmp_path):
     evil.write_text('a: !!python/object/apply:os.system ["true"]\n')
     with pytest.raises(SafeFileError, match='not valid YAML'):
         load_yaml_file(evil)
+
+
+def test_an_output_file_is_never_replaced_unasked(tmp_path):
+    recorded = tmp_path / 'report.json'
+    assert output_problem(None, False, '--force') is None
+    assert output_problem(str(recorded), False, '--force') is None
+    recorded.write_text('kept')
+    problem = output_problem(str(recorded), False, '--force')
+    assert 'not overwriting' in problem and '--force' in problem and '\n' not in problem
+    assert output_problem(str(recorded), True, '--force') is None
+    assert 'does not exist' in output_problem(str(tmp_path / 'no' / 'x.json'), True, '--force')
+    assert recorded.read_text() == 'kept'

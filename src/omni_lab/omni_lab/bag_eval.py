@@ -36,6 +36,7 @@ import numpy as np
 from omni_bringup.offline_graph import graph_setup
 from omni_calib.camera_params import camera_model_from_parameters
 from omni_common.beacon_map import beacon_map_from_parameters
+from omni_common.safe_files import output_problem
 from omni_lab import evaluation, fleet_eval, offline_eval
 from omni_lab.bag_truth import IMAGE_TOPIC, read_ground_truth
 
@@ -377,13 +378,9 @@ def _live_text(live):
 
 
 def _check_output(path, overwrite):
-    if path is None:
-        return
-    if os.path.exists(path) and not overwrite:
-        raise EvalError('%s exists; not overwriting it (pass --overwrite)' % path)
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise EvalError('cannot write %s: folder %s does not exist' % (path, directory))
+    problem = output_problem(path, overwrite, '--overwrite')
+    if problem:
+        raise EvalError(problem)
 
 
 def parse_args(argv):

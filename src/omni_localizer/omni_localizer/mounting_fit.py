@@ -49,7 +49,7 @@ class FitConfig:
     min_run_frames: int = 8             # shorter runs of one kind are not used
     min_turn_deg: float = 180.0         # needed in all (the offset's direction and size)
     min_line_length: float = 0.5        # m, needed in all (the image yaw)
-    min_incidence_deg: float = 3.0      # beacons closer to the zenith are not used
+    min_zenith_angle_deg: float = 3.0   # beacons closer to the zenith are not used
     outlier_sigmas: float = 5.0         # whitened residual beyond which a beacon is dropped
 
 
@@ -157,7 +157,7 @@ def _measurement_rows(observations, config):
     cov = np.asarray(observations.cov, dtype=float)
     usable = np.asarray(observations.valid, dtype=bool) & np.isfinite(omega) \
         & np.isfinite(alpha) & np.all(np.isfinite(cov), axis=(-1, -2)) \
-        & (omega >= math.radians(config.min_incidence_deg))
+        & (omega >= math.radians(config.min_zenith_angle_deg))
     frames, beacons = np.nonzero(usable)
     w, a, c = omega[usable], alpha[usable], cov[usable]
     # across the ray m(omega, alpha): e_omega = dm/domega, e_alpha = dm/dalpha / sin(omega)
