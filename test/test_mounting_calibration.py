@@ -10,6 +10,10 @@ rendered with that mounting, is localized with the written file: as accurate as 
 with an ideal mounting (means within 20%), with an honest covariance; once through the live
 graph (separate node processes, lockstep, so the parameter file reaches every node). With the
 mounting ignored, the integrity monitor must refuse the poses it cannot trust.
+
+A mounting seen through a lens of another family (double sphere) is calibrated and localized
+only with the lens `calibrate` learns from that lens's checkerboard views, and compared with the
+same path through the same lens mounted ideally.
 """
 import json
 import subprocess
@@ -20,7 +24,7 @@ import yaml
 from omni_bringup import graph
 from omni_bringup.offline_graph import graph_setup
 from omni_lab import bag_eval
-from omni_sim.bag_library import ensure_bag, MOUNTINGS
+from omni_sim.bag_library import ensure_bag, MOUNTING_BASELINES, MOUNTING_LENSES, MOUNTINGS
 from omni_testing.processes import find_executable
 
 TARGETS = {'lens_offset_x': 0.005, 'lens_offset_y': 0.005, 'lens_roll_deg': 0.05,
@@ -35,14 +39,31 @@ def _calibrate(bag, out, *extra):
 
 
 @pytest.fixture(scope='module')
-def calibrations(tmp_path_factory):
+def lens_file(tmp_path_factory):
+    """The double sphere lens as `calibrate` learns it from its checkerboards (no truth)."""
+    out = tmp_path_factory.mktemp('lens') / 'lens.yaml'
+    command = [find_executable('omni_calib', 'calibrate'), '--bag',
+               ensure_bag('calibration_integrity', progress=False), '--out', str(out),
+               '--no-progress', '--quick']
+    result = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return out
+
+
+def _lens_arguments(mounting, lens_file):
+    return ['--calibration', str(lens_file)] if mounting in MOUNTING_LENSES else []
+
+
+@pytest.fixture(scope='module')
+def calibrations(tmp_path_factory, lens_file):
     folder = tmp_path_factory.mktemp('mounting')
     runs = {}
     for mounting in MOUNTINGS:
         out = folder / ('%s.yaml' % mounting)
         report, plot = folder / ('%s.json' % mounting), folder / ('%s.png' % mounting)
         result = _calibrate(ensure_bag(mounting + '_drive', progress=False), out,
-                            '--json', str(report), '--plot', str(plot))
+                            '--json', str(report), '--plot', str(plot),
+                            *_lens_arguments(mounting, lens_file))
         assert result.returncode == 0, result.stdout + result.stderr
         runs[mounting] = {'out': out, 'plot': plot, 'stdout': result.stdout,
                           'report': json.loads(report.read_text())}
@@ -57,9 +78,15 @@ def _offline(bag, values):
 
 
 @pytest.fixture(scope='module')
-def ideal_experiment1():
-    _, _, values = graph_setup()
-    return _offline(ensure_bag('experiment1', progress=False), values)
+def ideal_mountings(lens_file):
+    """Each mounting's evaluation path with an ideal mounting through its lens, offline."""
+    summaries = {}
+    for mounting, baseline in MOUNTING_BASELINES.items():
+        if baseline not in summaries:
+            calibration = str(lens_file) if mounting in MOUNTING_LENSES else None
+            _, _, values = graph_setup(None, calibration)
+            summaries[baseline] = _offline(ensure_bag(baseline, progress=False), values)
+    return {mounting: summaries[baseline] for mounting, baseline in MOUNTING_BASELINES.items()}
 
 
 @pytest.mark.parametrize('mounting', list(MOUNTINGS))
@@ -93,6 +120,10 @@ def test_the_written_file_is_the_graphs_own_with_the_mounting_set(calibrations):
     for name, value in default['/**']['ros__parameters'].items():
         if name not in MOUNTING_NAMES:
             assert parameters[name] == value
+    # the lens the drive was tracked with goes in too: the file is what the graph runs with
+    for mounting in MOUNTING_LENSES:
+        written = yaml.safe_load(calibrations[mounting]['out'].read_text())
+        assert written['/**']['ros__parameters']['calibration_file'].endswith('lens.yaml')
     # nothing recorded is overwritten without --force
     before = run['out'].read_text()
     again = _calibrate(ensure_bag('mounting_a_drive', progress=False), run['out'])
@@ -122,13 +153,13 @@ def _assert_as_accurate_as_ideal(summary, ideal, label):
 
 @pytest.mark.parametrize('mounting', list(MOUNTINGS))
 def test_the_evaluation_path_with_the_estimate_is_as_accurate_as_an_ideal_mounting(
-        calibrations, ideal_experiment1, mounting):
+        calibrations, ideal_mountings, mounting):
     bag = ensure_bag(mounting + '_experiment1', progress=False)
     _, _, values = graph_setup(str(calibrations[mounting]['out']))
-    _assert_as_accurate_as_ideal(_offline(bag, values), ideal_experiment1, mounting)
+    _assert_as_accurate_as_ideal(_offline(bag, values), ideal_mountings[mounting], mounting)
 
 
-def test_the_live_graph_loads_the_estimate_from_the_written_file(calibrations, ideal_experiment1,
+def test_the_live_graph_loads_the_estimate_from_the_written_file(calibrations, ideal_mountings,
                                                                  tmp_path):
     bag = ensure_bag('mounting_a_experiment1', progress=False)
     out = tmp_path / 'live.json'
@@ -139,7 +170,7 @@ def test_the_live_graph_loads_the_estimate_from_the_written_file(calibrations, i
     assert result.returncode == 0, result.stdout + result.stderr
     summary = json.loads(out.read_text())
     assert summary['mode'] == 'live graph, lockstep' and summary['lockstep_timeouts'] == 0
-    _assert_as_accurate_as_ideal(summary, ideal_experiment1, 'live mounting_a')
+    _assert_as_accurate_as_ideal(summary, ideal_mountings['mounting_a'], 'live mounting_a')
 
 
 def test_with_the_mounting_ignored_the_monitor_refuses_the_poses():

@@ -10,7 +10,8 @@ cores (omni_bringup.offline_graph, the parameters of --params) track the beacons
 bag, and omni_localizer.mounting_fit finds the mounting that explains the beacons' apparent
 motion by one rigid robot motion. The estimate and its standard deviations are printed, and
 --out gets the parameter file of --params (the graph's default when not given) with the five
-mounting parameters set in its /** section: the file the graph runs with
+mounting parameters (and --calibration's file as calibration_file) set in its /** section:
+the file the graph runs with
 (``ros2 launch omni_bringup omni_graph.launch.py params_file:=robot.yaml``).
 
 With the simulator's truth beside the bag (truth.yaml with a mounting) the error of each
@@ -64,9 +65,11 @@ def drive_observations(bag, values, progress=True):
     """
     Track the beacons through the bag with the graph's cores.
 
-    Returns the frames' stamps (F,) ns and their BeaconObservations (F, N) through the bare
-    lens (the mounting is what is sought), with the localizer's own blob correction, blur terms
-    and calibration error in the covariance.
+    Returns the frames' stamps (F,) ns, their BeaconObservations (F, N) through the bare lens
+    (the mounting is what is sought), with the localizer's own blob correction, blur terms and
+    calibration error in the covariance, and ``shared(frames, beacons)``: the localizer's
+    camera-model error shared between any of those beacon images (mounting_fit's
+    ``shared_pixel_cov``).
     """
     from omni_bringup.offline_graph import run_bag
     from omni_calib.camera_params import camera_model_from_parameters
@@ -83,8 +86,12 @@ def drive_observations(bag, values, progress=True):
     pixel_cov = np.stack([m[1] for m in measured])
     usable = np.stack([m[3] for m in measured])
     model = camera_model_from_parameters(values.localizer)
-    return stamps, observe_pixels(model, centres, pixel_cov, usable,
+    observations = observe_pixels(model, centres, pixel_cov, usable,
                                   values.localizer.pixel_sigma_floor)
+
+    def shared(frame_rows, beacon_rows):
+        return offline.localizer.calibration_error.joint(centres[frame_rows, beacon_rows])
+    return stamps, observations, shared
 
 
 def truth_mounting(bag):
@@ -135,8 +142,13 @@ def pose_errors(stamps, observations, truth_poses, positions, lens_height, mount
             'mean_heading_deg': float(heading.mean())}
 
 
-def write_params(path, params_file, mounting, fit, bag):
-    """Write ``params_file`` with the mounting set in its /** section."""
+def write_params(path, params_file, mounting, fit, bag, calibration=None):
+    """
+    Write ``params_file`` with the mounting set in its /** section.
+
+    The camera calibration the drive was tracked with goes in too (``calibration_file``): the
+    mounting was measured through it, so the written file is the one the graph runs with.
+    """
     import yaml
     from omni_common.safe_files import SafeFileError, load_yaml_file
     try:
@@ -152,6 +164,8 @@ def write_params(path, params_file, mounting, fit, bag):
                          % params_file)
     parameters = section.setdefault('ros__parameters', {})
     parameters.update(mounting.to_parameters())
+    if calibration:
+        parameters['calibration_file'] = os.path.abspath(calibration)
     lines = ['# %s from %s on %s (estimate +- std):' % (PROGRAM, params_file, bag)]
     for name, value in mounting.to_parameters().items():
         lines.append('#   %s = %.6g +- %.2g' % (name, value, fit.std[name]))
@@ -211,10 +225,12 @@ def run(args):
         _check_output(path, args.force)
     params_file = args.params or graph.default_params_file()
     _, _, values = graph_setup(params_file, args.calibration)
-    stamps, observations = drive_observations(args.bag, values, progress=not args.quiet)
+    stamps, observations, shared = drive_observations(args.bag, values,
+                                                      progress=not args.quiet)
     _, positions = beacon_map_from_parameters(values.localizer)
     lens_height = values.localizer.lens_height
-    fit = fit_mounting(stamps * 1e-9, observations, positions, lens_height)
+    fit = fit_mounting(stamps * 1e-9, observations, positions, lens_height,
+                       shared_pixel_cov=shared)
     report = {'bag': str(args.bag), 'params': params_file, 'out': args.out}
     report.update(fit.summary())
     print('%s: %d frames (%.0f deg turning in place, %.2f m straight), %d beacon directions, '
@@ -242,7 +258,7 @@ def run(args):
                 print('  drive localized, %s: mean %.1f mm, max %.1f mm, heading %.3f deg'
                       % (key.replace('_', ' '), 1000 * errors_of['mean_m'],
                          1000 * errors_of['max_m'], errors_of['mean_heading_deg']))
-    write_params(args.out, params_file, fit.mounting, fit, args.bag)
+    write_params(args.out, params_file, fit.mounting, fit, args.bag, args.calibration)
     print('%s: wrote %s' % (PROGRAM, args.out))
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:

@@ -11,8 +11,10 @@ cannot tell from the direction of the offset).
 The bundle adjustment has the mounting (offset x, y; roll, pitch; image yaw), per turn the
 base point, per line its start point and heading, and per frame the heading (turn) or the
 distance along the line; its residuals are the beacon directions in the lens frame (unit rays,
-two components across each measured ray), each whitened by its own measurement covariance.
-The standard deviations come from the information matrix, scaled up by the fit's chi-square
+two components across each measured ray), each whitened by its own measurement covariance;
+the last fit, given the camera model's error shared between beacon images, whitens them all
+jointly (a lens misfit repeats in every frame imaging a beacon at that radius, and weighed as
+independent it pulled the estimate several of its sigmas off). The standard deviations come from the information matrix, scaled up by the fit's chi-square
 per degree of freedom when the residuals are larger than the tracks' covariance says.
 
 Which frames turn and which drive straight is read from the per-frame poses the solver gives
@@ -23,6 +25,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
@@ -175,7 +178,7 @@ def _measurement_rows(observations, config):
     whitening[:, 1, 0] = -l10 / (l00 * l11)
     whitening[:, 1, 1] = 1.0 / l11
     good = np.all(np.isfinite(whitening), axis=(1, 2))
-    return frames[good], beacons[good], basis[good], whitening[good]
+    return frames[good], beacons[good], basis[good], whitening[good], scale[good]
 
 
 class _Problem:
@@ -184,7 +187,8 @@ class _Problem:
     def __init__(self, segments, rows, positions, lens_height):
         self.positions = np.asarray(positions, dtype=float)
         self.lens_height = float(lens_height)
-        self.frames, self.beacons, self.basis, self.whitening = rows
+        self.frames, self.beacons, self.basis, self.whitening, self.scale = rows
+        self.full_whitening = None     # (2M, 2M) when the rows' errors are correlated
         self.segments = segments
         # column layout: mounting, then each segment's own, then one per frame of a segment
         self.segment_column, column = [], _MOUNTING_SIZE
@@ -206,6 +210,7 @@ class _Problem:
         """Use only the measurement rows ``keep`` (M,) from now on."""
         self.frames, self.beacons = self.frames[keep], self.beacons[keep]
         self.basis, self.whitening = self.basis[keep], self.whitening[keep]
+        self.scale, self.full_whitening = self.scale[keep], None
         self.row_frame_column = np.array([self.frame_column[int(f)] for f in self.frames],
                                          dtype=int)
         self.row_segment = np.array([self.frame_segment[int(f)] for f in self.frames],
@@ -273,6 +278,31 @@ class _Problem:
 
     def residuals(self, x):
         """Return the whitened residuals, two per measurement, at the unknowns ``x``."""
+        across = self.across(x)
+        if self.full_whitening is not None:
+            return self.full_whitening @ across.ravel()
+        return np.einsum('mij,mj->mi', self.whitening, across).ravel()
+
+    def correlate(self, observations, shared_pixel_cov):
+        """
+        Whiten all rows jointly: their own covariance plus what the camera model's error shares.
+
+        ``shared_pixel_cov(frames, beacons)`` gives the (M, M, 2, 2) pixel covariance between
+        the rows' beacon images; its diagonal blocks are in each row's own covariance already.
+        """
+        rows = len(self.frames)
+        jacobian = np.asarray(observations.jacobian, dtype=float)[self.frames, self.beacons]
+        jacobian = jacobian * self.scale[:, :, None]          # into the residual's components
+        shared = np.einsum('iak,ijkl,jbl->ijab', jacobian,
+                           shared_pixel_cov(self.frames, self.beacons), jacobian)
+        shared[np.arange(rows), np.arange(rows)] = np.linalg.inv(
+            np.swapaxes(self.whitening, 1, 2) @ self.whitening)
+        covariance = shared.transpose(0, 2, 1, 3).reshape(2 * rows, 2 * rows)
+        factor = np.linalg.cholesky(0.5 * (covariance + covariance.T))
+        self.full_whitening = solve_triangular(factor, np.eye(2 * rows), lower=True)
+
+    def across(self, x):
+        """Return the measured rays' angles off the predicted ones (M, 2), rad."""
         mounting = self.mounting(x)
         base_x, base_y, yaw = self.base_poses(x)
         lens_x, lens_y, _ = mounting.lens_pose(base_x, base_y, yaw)
@@ -284,8 +314,32 @@ class _Problem:
                            axis=-1)
         in_lens = in_base @ mounting.rotation()            # base_from_lens^T, row-wise
         in_lens /= np.linalg.norm(in_lens, axis=1, keepdims=True)
-        across = np.einsum('mij,mj->mi', self.basis, in_lens)
-        return np.einsum('mij,mj->mi', self.whitening, across).ravel()
+        return np.einsum('mij,mj->mi', self.basis, in_lens)
+
+    def jacobian(self, x, step=1e-6):
+        """
+        Return the whitened residuals' Jacobian at ``x``, by central differences.
+
+        Each row depends on one per-frame unknown, so all of those move at once; the few shared
+        unknowns (mounting, segments) one at a time: 2 * (shared + 1) evaluations.
+        """
+        rows = len(self.frames)
+        raw = np.zeros((2 * rows, self.size))
+        shared = min(self.frame_column.values(), default=self.size)
+        for column in range(shared):
+            ahead, behind = x.copy(), x.copy()
+            ahead[column] += step
+            behind[column] -= step
+            raw[:, column] = (self.across(ahead) - self.across(behind)).ravel() / (2 * step)
+        ahead, behind = x.copy(), x.copy()
+        ahead[shared:] += step
+        behind[shared:] -= step
+        change = (self.across(ahead) - self.across(behind)) / (2 * step)
+        raw[np.arange(2 * rows), np.repeat(self.row_frame_column, 2)] = change.ravel()
+        if self.full_whitening is not None:
+            return self.full_whitening @ raw
+        blocks = raw.reshape(rows, 2, self.size)
+        return np.einsum('mij,mjk->mik', self.whitening, blocks).reshape(2 * rows, self.size)
 
     def sparsity(self):
         rows = len(self.frames)
@@ -301,18 +355,26 @@ class _Problem:
 
 
 def _least_squares(problem, start, **robust):
-    return least_squares(problem.residuals, start, jac_sparsity=problem.sparsity(),
-                         method='trf', x_scale='jac', xtol=1e-12, ftol=1e-12, gtol=1e-10,
-                         max_nfev=200, **robust)
+    if problem.full_whitening is None:
+        jacobian = {'jac_sparsity': problem.sparsity()}
+    else:           # jointly whitened rows depend on every unknown: a dense Jacobian
+        jacobian = {'jac': problem.jacobian}
+    return least_squares(problem.residuals, start, method='trf', x_scale='jac', xtol=1e-12,
+                         ftol=1e-12, gtol=1e-10, max_nfev=200, **jacobian, **robust)
 
 
-def fit_mounting(times, observations, positions, lens_height, config=FitConfig()):
+def fit_mounting(times, observations, positions, lens_height, config=FitConfig(),
+                 shared_pixel_cov=None):
     """
     Estimate the Mounting from a drive: a MountingFit, or MountingFitError when it cannot.
 
     ``times`` (F,) s; ``observations``: BeaconObservations (F, N) of the bare lens (rays in the
     lens frame, base_link's axes for an ideal mounting); beacons at ``positions`` (N, 3) in map,
-    the lens ``lens_height`` above the floor.
+    the lens ``lens_height`` above the floor. ``shared_pixel_cov(frames, beacons)``, when given,
+    is the (M, M, 2, 2) pixel covariance the camera model's error shares between beacon images
+    (omni_localizer.calibration_error; the observations need their ``jacobian``): a misfit of
+    the lens model is the same in every frame that images a beacon at that radius, so it does
+    not average down over the drive, and the last fit weighs the rows with it jointly.
     """
     poses = naive_poses(observations, positions, lens_height)
     segments = find_segments(times, poses, config)
@@ -338,6 +400,8 @@ def fit_mounting(times, observations, positions, lens_height, config=FitConfig()
     keep = np.all(np.abs(whitened) <= config.outlier_sigmas, axis=1)
     outliers = int((~keep).sum())
     problem.select(keep)
+    if shared_pixel_cov is not None and observations.jacobian is not None:
+        problem.correlate(observations, shared_pixel_cov)
     solution = _least_squares(problem, solution.x)
     jacobian = solution.jac.toarray() if hasattr(solution.jac, 'toarray') else solution.jac
     information = jacobian.T @ jacobian
@@ -352,8 +416,7 @@ def fit_mounting(times, observations, positions, lens_height, config=FitConfig()
     mounting = problem.mounting(solution.x)
     mounting = Mounting(**dict(mounting.to_parameters(), image_yaw_deg=(
         (mounting.image_yaw_deg + 180.0) % 360.0 - 180.0)))
-    # the residual angle: unwhiten (the basis is orthonormal, so this is the angle off the ray)
-    across = np.linalg.solve(problem.whitening, solution.fun.reshape(-1, 2)[..., None])[..., 0]
+    across = problem.across(solution.x)      # the basis is orthonormal: angles off the rays
     rms = math.degrees(math.sqrt(np.mean(np.sum(across ** 2, axis=1)))) if len(across) else 0.0
     trajectory = np.full((len(poses), 3), np.nan)
     base_x, base_y, yaw = problem.base_poses(solution.x)

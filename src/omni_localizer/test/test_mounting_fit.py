@@ -47,8 +47,8 @@ def drive(start=(0.6, 1.1), heading=0.3, turn_deg=360.0, line=1.8, rest=10):
     return np.arange(len(poses)) / RATE, poses
 
 
-def observe(poses, mounting, seed):
-    """Return the beacons' noisy pixels seen through ``mounting`` as lens BeaconObservations."""
+def observed_pixels(poses, mounting, distortion=None):
+    """(F, N, 2) beacon pixels seen through ``mounting``, plus ``distortion(pixels)`` if given."""
     model = lens_model()
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
     ox, oy = mounting.lens_offset_x, mounting.lens_offset_y
@@ -58,8 +58,21 @@ def observe(poses, mounting, seed):
         degrees=True).as_matrix()
     rays = beacon_rays_base(lens, PAPER_BEACONS, LENS_HEIGHT) @ base_from_lens
     pixels = model.ray_to_pixel(base_to_optical(rays))
-    pixels += np.random.default_rng(seed).normal(0.0, PIXEL_SIGMA, pixels.shape)
-    return observe_pixels(model, pixels, isotropic_cov(len(poses), 2, PIXEL_SIGMA))
+    return pixels if distortion is None else pixels + distortion(pixels)
+
+
+def observe(poses, mounting, seed, sigma=PIXEL_SIGMA, distortion=None, extra_cov=0.0):
+    """
+    Return the beacons' noisy pixels seen through ``mounting`` as lens BeaconObservations.
+
+    Gaussian noise of ``sigma`` px; the covariance the fit is told adds ``extra_cov`` px^2 (a
+    lens misfit's own share, as the localizer adds it).
+    """
+    model = lens_model()
+    pixels = observed_pixels(poses, mounting, distortion)
+    pixels = pixels + np.random.default_rng(seed).normal(0.0, sigma, pixels.shape)
+    cov = isotropic_cov(len(poses), 2, math.sqrt(sigma ** 2 + extra_cov))
+    return observe_pixels(model, pixels, cov)
 
 
 @pytest.mark.parametrize('mounting', [
@@ -120,3 +133,34 @@ def test_segments_are_told_apart_from_the_poses():
     assert segments[0].extent == pytest.approx(360.0, abs=25.0)
     assert segments[1].extent == pytest.approx(1.8, abs=0.2)
     assert find_segments(times[:2], poses[:2]) == []
+
+
+def test_a_lens_misfit_the_frames_share_is_weighed_jointly_and_the_std_covers_it():
+    """A radial misfit is the same wherever a beacon images at that radius: it never averages."""
+    from omni_localizer.calibration_error import CalibrationError
+    times, poses = drive()
+    mounting = Mounting(-0.045, -0.065, -2.1, 1.9, 2.4)
+    model = lens_model()
+    misfit_sigma, misfit_length, noise = 0.03, 50.0, 0.03
+
+    def misfit(pixels):
+        offset = pixels - (model.cx, model.cy)
+        radius = np.hypot(offset[..., 0], offset[..., 1])
+        along = misfit_sigma * np.sqrt(2.0) * np.sin(2.0 * np.pi * radius / 180.0 + 0.4)
+        return offset / radius[..., None] * along[..., None]
+
+    error = CalibrationError(model, None, misfit_sigma, misfit_length)
+    observed = observe(poses, mounting, seed=5, sigma=noise, distortion=misfit,
+                       extra_cov=misfit_sigma ** 2)
+    pixels = observed_pixels(poses, mounting, misfit)
+    independent = fit_mounting(times, observed, PAPER_BEACONS, LENS_HEIGHT)
+    joint = fit_mounting(times, observed, PAPER_BEACONS, LENS_HEIGHT,
+                         shared_pixel_cov=lambda f, b: error.joint(pixels[f, b]))
+    errors = errors_against(joint.mounting, mounting)
+    for name, target in TARGETS.items():
+        assert abs(errors[name]) <= target, (name, errors, joint.std)
+        assert abs(errors[name]) <= 3.0 * joint.std[name], (name, errors, joint.std)
+    # weighed as independent, the misfit pulls the estimate several of its sigmas off
+    apart = errors_against(independent.mounting, mounting)
+    assert max(abs(apart[name]) / independent.std[name] for name in TARGETS) \
+        > max(abs(errors[name]) / joint.std[name] for name in TARGETS) + 1.0, (apart, errors)

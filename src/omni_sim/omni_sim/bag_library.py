@@ -308,7 +308,16 @@ MOUNTINGS = {
                    'image_yaw_deg': 0.6},
     'mounting_b': {'offset': [-0.02, 0.07], 'roll_deg': -0.8, 'pitch_deg': 0.7,
                    'image_yaw_deg': -1.5},
+    'mounting_c': {'offset': [-0.045, -0.065], 'roll_deg': -2.1, 'pitch_deg': 1.9,
+                   'image_yaw_deg': 2.4},
 }
+# Mountings seen through a lens of another family than the product's: localized only with the
+# lens `calibrate` learns from calibration_integrity's checkerboards, as on a real robot.
+MOUNTING_LENSES = {'mounting_c': STRESS_LENS}
+# Each mounting's evaluation path with an ideal mounting through the same lens: the baseline.
+IDEAL_BASELINE = 'experiment1_double_sphere'
+MOUNTING_BASELINES = {mounting: IDEAL_BASELINE if mounting in MOUNTING_LENSES else 'experiment1'
+                      for mounting in MOUNTINGS}
 MOUNTING_DRIVE = dict(start=(0.35, 1.0), heading_deg=0.0, turn_deg=360.0, line=1.8)
 
 
@@ -322,6 +331,8 @@ def mounting_truth(mounting):
 def _mounted_scene(base, run, mounting):
     data = _seeded_scene(base, run)
     data['mounting'] = copy.deepcopy(MOUNTINGS[mounting])
+    if mounting in MOUNTING_LENSES:
+        data['camera'] = dict(MOUNTING_LENSES[mounting])
     return data
 
 
@@ -342,8 +353,16 @@ def _plan_mounting_eval(name, base, mounting):
                    extra_truth={'mounting': mounting_truth(MOUNTINGS[mounting])})
 
 
+def _plan_ideal_baseline(name, base):
+    data = _seeded_scene(base, name)
+    data['camera'] = dict(STRESS_LENS)
+    trajectory = Trajectory(EXPERIMENTS['experiment1'])
+    return BagPlan(name, 'paper experiment 1, ideal mounting, double sphere lens', Scene(data),
+                   trajectory, list(range(trajectory.frame_count)))
+
+
 def _mounting_plans(base):
-    plans = {}
+    plans = {IDEAL_BASELINE: lambda: _plan_ideal_baseline(IDEAL_BASELINE, base)}
     for mounting in MOUNTINGS:
         drive, evaluation = mounting + '_drive', mounting + '_experiment1'
         plans[drive] = lambda d=drive, m=mounting: _plan_mounting_drive(d, base, m)
@@ -352,7 +371,8 @@ def _mounting_plans(base):
 
 
 MOUNTING_BAGS = tuple(name for mounting in MOUNTINGS
-                      for name in (mounting + '_drive', mounting + '_experiment1'))
+                      for name in (mounting + '_drive', mounting + '_experiment1')) \
+    + (IDEAL_BASELINE,)
 
 
 COMMITTED = ('calibration', 'experiment1_waypoints', 'stress_occlusion_short')
@@ -364,6 +384,9 @@ FULL = ('calibration_full', 'experiment1', 'experiment2', 'experiment1_mirrored'
 INTEGRITY = tuple(SPEED_CLASSES) + ('integrity_noise', 'integrity_poster_lights',
                                     'integrity_crossing', 'integrity_one_beacon',
                                     'calibration_integrity')
+# What the tests and the demo use, rendered by generate_bags --warm-cache (the mounting tests
+# calibrate the double sphere lens from calibration_integrity).
+WARM = FULL + ('calibration_integrity',)
 # Committed calibration keeps 6 checkerboard views: noisy 800x800 images cost ~1 MB each.
 CALIBRATION_VIEWS = {'calibration': 6, 'calibration_full': 20, 'calibration_integrity': 20}
 # Calibration bags through another lens than the scene's.

@@ -29,7 +29,7 @@ from pathlib import Path
 from omni_common.bag_io import BagError
 from omni_sim import bag_library
 from omni_sim.bag_fingerprint import summary_line
-from omni_sim.bag_library import COMMITTED, FULL, INTEGRITY, LibraryError, bag_names
+from omni_sim.bag_library import COMMITTED, FULL, INTEGRITY, LibraryError, WARM, bag_names
 
 
 def _parser():
@@ -43,8 +43,8 @@ def _parser():
     choice.add_argument('--prune-cache', action='store_true',
                         help='delete bags/generated/<hash> folders of older generator versions')
     choice.add_argument('--warm-cache', action='store_true',
-                        help='render every on-demand bag into bags/generated/<hash> (what tests '
-                        'and the demo use) unless already there')
+                        help='render the bags the tests and the demo use into '
+                        'bags/generated/<hash> unless already there')
     parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                         help='bags rendered at once by --warm-cache (default: one per core)')
     parser.add_argument('--out', help='output folder (default: bags/ for committed, '
@@ -161,10 +161,10 @@ def _ensure_quietly(name):
 
 
 def warm_cache(jobs, progress=True):
-    """ensure_bag for every on-demand bag, ``jobs`` at a time (rendering is one core each)."""
+    """ensure_bag for every bag the tests use, ``jobs`` at a time (one core each)."""
     from concurrent.futures import ProcessPoolExecutor
     from tqdm import tqdm
-    missing = [n for n in FULL if not bag_library.is_cached(n)]
+    missing = [n for n in WARM if not bag_library.is_cached(n)]
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool, \
             tqdm(total=len(missing), unit='bag', desc='warm cache', disable=not progress) as bar:
         for name, path in pool.map(_ensure_quietly, missing):
