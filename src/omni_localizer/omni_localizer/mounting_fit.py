@@ -14,8 +14,9 @@ distance along the line; its residuals are the beacon directions in the lens fra
 two components across each measured ray), each whitened by its own measurement covariance;
 the last fit, given the camera model's error shared between beacon images, whitens them all
 jointly (a lens misfit repeats in every frame imaging a beacon at that radius, and weighed as
-independent it pulled the estimate several of its sigmas off). The standard deviations come from the information matrix, scaled up by the fit's chi-square
-per degree of freedom when the residuals are larger than the tracks' covariance says.
+independent it pulled the estimate several of its sigmas off). The standard deviations come
+from the information matrix, scaled up by the fit's chi-square per degree of freedom when the
+residuals are larger than the tracks' covariance says.
 
 Which frames turn and which drive straight is read from the per-frame poses the solver gives
 with an ideal mounting (errors of centimetres and a degree or two do not hide a turn from a
