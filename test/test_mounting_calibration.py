@@ -40,7 +40,7 @@ def _calibrate(bag, out, *extra):
 
 @pytest.fixture(scope='module')
 def lens_file(tmp_path_factory):
-    """The double sphere lens as `calibrate` learns it from its checkerboards (no truth)."""
+    """Calibrate the double sphere lens from its checkerboards alone, as a user would."""
     out = tmp_path_factory.mktemp('lens') / 'lens.yaml'
     command = [find_executable('omni_calib', 'calibrate'), '--bag',
                ensure_bag('calibration_integrity', progress=False), '--out', str(out),
@@ -79,7 +79,7 @@ def _offline(bag, values):
 
 @pytest.fixture(scope='module')
 def ideal_mountings(lens_file):
-    """Each mounting's evaluation path with an ideal mounting through its lens, offline."""
+    """Localize each mounting's evaluation path mounted ideally through its lens, offline."""
     summaries = {}
     for mounting, baseline in MOUNTING_BASELINES.items():
         if baseline not in summaries:
