@@ -14,6 +14,7 @@ import collections
 import signal
 from pathlib import Path
 
+from omni_bringup.offline_graph import run_bag
 from omni_common.stamps import ns_to_stamp
 from omni_lab import bag_eval
 from omni_lab.perception_graph import PoseCollector, start_perception_graph
@@ -52,7 +53,7 @@ def final_outcomes(collector):
 def offline_poses(bag):
     """Return the /agv/pose messages (CDR bytes) of the graph's cores run offline on ``bag``."""
     values = bag_eval.graph_setup()[2]
-    offline = bag_eval.offline_graph(bag, values, progress=False)
+    offline = run_bag(bag, values, progress=False)
     return [serialize_message(pose_message(r.result, ns_to_stamp(r.stamp_ns),
                                            values.localizer.map_frame))
             for r in offline.results if r.ok]

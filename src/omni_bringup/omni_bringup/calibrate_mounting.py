@@ -31,9 +31,10 @@ from omni_common.safe_files import output_problem
 
 PROGRAM = 'calibrate_mounting'
 TRUTH_FILE = 'truth.yaml'
-UNITS = {'lens_offset_x': ('m', 1000.0, 'mm'), 'lens_offset_y': ('m', 1000.0, 'mm'),
-         'lens_roll_deg': ('deg', 1.0, 'deg'), 'lens_pitch_deg': ('deg', 1.0, 'deg'),
-         'image_yaw_deg': ('deg', 1.0, 'deg')}
+# how each parameter is shown: scale from its own unit, shown unit
+UNITS = {'lens_offset_x': (1000.0, 'mm'), 'lens_offset_y': (1000.0, 'mm'),
+         'lens_roll_deg': (1.0, 'deg'), 'lens_pitch_deg': (1.0, 'deg'),
+         'image_yaw_deg': (1.0, 'deg')}
 
 
 class UsageError(ValueError):
@@ -72,7 +73,6 @@ def drive_observations(bag, values, progress=True):
     ``shared_pixel_cov``).
     """
     from omni_bringup.offline_graph import run_bag
-    from omni_calib.camera_params import camera_model_from_parameters
     from omni_localizer.beacon_observations import observe_pixels
     offline = run_bag(bag, values, progress)
     frames = {}
@@ -85,8 +85,8 @@ def drive_observations(bag, values, progress=True):
     centres = np.stack([m[0] for m in measured])
     pixel_cov = np.stack([m[1] for m in measured])
     usable = np.stack([m[3] for m in measured])
-    model = camera_model_from_parameters(values.localizer)
-    observations = observe_pixels(model, centres, pixel_cov, usable,
+    # the localizer's bare lens (its camera_model): the mounting is what is sought
+    observations = observe_pixels(offline.localizer.camera_model, centres, pixel_cov, usable,
                                   values.localizer.pixel_sigma_floor)
 
     def shared(frame_rows, beacon_rows):
@@ -209,7 +209,7 @@ def plot_fit(path, fit, positions):
 
 
 def _format(name, value):
-    _, scale, shown = UNITS[name]
+    scale, shown = UNITS[name]
     return ('%.3f %s' if shown == 'deg' else '%.2f %s') % (value * scale, shown)
 
 

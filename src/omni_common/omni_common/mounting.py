@@ -108,12 +108,14 @@ class Mounting:
         return lens_x - cos_yaw * ox + sin_yaw * oy, lens_y - sin_yaw * ox - cos_yaw * oy, yaw
 
     def base_from_lens_jacobian(self, yaw):
-        """d(base x, y, yaw) / d(lens x, y, yaw) at heading ``yaw`` (3, 3)."""
-        cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+        """d(base x, y, yaw) / d(lens x, y, yaw) at heading ``yaw``: (..., 3, 3) for (...)."""
+        yaw = np.asarray(yaw, dtype=float)
+        cos_yaw, sin_yaw = np.cos(yaw), np.sin(yaw)
         ox, oy = self.offset
-        return np.array([[1.0, 0.0, sin_yaw * ox + cos_yaw * oy],
-                         [0.0, 1.0, -cos_yaw * ox + sin_yaw * oy],
-                         [0.0, 0.0, 1.0]])
+        jacobian = np.broadcast_to(np.eye(3), yaw.shape + (3, 3)).copy()
+        jacobian[..., 0, 2] = sin_yaw * ox + cos_yaw * oy
+        jacobian[..., 1, 2] = -cos_yaw * ox + sin_yaw * oy
+        return jacobian
 
 
 IDEAL_MOUNTING = Mounting()

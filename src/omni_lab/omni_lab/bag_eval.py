@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from omni_bringup.offline_graph import graph_setup
+from omni_bringup.offline_graph import graph_setup, run_bag
 from omni_calib.camera_params import camera_model_from_parameters
 from omni_common.beacon_map import beacon_map_from_parameters
 from omni_common.safe_files import output_problem
@@ -52,17 +52,11 @@ class EvalError(Exception):
 
 
 # ---------------------------------------------------------------- offline modes
-def offline_graph(bag_path, values, progress=True):
-    """Return the OfflineGraph (omni_bringup.offline_graph) run over the bag's images, finished."""
-    from omni_bringup.offline_graph import run_bag
-    return run_bag(bag_path, values, progress)
-
-
 def run_offline(bag_path, values, progress=True):
     """Run the graph's own cores (omni_bringup.offline_graph) over the bag, frame by frame."""
     from omni_localizer.localizer_messages import pose_message
     from omni_common.stamps import ns_to_stamp
-    offline = offline_graph(bag_path, values, progress)
+    offline = run_bag(bag_path, values, progress)
     rows = []
     map_frame = values.localizer.map_frame
     for stamp_ns, result in sorted(offline.poses().items()):

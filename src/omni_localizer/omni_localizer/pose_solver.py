@@ -283,11 +283,8 @@ class PoseSolver:
             batch = self._solve_batch(obs)
         if not self.mounting.ideal:
             # lens centre -> base_link; d base / d lens = I + lever arm in the yaw column
+            jacobian = self.mounting.base_from_lens_jacobian(batch.yaw)
             batch.x, batch.y, _ = self.mounting.base_pose(batch.x, batch.y, batch.yaw)
-            (ox, oy), cos_yaw, sin_yaw = self.mounting.offset, np.cos(batch.yaw), np.sin(batch.yaw)
-            jacobian = np.broadcast_to(np.eye(3), batch.cov.shape).copy()
-            jacobian[:, 0, 2] = sin_yaw * ox + cos_yaw * oy
-            jacobian[:, 1, 2] = sin_yaw * oy - cos_yaw * ox
             batch.cov = jacobian @ batch.cov @ np.swapaxes(jacobian, -1, -2)
         return batch
 
