@@ -19,9 +19,9 @@ in the process (CallbackClock: side by side they only fought over the GIL), and 
 it leads to run before the turn passes: a frame goes from the image to the pose in one pass,
 in the offline graph's order, every node works on the same frames, and a frame is dropped, if
 at all, before any node has seen it. Each node runs on an executor of its own in a thread of
-its own (omni_common.node_main.run_nodes) for its timers, odometry and parameter services; the
-nodes' QoS event handlers wait on a node of their own, ``perception_graph_events``
-(EventHandlerHost). Neither of those two has parameter services. ``--threads N``: one
+its own (omni_common.node_main.run_nodes) for its timers, odometry and parameter services (the
+image host has none); the nodes' QoS event handlers are polled on a hidden node of their own
+(omni_common.event_handlers), as in every node process. ``--threads N``: one
 MultiThreadedExecutor of N workers for all the nodes instead (for comparison). OpenCV runs
 without its thread pool. Each node's diagnostics also carry ``callback_cpu_ms``, the CPU its
 callbacks used (thread time), for throughput_bench.
@@ -36,8 +36,6 @@ import threading
 import time
 
 PROGRAM = 'perception_graph'
-EVENTS_NODE = PROGRAM + '_events'   # holds the nodes' QoS event handlers (EventHandlerHost)
-EVENTS_POLL_PERIOD_S = 0.5          # how often their incompatible QoS / type events are read
 
 # Frames waiting for the graph: with every node on each frame in one pass, a deeper queue only
 # makes a graph that cannot keep up work on older frames; one more than the newest absorbs a
@@ -148,7 +146,7 @@ class CallbackClock:
 
 def build_nodes(graph_nodes, nodes):
     """
-    Create the image and event hosts, then ``graph_nodes`` in order, appending to ``nodes``.
+    Create the image host, then ``graph_nodes`` in order, appending to ``nodes``.
 
     Their topics among themselves are handed over in-process (InProcessTopics); every callback
     takes its turn (CallbackClock), and so do the in-process deliveries it leads to, before
@@ -156,7 +154,6 @@ def build_nodes(graph_nodes, nodes):
     """
     import rclpy
     from omni_bringup.in_process import InProcessTopics
-    from omni_common.node_main import POLL_ATTRIBUTE
     from omni_common.qos import SENSOR_QOS
     from omni_common.shared_image import SharedImages
     host = rclpy.create_node(PROGRAM, start_parameter_services=False, enable_rosout=False)
@@ -166,15 +163,8 @@ def build_nodes(graph_nodes, nodes):
     image_qos.depth = IMAGE_DEPTH
     images = SharedImages(image_qos, host, call=lambda node, callback, *args:
                           clocks[node].call(callback, *args))
-    events = rclpy.create_node(EVENTS_NODE, start_parameter_services=False,
-                               enable_rosout=False)
-    nodes.append(events)
-    handlers = EventHandlerHost(events)
     turn = TurnLock()           # the graph nodes' callbacks, one at a time (CallbackClock)
     topics = InProcessTopics(lambda node, callback, msg: clocks[node].call(callback, msg))
-    events.close = handlers.give_back    # run_nodes closes it before the graph's nodes
-    # polled, not waited on: a wait on the handlers wakes on every message of their entities
-    setattr(events, POLL_ATTRIBUTE, EVENTS_POLL_PERIOD_S)
     graph = []
     for spec in graph_nodes:
         cls = node_class(spec.component)
@@ -187,48 +177,7 @@ def build_nodes(graph_nodes, nodes):
     for node in [host] + graph:
         clocks[node] = CallbackClock(node, turn, after=topics.deliver)
         clocks[node].wrap_all()
-        handlers.adopt(node)
     return images
-
-
-class EventHandlerHost:
-    """
-    The nodes' QoS event handlers (waitables), kept on a node of their own instead.
-
-    rclpy gives every publisher and subscription handlers for incompatible QoS and types
-    (they log a warning). They rarely fire, but a wait set that holds them wakes on every
-    message their publisher sends or subscription receives (Fast DDS status conditions), and
-    the executor then checks them all in Python: about two dozen per node, a dozen messages a
-    frame, more CPU than the nodes' own work. On a node of their own that run_nodes polls
-    every EVENTS_POLL_PERIOD_S (``poll_period_s``) they still log, under their node's logger,
-    at most that late, and cost next to nothing. ``give_back()`` returns them before the nodes
-    are destroyed (a node destroying a publisher removes its handlers from its own waitables).
-    """
-
-    def __init__(self, host):
-        """Keep the handlers on ``host``, in a callback group of their own."""
-        from rclpy.callback_groups import ReentrantCallbackGroup
-        self.host = host
-        self.group = ReentrantCallbackGroup()
-        self.adopted = []          # (node, handler, its own callback group)
-
-    def adopt(self, node):
-        """Move ``node``'s event handlers to the host."""
-        from rclpy.event_handler import EventHandler
-        for handler in [w for w in node.waitables if isinstance(w, EventHandler)]:
-            node.remove_waitable(handler)
-            self.adopted.append((node, handler, handler.callback_group))
-            handler.callback_group = self.group
-            self.group.add_entity(handler)
-            self.host.add_waitable(handler)
-
-    def give_back(self):
-        """Return every handler to its node (once the executors have stopped)."""
-        for node, handler, group in self.adopted:
-            self.host.remove_waitable(handler)
-            handler.callback_group = group
-            node.add_waitable(handler)
-        self.adopted = []
 
 
 def parse_args(argv):

@@ -14,7 +14,9 @@ The one main() of every node executable: arguments checked, clean stop, last out
 * stops on SIGINT or SIGTERM with exit code 0: the signals are taken by a thread (rclpy's own
   handlers would shut the context down first), the node's ``close()`` sends its last safe
   output (zero velocity) while the context still works, and its publishers are flushed;
-* keeps large buffers in the heap and OpenCV in the calling thread (omni_common.process_setup).
+* keeps large buffers in the heap and OpenCV in the calling thread (omni_common.process_setup);
+* polls the nodes' QoS event handlers on a hidden node of their own instead of waiting on them
+  (omni_common.event_handlers: a wait on them wakes on every message).
 
 ``run_nodes(factory)`` does the same for several nodes in one process (the single-process
 perception graph, omni_bringup.perception_graph): each node on a SingleThreadedExecutor of its
@@ -26,6 +28,7 @@ import signal
 import sys
 import threading
 
+from omni_common.event_handlers import EventHandlerHost, POLL_PERIOD_S as EVENTS_POLL_PERIOD_S
 from omni_common.params import ParameterError, ParamSpec, declare_parameters
 from omni_common.process_setup import keep_large_buffers, opencv_in_calling_thread
 from omni_common.safe_files import SafeFileError, load_yaml_file, parse_yaml
@@ -303,8 +306,10 @@ def run_nodes(nodes_factory, args=None, threads=None):
         if args is None:      # the process's own command line: it is the executable
             _end_refused_process(code)
         return code
-    executors = _executors(nodes, threads)
-    for node in nodes:
+    events = EventHandlerHost.for_nodes(nodes)
+    setattr(events.host, POLL_ATTRIBUTE, EVENTS_POLL_PERIOD_S)
+    executors = _executors(nodes, threads) + _executors([events.host], None)
+    for node in nodes + [events.host]:
         watcher.attach(node)
     failures = []
     workers = [threading.Thread(target=_spin, args=(executor, watcher, failures),
@@ -318,7 +323,7 @@ def run_nodes(nodes_factory, args=None, threads=None):
         watcher.wake()
         for worker in workers:
             worker.join()
-        _stop(executors, nodes)
+        _stop(executors, nodes, events)
         rclpy.try_shutdown()
     if failures:
         # a node's callback failed (its traceback follows): as a node process would, fail
@@ -380,8 +385,8 @@ def _spin(executor, watcher, failures):
     Spin ``executor`` until the stop (which wakes it), rclpy's shutdown or a failure.
 
     A node with a ``poll_period_s`` attribute is polled that often instead of waited on: its
-    executor takes what is ready then, without waiting (perception_graph's QoS event handlers,
-    whose wait would wake on every message of their publishers and subscriptions).
+    executor takes what is ready then, without waiting (the QoS event handlers' host, whose
+    wait would wake on every message of their publishers and subscriptions).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -402,7 +407,7 @@ def _spin(executor, watcher, failures):
         watcher.wake()
 
 
-def _stop(executors, nodes):
+def _stop(executors, nodes, events):
     for executor in executors:
         if isinstance(executor, _multi_threaded()):
             # Callbacks handed to the worker threads before the stop finish first: rclpy's
@@ -423,7 +428,8 @@ def _stop(executors, nodes):
         if not isinstance(executor, _multi_threaded()):
             for node in executor.get_nodes():
                 executor.remove_node(node)
-    for node in nodes:
+    events.give_back()
+    for node in nodes + [events.host]:
         node.destroy_node()
 
 

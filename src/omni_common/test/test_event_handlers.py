@@ -1,9 +1,9 @@
-"""perception_graph's event-handler host: the nodes' QoS event handlers move there and back."""
+"""The event-handler host: the nodes' QoS event handlers move there and back."""
 import rclpy
 from rclpy.event_handler import EventHandler
 from std_msgs.msg import String
 
-from omni_bringup.perception_graph import EventHandlerHost
+from omni_common.event_handlers import EventHandlerHost
 
 
 def test_event_handlers_wait_on_the_host_and_go_back_before_the_node_is_destroyed():
