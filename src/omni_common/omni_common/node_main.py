@@ -19,7 +19,7 @@ The one main() of every node executable: arguments checked, clean stop, last out
   (omni_common.event_handlers: a wait on them wakes on every message).
 
 ``run_nodes(factory)`` does the same for several nodes in one process (the single-process
-perception graph, omni_bringup.perception_graph): each node on a SingleThreadedExecutor of its
+perception graph, omni_bringup.perception_graph): each node on an executor (LeanExecutor) of its
 own in a thread of its own (or, with ``threads``, all on one MultiThreadedExecutor).
 """
 import difflib
@@ -262,7 +262,7 @@ def run_nodes(nodes_factory, args=None, threads=None):
     """
     Run in one process the nodes ``nodes_factory(nodes)`` appends to ``nodes``; as run_node.
 
-    Each node runs on a SingleThreadedExecutor of its own, in a thread of its own (one node:
+    Each node runs on a LeanExecutor of its own, in a thread of its own (one node:
     the main thread), so a node sees one callback at a time while the nodes work in parallel,
     and each executor waits on its own node's entities only: an executor shared by several
     nodes rebuilds its wait set over all their entities for every callback it hands out, which
@@ -308,7 +308,7 @@ def run_nodes(nodes_factory, args=None, threads=None):
         return code
     events = EventHandlerHost.for_nodes(nodes)
     setattr(events.host, POLL_ATTRIBUTE, EVENTS_POLL_PERIOD_S)
-    executors = _executors(nodes, threads) + _executors([events.host], None)
+    executors = _executors(nodes, threads) + [_polled_executor(events.host)]
     for node in nodes + [events.host]:
         watcher.attach(node)
     failures = []
@@ -364,7 +364,8 @@ def _end_refused_process(code):
 
 def _executors(nodes, threads):
     """Return the executors, the first for the main thread: one per node, or one shared."""
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    from omni_common.executor import LeanExecutor
+    from rclpy.executors import MultiThreadedExecutor
     if threads is not None and len(nodes) > 1:
         executors = [MultiThreadedExecutor(num_threads=threads)]
         for node in nodes:
@@ -372,9 +373,16 @@ def _executors(nodes, threads):
         return executors
     executors = []
     for node in nodes:
-        executors.append(SingleThreadedExecutor())
+        executors.append(LeanExecutor())
         executors[-1].add_node(node)
     return executors
+
+
+def _polled_executor(node):
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    return executor
 
 
 POLL_ATTRIBUTE = 'poll_period_s'

@@ -1,0 +1,124 @@
+"""
+A SingleThreadedExecutor whose wake-up for a message costs a small fraction of rclpy's.
+
+rclpy's executor rebuilds its wait set in Python for every wake-up (every entity filtered,
+entered, counted, a new rcl wait set made) and runs each callback through a Task and a
+coroutine: about 400-500 µs of CPU per small message received in a node process, most of it in
+the interpreter (perf), and a graph node takes half a dozen messages a frame. ``LeanExecutor``
+keeps one wait set per set of entities (rebuilt when the node's entities change), and takes and
+calls the ready subscriptions itself, in the order rclpy does (each node's subscriptions in
+creation order, everything one wait found before the next wait). Everything else that is ready
+(timers, guard conditions, services, clients, waitables: a few a second) goes to rclpy's own
+spin_once, unchanged. One thread only: the callbacks run in the thread that spins.
+"""
+import inspect
+import itertools
+
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
+
+_OTHER_KINDS = ('timer', 'guard_condition', 'client', 'service')
+
+
+class _Plan:
+    """The entities of the executor's nodes, and a wait set sized for them."""
+
+    def __init__(self, key, nodes, guards, context):
+        self.key = key
+        self.nodes = nodes
+        self.subscriptions = [sub for node in nodes for sub in node.subscriptions]
+        self.timers = [timer for node in nodes for timer in node.timers]
+        self.clients = [client for node in nodes for client in node.clients]
+        self.services = [service for node in nodes for service in node.services]
+        self.waitables = [waitable for node in nodes for waitable in node.waitables]
+        self.node_guards = [guard for node in nodes for guard in node.guards]
+        self.guards = self.node_guards + guards
+        events = sum(w.get_num_entities().num_events for w in self.waitables)
+        counts = [len(self.subscriptions), len(self.guards), len(self.timers),
+                  len(self.clients), len(self.services)]
+        for waitable in self.waitables:
+            more = waitable.get_num_entities()
+            for i, name in enumerate(('num_subscriptions', 'num_guard_conditions',
+                                      'num_timers', 'num_clients', 'num_services')):
+                counts[i] += getattr(more, name)
+        self.wait_set = _rclpy.WaitSet(*counts, events, context.handle)
+
+    def fill(self):
+        """Put every entity into the wait set (rcl_wait leaves only the ready ones in it)."""
+        wait_set = self.wait_set
+        wait_set.clear_entities()
+        for sub in self.subscriptions:
+            wait_set.add_subscription(sub.handle)
+        for guard in self.guards:
+            wait_set.add_guard_condition(guard.handle)
+        for timer in self.timers:
+            wait_set.add_timer(timer.handle)
+        for client in self.clients:
+            wait_set.add_client(client.handle)
+        for service in self.services:
+            wait_set.add_service(service.handle)
+        for waitable in self.waitables:
+            waitable.add_to_wait_set(wait_set)
+
+
+class LeanExecutor(SingleThreadedExecutor):
+    """SingleThreadedExecutor with a lean path for subscriptions (see the module)."""
+
+    def __init__(self, *, context=None):
+        """Create the executor (rclpy's, on ``context``)."""
+        super().__init__(context=context)
+        self._plan = None
+
+    def _current_plan(self):
+        nodes = self.get_nodes()
+        own = [g for g in (self._guard, self._sigint_gc) if g is not None]
+        key = tuple(id(entity) for entity in itertools.chain(own, *(
+            itertools.chain(node.subscriptions, node.timers, node.guards, node.clients,
+                            node.services, node.waitables) for node in nodes)))
+        if self._plan is None or self._plan.key != key:
+            self._plan = _Plan(key, nodes, own, self._context)
+        return self._plan
+
+    def spin_once(self, timeout_sec=None):
+        """Wait for work (at most ``timeout_sec``; None: until there is some) and do it."""
+        if self._is_shutdown:
+            return
+        plan = self._current_plan()
+        for guard in plan.node_guards:
+            # rclpy's rule: a guard its executor saw triggered but did not handle fires again
+            if guard._executor_triggered:
+                guard.trigger()
+        plan.fill()
+        timeout_ns = -1 if timeout_sec is None else max(0, int(timeout_sec * 1e9))
+        plan.wait_set.wait(timeout_ns)
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        wait_set = plan.wait_set
+        ready = set(wait_set.get_ready_entities('subscription'))
+        others = any(wait_set.get_ready_entities(kind) for kind in _OTHER_KINDS) \
+            or any(waitable.is_ready(wait_set) for waitable in plan.waitables)
+        if others:
+            guards = set(wait_set.get_ready_entities('guard_condition'))
+            for guard in plan.guards:
+                if guard.handle.pointer in guards:
+                    guard.trigger()      # taken by this wait: rclpy's own must see it too
+        slow = False
+        for sub in plan.subscriptions:
+            if sub.handle.pointer not in ready:
+                continue
+            if inspect.iscoroutinefunction(sub.callback):
+                slow = True      # a coroutine needs rclpy's Task
+                continue
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                continue
+            if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                sub.callback(taken[0])
+            else:
+                sub.callback(*taken)
+        if others or slow:
+            super().spin_once(timeout_sec=0)
+            self._cb_iter = None    # what it found and left is still ready at the next wait
