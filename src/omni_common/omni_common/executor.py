@@ -9,12 +9,13 @@ keeps one wait set per set of entities (rebuilt when the node's entities change)
 calls the ready subscriptions itself, in the order rclpy does (each node's subscriptions in
 creation order, everything one wait found before the next wait). Everything else that is ready
 (timers, guard conditions, services, clients, waitables: a few a second) goes to rclpy's own
-spin_once, unchanged. One thread only: the callbacks run in the thread that spins.
+wait and handlers, unchanged. One thread only: the callbacks run in the thread that spins.
 """
 import inspect
 import itertools
 
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ExternalShutdownException, ShutdownException,
+                             SingleThreadedExecutor, TimeoutException)
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
@@ -120,5 +121,14 @@ class LeanExecutor(SingleThreadedExecutor):
             else:
                 sub.callback(*taken)
         if others or slow:
-            super().spin_once(timeout_sec=0)
-            self._cb_iter = None    # what it found and left is still ready at the next wait
+            self._spin_rclpy_once()
+
+    def _spin_rclpy_once(self):
+        """Do all that one wait of rclpy's own finds, as its spin_once calls would in turn."""
+        try:
+            for handler, _, _ in self._wait_for_ready_callbacks(0):
+                handler()
+                if handler.exception() is not None:
+                    raise handler.exception()
+        except (ShutdownException, TimeoutException):
+            pass
