@@ -11,9 +11,12 @@ creation order, everything one wait found before the next wait). Everything else
 (timers, guard conditions, services, clients, waitables: a few a second) goes to rclpy's own
 wait and handlers, unchanged. One thread only: the callbacks run in the thread that spins.
 """
+import contextlib
 import inspect
 import itertools
+import threading
 
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ExternalShutdownException, ShutdownException,
                              SingleThreadedExecutor, TimeoutException)
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -23,18 +26,25 @@ _OTHER_KINDS = ('timer', 'guard_condition', 'client', 'service')
 
 
 class _Plan:
-    """The entities of the executor's nodes, and a wait set sized for them."""
+    """
+    The entities of the executor's nodes, in use while planned, and a wait set sized for them.
+
+    Each entity's handle is entered for as long as the plan lives, as rclpy enters them for
+    each wait: an entity destroyed meanwhile (by a callback, or by another thread) is destroyed
+    only once the plan is released, never under a wait. An entity already destroyed is left out.
+    """
 
     def __init__(self, key, nodes, guards, context):
         self.key = key
-        self.nodes = nodes
-        self.subscriptions = [sub for node in nodes for sub in node.subscriptions]
-        self.timers = [timer for node in nodes for timer in node.timers]
-        self.clients = [client for node in nodes for client in node.clients]
-        self.services = [service for node in nodes for service in node.services]
-        self.waitables = [waitable for node in nodes for waitable in node.waitables]
-        self.node_guards = [guard for node in nodes for guard in node.guards]
-        self.guards = self.node_guards + guards
+        self.in_use = contextlib.ExitStack()
+        self.subscriptions = self._usable(sub for node in nodes for sub in node.subscriptions)
+        self.timers = self._usable(timer for node in nodes for timer in node.timers)
+        self.clients = self._usable(client for node in nodes for client in node.clients)
+        self.services = self._usable(service for node in nodes for service in node.services)
+        self.waitables = self._usable((waitable for node in nodes for waitable in node.waitables),
+                                      handle=False)
+        self.node_guards = self._usable(guard for node in nodes for guard in node.guards)
+        self.guards = self.node_guards + self._usable(guards)
         events = sum(w.get_num_entities().num_events for w in self.waitables)
         counts = [len(self.subscriptions), len(self.guards), len(self.timers),
                   len(self.clients), len(self.services)]
@@ -43,7 +53,22 @@ class _Plan:
             for i, name in enumerate(('num_subscriptions', 'num_guard_conditions',
                                       'num_timers', 'num_clients', 'num_services')):
                 counts[i] += getattr(more, name)
+        self.in_use.enter_context(context.handle)
         self.wait_set = _rclpy.WaitSet(*counts, events, context.handle)
+
+    def _usable(self, entities, handle=True):
+        usable = []
+        for entity in entities:
+            try:
+                self.in_use.enter_context(entity.handle if handle else entity)
+            except InvalidHandle:
+                continue
+            usable.append(entity)
+        return usable
+
+    def release(self):
+        """Let the planned entities go (a destroyed one is destroyed now)."""
+        self.in_use.close()
 
     def fill(self):
         """Put every entity into the wait set (rcl_wait leaves only the ready ones in it)."""
@@ -70,6 +95,9 @@ class LeanExecutor(SingleThreadedExecutor):
         """Create the executor (rclpy's, on ``context``)."""
         super().__init__(context=context)
         self._plan = None
+        self._plan_lock = threading.Lock()
+        self._spinning = False       # a pass of spin_once is under way (in the spinning thread)
+        self._plan_stale = False     # its plan is to be let go when it ends
 
     def _current_plan(self):
         nodes = self.get_nodes()
@@ -78,13 +106,53 @@ class LeanExecutor(SingleThreadedExecutor):
             itertools.chain(node.subscriptions, node.timers, node.guards, node.clients,
                             node.services, node.waitables) for node in nodes)))
         if self._plan is None or self._plan.key != key:
+            if self._plan is not None:
+                self._plan.release()
             self._plan = _Plan(key, nodes, own, self._context)
         return self._plan
 
+    def _release_plan(self):
+        # Another thread (add_node, remove_node, shutdown) must not let the entities go under
+        # a wait: the spinning thread does it when its pass ends.
+        with self._plan_lock:
+            if self._spinning:
+                self._plan_stale = True
+                return
+            plan, self._plan = self._plan, None
+        if plan is not None:
+            plan.release()
+
+    def add_node(self, node):
+        """Add ``node`` (rclpy's); the next wait plans its entities."""
+        self._release_plan()
+        return super().add_node(node)
+
+    def remove_node(self, node):
+        """Remove ``node`` and let its entities go, so that it can be destroyed."""
+        self._release_plan()
+        super().remove_node(node)
+
+    def shutdown(self, timeout_sec=None):
+        """Let every planned entity go, then shut down as rclpy's executor does."""
+        self._release_plan()
+        return super().shutdown(timeout_sec)
+
     def spin_once(self, timeout_sec=None):
         """Wait for work (at most ``timeout_sec``; None: until there is some) and do it."""
-        if self._is_shutdown:
-            return
+        with self._plan_lock:
+            if self._is_shutdown:
+                return
+            self._spinning = True
+        try:
+            self._spin_once_lean(timeout_sec)
+        finally:
+            with self._plan_lock:
+                self._spinning = False
+                stale, self._plan_stale = self._plan_stale, False
+            if stale:
+                self._release_plan()
+
+    def _spin_once_lean(self, timeout_sec):
         plan = self._current_plan()
         for guard in plan.node_guards:
             # rclpy's rule: a guard its executor saw triggered but did not handle fires again
@@ -113,7 +181,11 @@ class LeanExecutor(SingleThreadedExecutor):
             if inspect.iscoroutinefunction(sub.callback):
                 slow = True      # a coroutine needs rclpy's Task
                 continue
-            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except InvalidHandle:
+                continue         # destroyed by a callback of this pass
             if taken is None:
                 continue
             if sub._callback_type is Subscription.CallbackType.MessageOnly:

@@ -67,6 +67,24 @@ def test_messages_timers_guards_services_and_late_entities():
         assert spin_until([lean, plain], late_pub.get_subscription_count)
         late_pub.publish(String(data='x'))
         assert spin_until([lean, plain], lambda: late == ['x'])
+        # a callback destroys a subscription, its own and the next one ready in the same pass
+        doomed = []
+
+        def destroy_both(msg):
+            doomed.append(msg.data)
+            node.destroy_subscription(own)
+            node.destroy_subscription(other)
+        own = node.create_subscription(String, 'doom', destroy_both, RELIABLE_QOS)
+        other = node.create_subscription(String, 'doom', lambda m: doomed.append('other'),
+                                         RELIABLE_QOS)
+        doom = peer.create_publisher(String, 'doom', RELIABLE_QOS)
+        assert spin_until([lean, plain], lambda: doom.get_subscription_count() == 2)
+        doom.publish(String(data='d'))
+        assert spin_until([lean, plain], lambda: doomed and doom.get_subscription_count() == 0)
+        assert doomed == ['d']       # the other, destroyed in the same pass, is not called
+        for _ in range(5):
+            lean.spin_once(timeout_sec=0.01)      # the plan without them
+        lean.remove_node(node)
         lean.shutdown()
         plain.shutdown()
         node.destroy_node()
