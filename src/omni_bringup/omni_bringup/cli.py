@@ -23,25 +23,6 @@ def init_node(name, ros_args):
     return rclpy.create_node(name)
 
 
-def spin_in_background(node, stop):
-    """Spin ``node`` on a daemon thread until ``stop`` (a threading.Event) is set."""
-    import threading
-
-    from rclpy.executors import SingleThreadedExecutor
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-
-    def spin():
-        while not stop.is_set():
-            try:
-                executor.spin_once(timeout_sec=0.05)
-            except Exception:  # the context is going down
-                return
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    return thread
-
-
 def shutdown(node):
     if node is not None:
         node.destroy_node()

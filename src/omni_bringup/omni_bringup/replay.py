@@ -14,7 +14,7 @@ import signal
 import sys
 import threading
 
-from omni_bringup.cli import fail, init_node, shutdown, spin_in_background, split_ros_args
+from omni_bringup.cli import fail, init_node, shutdown, split_ros_args
 
 PROGRAM = 'replay'
 
@@ -68,6 +68,7 @@ def main(argv=None):
     argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     options = parse_args(argv)
     from omni_common.bag_io import BagError
+    from omni_common.executor import spin_in_background
     from omni_common.replayer import Replayer, ReplayOptions
     try:
         remap = parse_remaps(options.remap)

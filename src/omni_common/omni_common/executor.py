@@ -204,3 +204,29 @@ class LeanExecutor(SingleThreadedExecutor):
                     raise handler.exception()
         except (ShutdownException, TimeoutException):
             pass
+
+
+def spin_in_background(node, stop, context=None, period_s=0.05):
+    """
+    Spin ``node`` on a LeanExecutor in a daemon thread until ``stop`` (threading.Event) is set.
+
+    Returns the thread. It ends at the stop (within ``period_s``) or when the context goes
+    down, and lets the node's entities go as it ends, so the node can then be destroyed.
+    """
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+
+    def spin():
+        try:
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=period_s)
+        except Exception:  # noqa: B902 - the context is going down: nothing left to spin
+            pass
+        finally:
+            try:
+                executor.shutdown(timeout_sec=0)
+            except Exception:  # noqa: B902 - a context already down has nothing to let go
+                pass
+    thread = threading.Thread(target=spin, name='spin-%s' % node.get_name(), daemon=True)
+    thread.start()
+    return thread

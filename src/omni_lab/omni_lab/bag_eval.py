@@ -105,7 +105,7 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseWithCovarianceStamped
-    from rclpy.executors import SingleThreadedExecutor
+    from omni_common.executor import spin_in_background
     from tqdm import tqdm
 
     from omni_common.frame_status import POSE_STATUS_NAME, POSE_STATUS_TOPIC, status_values
@@ -130,7 +130,6 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
     nodes = ['beacon_detector'] + ['beacon_tracker_%s' % n for n in names] + ['localizer']
     context = None
     node = None
-    executor = None
     spinner = None
     replayer = None
     stop = threading.Event()
@@ -168,10 +167,7 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
                 DiagnosticArray, 'omni/beacon_%s/status' % name,
                 lambda msg, name=name: processed[name].add(stamp_to_ns(msg.header.stamp)),
                 RELIABLE_QOS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        spinner = threading.Thread(target=lambda: _spin(executor, stop), daemon=True)
-        spinner.start()
+        spinner = spin_in_background(node, stop, context=context)
 
         # every image subscriber (detector + trackers) must be there before the first frame
         replayer = Replayer(node, bag_path, ReplayOptions(
@@ -221,8 +217,6 @@ def run_live(bag_path, ground_truth, params_file, overrides, values, calibration
         stop.set()
         if spinner is not None:
             spinner.join(2.0)
-        if executor is not None:
-            executor.shutdown()
         if node is not None:
             node.destroy_node()
         if context is not None:
@@ -283,14 +277,6 @@ def _frame_counters(values):
         except (KeyError, ValueError):
             counts[key] = None
     return counts
-
-
-def _spin(executor, stop):
-    while not stop.is_set():
-        try:
-            executor.spin_once(timeout_sec=0.05)
-        except Exception:  # context shutting down
-            return
 
 
 def _subscriber_count(replayer):

@@ -58,8 +58,7 @@ class GraphBench:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseWithCovarianceStamped
-        from rclpy.executors import SingleThreadedExecutor
-
+        from omni_common.executor import spin_in_background
         from omni_common.frame_status import POSE_STATUS_TOPIC
         from omni_common.qos import RELIABLE_QOS
         from omni_common.stamps import stamp_to_ns
@@ -100,18 +99,8 @@ class GraphBench:
                                           RELIABLE_QOS)]
         self.node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics,
                                       RELIABLE_QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         self.stop = threading.Event()
-        self.spinner = threading.Thread(target=self._spin, daemon=True)
-        self.spinner.start()
-
-    def _spin(self):
-        while not self.stop.is_set():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # the context is going down
-                return
+        self.spinner = spin_in_background(self.node, self.stop, context=self.context)
 
     def counts(self, after):
         """Each node's frame counters from its first diagnostics message after ``after``."""
@@ -224,7 +213,6 @@ class GraphBench:
         """Stop the watching node and the graph."""
         self.stop.set()
         self.spinner.join(2.0)
-        self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
         self.processes.stop_all()
