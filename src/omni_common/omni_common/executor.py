@@ -22,7 +22,11 @@ from rclpy.executors import (ExternalShutdownException, ShutdownException,
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
-_OTHER_KINDS = ('timer', 'guard_condition', 'client', 'service')
+# what a waitable adds to a wait set, in _rclpy.WaitSet's order
+_WAIT_SET_COUNTS = ('num_subscriptions', 'num_guard_conditions', 'num_timers', 'num_clients',
+                    'num_services', 'num_events')
+# ready entities of these kinds go to rclpy's own wait and handlers (besides guard conditions)
+_OTHER_KINDS = ('timer', 'client', 'service')
 
 
 class _Plan:
@@ -45,16 +49,14 @@ class _Plan:
                                       handle=False)
         self.node_guards = self._usable(guard for node in nodes for guard in node.guards)
         self.guards = self.node_guards + self._usable(guards)
-        events = sum(w.get_num_entities().num_events for w in self.waitables)
         counts = [len(self.subscriptions), len(self.guards), len(self.timers),
-                  len(self.clients), len(self.services)]
+                  len(self.clients), len(self.services), 0]
         for waitable in self.waitables:
             more = waitable.get_num_entities()
-            for i, name in enumerate(('num_subscriptions', 'num_guard_conditions',
-                                      'num_timers', 'num_clients', 'num_services')):
+            for i, name in enumerate(_WAIT_SET_COUNTS):
                 counts[i] += getattr(more, name)
         self.in_use.enter_context(context.handle)
-        self.wait_set = _rclpy.WaitSet(*counts, events, context.handle)
+        self.wait_set = _rclpy.WaitSet(*counts, context.handle)
 
     def _usable(self, entities, handle=True):
         usable = []
@@ -167,10 +169,10 @@ class LeanExecutor(SingleThreadedExecutor):
             raise ExternalShutdownException()
         wait_set = plan.wait_set
         ready = set(wait_set.get_ready_entities('subscription'))
-        others = any(wait_set.get_ready_entities(kind) for kind in _OTHER_KINDS) \
+        guards = set(wait_set.get_ready_entities('guard_condition'))
+        others = bool(guards) or any(wait_set.get_ready_entities(kind) for kind in _OTHER_KINDS) \
             or any(waitable.is_ready(wait_set) for waitable in plan.waitables)
         if others:
-            guards = set(wait_set.get_ready_entities('guard_condition'))
             for guard in plan.guards:
                 if guard.handle.pointer in guards:
                     guard.trigger()      # taken by this wait: rclpy's own must see it too

@@ -379,6 +379,7 @@ def _executors(nodes, threads):
 
 
 def _polled_executor(node):
+    # rclpy's own: the event host holds only waitables, which a LeanExecutor hands to it anyway
     from rclpy.executors import SingleThreadedExecutor
     executor = SingleThreadedExecutor()
     executor.add_node(node)
