@@ -89,7 +89,8 @@ class BeaconDetector:
 
     def masks(self, bgr):
         """(K, H, W) float32 memberships, one per beacon, and the union mask (uint8 0/255)."""
-        memberships = np.stack([a.membership(bgr) for a in self.appearances])
+        pixels = np.asarray(bgr, dtype=np.float32)     # converted once for every beacon
+        memberships = np.stack([a.membership(pixels) for a in self.appearances])
         union = (memberships.max(axis=0) > self.config.mask_threshold).astype(np.uint8) * 255
         return memberships, union
 
@@ -118,7 +119,9 @@ class BeaconDetector:
                 continue
             means = memberships[:, ys, xs].mean(axis=1)
             k = int(np.argmax(means))
-            if means[k] < cfg.mask_threshold:
+            # not beacon-coloured, or a blob already measured (the CHT often gives a blob two
+            # near-identical circles)
+            if means[k] < cfg.mask_threshold or claimed[k][_pixel(cv, height), _pixel(cu, width)]:
                 continue
             det = self._refined(bgr, k, cu, cv, cr, hough=True)
             if det is not None:
@@ -137,7 +140,7 @@ class BeaconDetector:
                 area = stats[label, cv2.CC_STAT_AREA]
                 cu, cv = centroids[label]
                 if not (min_area <= area <= max_area) \
-                        or claimed[k][int(round(cv)), int(round(cu))]:
+                        or claimed[k][_pixel(cv, height), _pixel(cu, width)]:
                     continue
                 radius = np.sqrt(area / np.pi)
                 det = self._refined(bgr, k, cu, cv, radius, hough=False)
@@ -276,6 +279,11 @@ def _disk_pixels(cu, cv, radius, width, height):
     keep = (((xs - cu) ** 2 + (ys - cv) ** 2 <= radius ** 2) & (xs >= 0) & (ys >= 0)
             & (xs < width) & (ys < height))
     return ys[keep], xs[keep]
+
+
+def _pixel(coordinate, size):
+    """Return the pixel index nearest a coordinate, kept inside 0..size - 1."""
+    return min(max(int(round(coordinate)), 0), size - 1)
 
 
 def _mark(mask, u, v, radius):
