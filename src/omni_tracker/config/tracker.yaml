@@ -67,6 +67,7 @@
     refine: true
     refine_feedback: 0.5
     velocity_feedback: 0.3
+    motion_gate_growth: 0.5
     reinit_max_gap: 0.5
     nominal_dt: 0.1
     max_dt: 1.0
@@ -108,6 +109,7 @@
     refine: true
     refine_feedback: 0.5
     velocity_feedback: 0.3
+    motion_gate_growth: 0.5
     reinit_max_gap: 0.5
     nominal_dt: 0.1
     max_dt: 1.0

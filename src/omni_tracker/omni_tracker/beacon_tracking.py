@@ -31,6 +31,11 @@ TRACKER_PARAMETERS = [
     ParamSpec('velocity_feedback', 0.3,
               "fraction of the refinement offset / dt applied to the particles' velocities "
               '(follows accelerating beacons in fast turns)', 0.0, 1.0),
+    ParamSpec('motion_gate_growth', 0.5,
+              "without a robot-motion prediction: when the beacon's blob is not where the "
+              'particle filter says, it is searched this fraction of its move since the last '
+              'frame farther out (the filter could not follow an acceleration: a fast turn, '
+              'dropped frames); 0: no such search', 0.0, 10.0),
     ParamSpec('reinit_max_gap', 0.5, 'a re-detection within this many s of the last good '
               'estimate starts with the velocity the two positions imply', 0.0, 60.0),
     ParamSpec('nominal_dt', 0.1, 'frame interval assumed when stamps go backwards or jump (s)',
@@ -49,6 +54,7 @@ class TrackerConfig:
     refine_max_offset: float = 1.0   # accept a measurement within this many radii of the PF mean
     refine_feedback: float           # of (measurement - PF mean), applied to the cloud
     velocity_feedback: float
+    motion_gate_growth: float
     reinit_max_gap: float
     nominal_dt: float
     max_dt: float
@@ -62,6 +68,8 @@ class TrackerConfig:
             raise ValueError('refine_feedback must be in [0, 1]')
         if not 0 <= self.velocity_feedback <= 1:
             raise ValueError('velocity_feedback must be in [0, 1]')
+        if not self.motion_gate_growth >= 0:
+            raise ValueError('motion_gate_growth must be >= 0')
         if not self.reinit_max_gap >= 0:
             raise ValueError('reinit_max_gap must be >= 0')
         if not 0 < self.nominal_dt <= self.max_dt:
@@ -170,9 +178,18 @@ class BeaconTracker:
                                   cfg.velocity_feedback * (m.v - v) / dt)
                 u, v, radius = m.u, m.v, m.radius
                 covariance = m.covariance
+        confidence = float(np.clip(est.rho, 0.0, 1.0))
+        if cfg.refine and not refined and prediction is None:
+            found = self._search_motion_gate(bgr, dt, u, v, radius)
+            if found is not None:
+                m, confidence = found
+                refined = True
+                u, v, radius = m.u, m.v, m.radius
+                covariance = m.covariance
         height, width = bgr.shape[:2]
         in_image = 0 <= u < width and 0 <= v < height
-        confidence = float(np.clip(est.rho, 0.0, 1.0)) if in_image else 0.0
+        if not in_image:
+            confidence = 0.0
         # A blob measured where the filter says vouches for a histogram that looks off (motion
         # blur smears the colour), down to half the threshold.
         off_prediction = prediction is not None and not prediction.contains(u, v)
@@ -202,6 +219,41 @@ class BeaconTracker:
         if confidence >= cfg.lost_confidence and not off_prediction:
             self.last_good = (stamp, float(u), float(v))
         return self.last_output
+
+    def _search_motion_gate(self, bgr, dt, u, v, radius):
+        """
+        Find the beacon's blob the filter lost in a fast move; (CentreMeasurement, rho) or None.
+
+        The particles follow a constant pixel velocity: a beacon that turned with the robot, or
+        moved on over dropped frames, can be farther from the filter's mean than the
+        refinement accepts while the filter still has it in view. The blob nearest the mean is
+        taken within a gate that grows with the beacon's move since the last frame (the
+        unmodelled acceleration grows with the motion), when it is the beacon's size and its
+        colour histogram matches the reference as well as a tracked beacon must. The particles
+        then start afresh there (the cloud that missed it is spread wide or elsewhere), moving
+        as the beacon did since the last frame; the reference histogram stays.
+        """
+        cfg, previous = self.config, self.last_output
+        if cfg.motion_gate_growth <= 0 or previous is None or not previous.tracking:
+            return None
+        move = float(np.hypot(previous.du, previous.dv)) * dt
+        gate = cfg.refine_max_offset * radius + 1.0 + cfg.motion_gate_growth * move
+        m = measure_centre(bgr, self.appearance, u, v, search_radius=gate)
+        if m is None or np.hypot(m.u - u, m.v - v) > gate:
+            return None
+        scale = self.filter.config
+        if not (scale.min_scale * self.filter.base_radius <= m.radius
+                <= scale.max_scale * self.filter.base_radius):
+            return None
+        rho = self.filter.similarity(bgr, m.u, m.v, radius)
+        if rho < cfg.lost_confidence:
+            return None
+        # the velocity the move from the last frame implies, the scale the blob's size
+        limit = self.filter.config.max_speed
+        velocity = tuple(float(np.clip((new - old) / dt, -limit, limit))
+                         for new, old in ((m.u, previous.u), (m.v, previous.v)))
+        self.filter.restart_at(m.u, m.v, velocity, scale=m.radius / self.filter.base_radius)
+        return m, rho
 
     def particles(self):
         return None if self.filter.particles is None else self.filter.particles.copy()

@@ -221,20 +221,24 @@ class ColourParticleFilter:
 
     def initialise(self, bgr, u, v, radius, velocity=(0.0, 0.0)):
         """Spread particles around a detection and take the reference histogram there."""
-        cfg = self.config
         if not (np.isfinite(u) and np.isfinite(v) and np.isfinite(radius) and radius > 0):
             raise ValueError('initialisation needs a finite centre and a positive radius')
-        n = cfg.n_particles
         self.base_radius = float(radius)
+        self.restart_at(u, v, velocity)
+        self.reference = self.region_histograms(bgr, np.array([[u, v]]), np.array([radius]))[0][0]
+
+    def restart_at(self, u, v, velocity, scale=1.0):
+        """Spread the particles afresh around (u, v) at ``velocity`` (px/s), equal weights."""
+        cfg = self.config
+        n = cfg.n_particles
         p = np.empty((n, 5))
         p[:, 0] = u + cfg.init_sigma_position * self.rng.standard_normal(n)
         p[:, 1] = v + cfg.init_sigma_position * self.rng.standard_normal(n)
         p[:, 2] = velocity[0] + cfg.init_sigma_velocity * self.rng.standard_normal(n)
         p[:, 3] = velocity[1] + cfg.init_sigma_velocity * self.rng.standard_normal(n)
-        p[:, 4] = np.exp(cfg.init_sigma_scale * self.rng.standard_normal(n))
+        p[:, 4] = scale * np.exp(cfg.init_sigma_scale * self.rng.standard_normal(n))
         self.particles = p
         self.weights = np.full(n, 1.0 / n)
-        self.reference = self.region_histograms(bgr, np.array([[u, v]]), np.array([radius]))[0][0]
 
     def region_histograms(self, bgr, centres, radii):
         """Disk and ring histograms (each (P, n_bins)) for P regions (HsvHistogram)."""
@@ -300,6 +304,12 @@ class ColourParticleFilter:
         if dt > 0:
             p[:, 2:4] = np.clip(p[:, 2:4] + offset / dt, -self.config.max_speed,
                                 self.config.max_speed)
+
+    def similarity(self, bgr, u, v, radius):
+        """Bhattacharyya coefficient of the disk at (u, v, radius) against the reference."""
+        disk, _ = self.region_histograms(bgr, np.array([[u, v]], dtype=float),
+                                         np.array([radius], dtype=float))
+        return float(np.sqrt(disk[0]) @ np.sqrt(self.reference))
 
     def resample(self):
         """Resample systematically: one uniform draw, N evenly spaced pointers into the CDF."""

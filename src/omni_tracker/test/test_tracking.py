@@ -6,18 +6,24 @@ from omni_tracker.appearance import BeaconAppearance
 from omni_tracker.beacon_tracking import LOST, TRACKING, WAITING, BeaconTracker, TrackerConfig
 from omni_tracker.detector import BeaconDetector
 from omni_tracker.particle_filter import ColourParticleFilter, ParticleFilterConfig
-from omni_tracker.synthetic_scene import BEACON_A_BGR, BEACON_B_BGR, make_sequence
+from omni_tracker.synthetic_scene import (BEACON_A_BGR, BEACON_B_BGR, SequenceSpec,
+                                          make_sequence)
 
 APPEARANCES = [BeaconAppearance('a', BEACON_A_BGR), BeaconAppearance('b', BEACON_B_BGR)]
 
 
-def run_sequence(kind, refine=True, initial_priors=False):
-    """Run detector + a tracker per beacon on a synthetic run; per frame (state, err u/v, vis)."""
+def run_sequence(kind, refine=True, initial_priors=False, config=None, seed=0):
+    """
+    Run detector + a tracker per beacon on a synthetic run; per frame (state, err u/v, vis).
+
+    ``kind``: a named sequence, or the frames themselves.
+    """
     detector = BeaconDetector(APPEARANCES)
-    trackers = {a.name: BeaconTracker(a, config=TrackerConfig(refine=refine), seed=i)
+    config = config or TrackerConfig(refine=refine)
+    trackers = {a.name: BeaconTracker(a, config=config, seed=seed + i)
                 for i, a in enumerate(APPEARANCES)}
     log = {name: [] for name in trackers}
-    for frame in make_sequence(kind):
+    for frame in make_sequence(kind) if isinstance(kind, str) else kind:
         stamp = frame.stamp_ns * 1e-9
         need = [n for n, t in trackers.items() if t.state != TRACKING]
         fresh = {}
@@ -49,6 +55,27 @@ def test_tracks_every_frame_subpixel(kind):
         assert all(state == TRACKING for state, *_ in entries), (kind, name)
         assert rms(entries) <= 0.5, (kind, name, rms(entries))
         assert max(np.hypot(du, dv) for _, du, dv, _ in entries) < 1.5
+
+
+def test_dropped_frames_are_tracked_through_by_the_motion_gate():
+    """
+    Beacons moving 10 px a frame on a curve, then only every 6th frame: 60 px jumps.
+
+    The constant-velocity particles land several px off the beacon after each gap, more than
+    the refinement accepts; the search gated by the beacon's move finds it. Without that
+    search most seeds lose a beacon at least once.
+    """
+    frames = list(make_sequence(SequenceSpec(n_frames=48, speed_px=10.0)))
+    frames = frames[:12] + frames[12::6]
+
+    def failures(config, seed):
+        log = run_sequence(frames, config=config, seed=seed)
+        return sum(not (state == TRACKING and np.hypot(du, dv) < 1.5)
+                   for entries in log.values() for state, du, dv, _ in entries)
+
+    seeds = range(8)
+    assert [failures(TrackerConfig(), seed) for seed in seeds] == [0] * len(seeds)
+    assert sum(failures(TrackerConfig(motion_gate_growth=0.0), seed) > 0 for seed in seeds) >= 3
 
 
 def test_particle_filter_alone_stays_on_the_beacon():
@@ -132,6 +159,8 @@ def test_config_validation():
         ParticleFilterConfig(likelihood_sigma=0.0).validate()
     with pytest.raises(ValueError):
         TrackerConfig(lost_after_frames=0).validate()
+    with pytest.raises(ValueError):
+        TrackerConfig(motion_gate_growth=-1.0).validate()
     pf = ColourParticleFilter(seed=0)
     with pytest.raises(RuntimeError):
         pf.step(np.zeros((10, 10, 3), np.uint8), 0.1)
