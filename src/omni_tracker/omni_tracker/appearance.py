@@ -9,6 +9,7 @@ Chroma orthogonal to the beacon's (other hues) is subtracted, so a blue pixel ne
 No rclpy here.
 """
 import functools
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -128,19 +129,23 @@ def _interior_gain(weights, interior, dx, dy, peak):
     brightness plus image noise, so a least-squares plane there is the gain to divide out, and
     the scatter about it is the per-pixel weight noise. A blob too small for a plane gets the
     peak and a noise from its interior's spread, or 0.1 of the peak without an interior.
+    ``dx`` (a row) and ``dy`` (a column) are the window's pixel coordinates from the guess.
     """
-    values = weights[interior]
+    rows, columns = np.nonzero(interior)
+    values = weights[rows, columns].astype(np.float64)
     if values.size < MIN_INTERIOR_PIXELS:
         sigma = float(np.std(values)) / peak if values.size > 3 else 0.1
         return peak, sigma
-    xs = np.broadcast_to(dx, weights.shape)[interior]
-    ys = np.broadcast_to(dy, weights.shape)[interior]
-    design = np.stack([np.ones_like(xs), xs, ys], axis=1).astype(np.float64)
-    coef, *_ = np.linalg.lstsq(design, values.astype(np.float64), rcond=None)
+    design = np.stack([np.ones(values.size), dx[0, columns], dy[rows, 0]])
+    try:
+        # the normal equations of three unknowns: lstsq's machinery cost more than the fit
+        coef = np.linalg.solve(design @ design.T, design @ values)
+    except np.linalg.LinAlgError:      # the interior on one line: no plane
+        coef = np.zeros(3)
     if not coef[0] > 0.5 * peak:
         return peak, float(np.std(values)) / peak
-    residual = values - design @ coef
-    sigma = float(np.sqrt((residual ** 2).sum() / (values.size - 3))) / coef[0]
+    residual = values - coef @ design
+    sigma = float(np.sqrt((residual @ residual) / (values.size - 3))) / coef[0]
     gain = coef[0] + coef[1] * dx + coef[2] * dy
     return np.maximum(gain, 0.5 * coef[0]).astype(np.float32), sigma
 
@@ -187,34 +192,43 @@ def measure_centre(bgr_image, appearance, u, v, search_radius, gate_fraction=0.5
         return measure_centre(image, appearance, u, v, search_radius * 1.6, gate_fraction,
                               min_area, min_strength, _grow - 1)
     # Fully covered pixels: the blob's core eroded by its anti-aliased rim.
-    interior = cv2.erode(blob, np.ones((3, 3), np.uint8)) > 0
-    blob = cv2.dilate(blob, np.ones((3, 3), np.uint8))
-    grid_x = np.arange(x0c, x1c)[None, :]
-    grid_y = np.arange(y0c, y1c)[:, None]
-    gain, sigma_w = _interior_gain(weights, interior, grid_x - u, grid_y - v, peak)
+    interior = cv2.erode(blob, _SQUARE_3X3)
+    blob = cv2.dilate(blob, _SQUARE_3X3)
+    dx = (np.arange(x0c, x1c) - u)[None, :]
+    dy = (np.arange(y0c, y1c) - v)[:, None]
+    gain, sigma_w = _interior_gain(weights, interior, dx, dy, peak)
     w = np.where(blob > 0, np.clip(weights / gain, 0.0, 1.0), 0.0)
-    area = float(w.sum())
+    # the weighted centroid and second moments, and the blob's, in one pass of OpenCV each
+    # (window coordinates; a dozen numpy reductions over the window took longer)
+    weighted = cv2.moments(np.ascontiguousarray(w, dtype=np.float64))
+    area = weighted['m00']
     if area < min_area:
         return None
-    # pixel coordinates as a row and a column: the products broadcast to the window
-    cu = float((w * grid_x).sum() / area)
-    cv = float((w * grid_y).sum() / area)
-    du, dv = grid_x - cu, grid_y - cv
-    cxx = float((w * du * du).sum() / area)
-    cyy = float((w * dv * dv).sum() / area)
-    cxy = float((w * du * dv).sum() / area)
-    eig, vec = np.linalg.eigh(np.array([[cxx, cxy], [cxy, cyy]]))
-    eig = np.clip(eig, 1e-6, None)
+    cu_window, cv_window = weighted['m10'] / area, weighted['m01'] / area
+    cxx, cxy, cyy = weighted['mu20'] / area, weighted['mu11'] / area, weighted['mu02'] / area
+    # eigenvalues of the 2x2 second-moment matrix, major first
+    half_sum, half_difference = 0.5 * (cxx + cyy), 0.5 * (cxx - cyy)
+    spread = math.hypot(half_difference, cxy)
+    major, minor = max(half_sum + spread, 1e-6), max(half_sum - spread, 1e-6)
     # A uniform ellipse with semi-axis a has second moment a^2 / 4 along that axis.
-    axes = (2.0 * np.sqrt(eig[1]), 2.0 * np.sqrt(eig[0]))
-    angle = float(np.degrees(np.arctan2(vec[1, 1], vec[0, 1])))
+    axes = (2.0 * math.sqrt(major), 2.0 * math.sqrt(minor))
+    angle = math.degrees(0.5 * math.atan2(2.0 * cxy, cxx - cyy))
     # Centroid noise: every pixel of the blob carries the weight noise sigma_w (image noise,
-    # measured on the interior), moving the centroid by sigma_w * (x - c) / area.
-    var_u = max(sigma_w ** 2 * float((blob * du * du).sum()) / area ** 2, 1e-8)
-    var_v = max(sigma_w ** 2 * float((blob * dv * dv).sum()) / area ** 2, 1e-8)
-    return CentreMeasurement(u=cu, v=cv, radius=float(np.sqrt(area / np.pi)), axes=axes,
-                             angle_deg=angle, strength=peak, area=area,
+    # measured on the interior), moving the centroid by sigma_w * (x - c) / area. The blob's
+    # sum of (x - c)^2 is its own spread about its centroid plus its count times the offset.
+    covered = cv2.moments(blob, binaryImage=True)
+    count = covered['m00']
+    spread_u = covered['mu20'] + count * (covered['m10'] / count - cu_window) ** 2
+    spread_v = covered['mu02'] + count * (covered['m01'] / count - cv_window) ** 2
+    var_u = max(sigma_w ** 2 * spread_u / area ** 2, 1e-8)
+    var_v = max(sigma_w ** 2 * spread_v / area ** 2, 1e-8)
+    return CentreMeasurement(u=x0c + cu_window, v=y0c + cv_window,
+                             radius=math.sqrt(area / math.pi), axes=axes, angle_deg=angle,
+                             strength=peak, area=area,
                              covariance=np.array([[var_u, 0.0], [0.0, var_v]]))
+
+
+_SQUARE_3X3 = np.ones((3, 3), np.uint8)
 
 
 # Declared by the detector (smallest radius searched) and the trackers (no start on less).

@@ -106,6 +106,8 @@ class BeaconTracker:
         self.last_stamp = None
         self.last_output = None
         self.last_good = None            # (stamp, u, v) of the last on-target estimate
+        self.last_measured = None        # (stamp, u, v) of the last measured (refined) centre
+        self.measured_velocity = (0.0, 0.0)   # px/s between the last two measured centres
         self.misses = 0
 
     def initialise(self, bgr, stamp, u, v, radius):
@@ -136,6 +138,8 @@ class BeaconTracker:
                                        covariance=covariance, confidence=1.0,
                                        ess=float(self.filter.config.n_particles))
         self.last_good = (stamp, u, v)
+        self.last_measured = (stamp, u, v)
+        self.measured_velocity = tuple(float(c) for c in velocity)
         return self.last_output
 
     def update(self, bgr, stamp, prediction=None):
@@ -182,7 +186,7 @@ class BeaconTracker:
         if cfg.refine and not refined and prediction is None:
             found = self._search_motion_gate(bgr, dt, u, v, radius)
             if found is not None:
-                m, confidence = found
+                m, confidence, (du, dv) = found
                 refined = True
                 u, v, radius = m.u, m.v, m.radius
                 covariance = m.covariance
@@ -218,42 +222,72 @@ class BeaconTracker:
                                        confidence=confidence, ess=est.ess, refined=refined)
         if confidence >= cfg.lost_confidence and not off_prediction:
             self.last_good = (stamp, float(u), float(v))
+        if refined:
+            self._note_measured(stamp, float(u), float(v))
         return self.last_output
+
+    def _note_measured(self, stamp, u, v):
+        # the speed the measured centres show: the particles' velocity is poorly known after a
+        # long gap (their acceleration noise spreads it), the measured move is not
+        if self.last_measured is not None:
+            gap = stamp - self.last_measured[0]
+            if 0 < gap <= self.config.max_dt:
+                self.measured_velocity = ((u - self.last_measured[1]) / gap,
+                                          (v - self.last_measured[2]) / gap)
+        self.last_measured = (stamp, u, v)
 
     def _search_motion_gate(self, bgr, dt, u, v, radius):
         """
-        Find the beacon's blob the filter lost in a fast move; (CentreMeasurement, rho) or None.
+        Find the blob of a beacon the filter lost in a fast move: (measurement, rho, velocity).
 
         The particles follow a constant pixel velocity: a beacon that turned with the robot, or
         moved on over dropped frames, can be farther from the filter's mean than the
-        refinement accepts while the filter still has it in view. The blob nearest the mean is
-        taken within a gate that grows with the beacon's move since the last frame (the
-        unmodelled acceleration grows with the motion), when it is the beacon's size and its
-        colour histogram matches the reference as well as a tracked beacon must. The particles
-        then start afresh there (the cloud that missed it is spread wide or elsewhere), moving
-        as the beacon did since the last frame; the reference histogram stays.
+        refinement accepts while the filter still has it in view. The gate grows with the
+        beacon's move in a frame interval (at the filter's speed or the measured centres', the
+        larger: the unmodelled acceleration grows with the motion). The blob nearest the mean
+        within it is taken, or else the one nearest where the measured centres' velocity
+        leads, when it is the beacon's size and its colour histogram matches the reference as
+        well as a tracked beacon must. The particles then start afresh there (the cloud that
+        missed it is spread wide or elsewhere), moving as the beacon did since the last frame;
+        the reference histogram stays. None: not found.
         """
         cfg, previous = self.config, self.last_output
         if cfg.motion_gate_growth <= 0 or previous is None or not previous.tracking:
             return None
-        move = float(np.hypot(previous.du, previous.dv)) * dt
+        move = max(float(np.hypot(previous.du, previous.dv)),
+                   float(np.hypot(*self.measured_velocity))) * dt
         gate = cfg.refine_max_offset * radius + 1.0 + cfg.motion_gate_growth * move
-        m = measure_centre(bgr, self.appearance, u, v, search_radius=gate)
-        if m is None or np.hypot(m.u - u, m.v - v) > gate:
+        # around the filter's mean, then where the measured centres' velocity leads (a cloud
+        # that followed a wrong velocity or a decoy's colour has its mean elsewhere)
+        guesses = [(u, v)]
+        if self.last_measured is not None:
+            guesses.append((self.last_measured[1] + self.measured_velocity[0] * dt,
+                            self.last_measured[2] + self.measured_velocity[1] * dt))
+        found = None
+        for guess_u, guess_v in guesses:
+            found = self._beacon_blob(bgr, guess_u, guess_v, gate, radius)
+            if found is not None:
+                break
+        if found is None:
             return None
-        scale = self.filter.config
-        if not (scale.min_scale * self.filter.base_radius <= m.radius
-                <= scale.max_scale * self.filter.base_radius):
-            return None
-        rho = self.filter.similarity(bgr, m.u, m.v, radius)
-        if rho < cfg.lost_confidence:
-            return None
+        m, rho = found
         # the velocity the move from the last frame implies, the scale the blob's size
         limit = self.filter.config.max_speed
         velocity = tuple(float(np.clip((new - old) / dt, -limit, limit))
                          for new, old in ((m.u, previous.u), (m.v, previous.v)))
         self.filter.restart_at(m.u, m.v, velocity, scale=m.radius / self.filter.base_radius)
-        return m, rho
+        return m, rho, velocity
+
+    def _beacon_blob(self, bgr, u, v, gate, radius):
+        """Return the beacon-sized, beacon-coloured blob nearest (u, v) in ``gate``, (m, rho)."""
+        m = measure_centre(bgr, self.appearance, u, v, search_radius=gate)
+        if m is None or np.hypot(m.u - u, m.v - v) > gate:
+            return None
+        scale, base = self.filter.config, self.filter.base_radius
+        if not scale.min_scale * base <= m.radius <= scale.max_scale * base:
+            return None
+        rho = self.filter.similarity(bgr, m.u, m.v, radius)
+        return (m, rho) if rho >= self.config.lost_confidence else None
 
     def particles(self):
         return None if self.filter.particles is None else self.filter.particles.copy()

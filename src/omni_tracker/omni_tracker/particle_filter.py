@@ -95,8 +95,8 @@ DISK_KERNEL = 1.0 - np.sum(DISK_OFFSETS ** 2, axis=1)           # Epanechnikov
 RING_OFFSETS = _disk_offsets([1.35, 1.6], [24, 28])
 # every sample of a region: its disk's, then its ring's, with their histogram weights
 SAMPLE_OFFSETS = np.concatenate([DISK_OFFSETS, RING_OFFSETS])
-SAMPLE_X = np.ascontiguousarray(SAMPLE_OFFSETS[:, 0])
-SAMPLE_Y = np.ascontiguousarray(SAMPLE_OFFSETS[:, 1])
+SAMPLE_X = np.ascontiguousarray(SAMPLE_OFFSETS[:, 0], dtype=np.float32)
+SAMPLE_Y = np.ascontiguousarray(SAMPLE_OFFSETS[:, 1], dtype=np.float32)
 SAMPLE_WEIGHTS = np.concatenate([DISK_KERNEL, np.ones(len(RING_OFFSETS))])
 DISK_KERNEL_SUM = DISK_KERNEL.sum()
 
@@ -154,7 +154,10 @@ class HsvHistogram:
         ix0, iy0, ix1, iy1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
         if ix1 > ix0 and iy1 > iy0:
             bins[iy0 - y0:iy1 - y0, ix0 - x0:ix1 - x0] = self.bin_image(bgr[iy0:iy1, ix0:ix1])
-        # each sample's index into the box, still in floats (whole numbers, exact): one cast
+        # each sample's index into the box, still in floats (whole numbers, exact below 2^24
+        # in float32): one cast
+        if (x1 - x0) * (y1 - y0) >= 1 << 24:
+            ys = ys.astype(np.float64)
         ys *= x1 - x0
         ys += xs
         ys -= y0 * (x1 - x0) + x0
@@ -167,13 +170,17 @@ class HsvHistogram:
     @staticmethod
     def _sample_pixels(centres, radii, offsets, size):
         """
-        (S, P) the samples' pixel coordinates along one axis, as whole floats in -1..size.
+        (S, P) the samples' pixel coordinates along one axis, as whole float32s in -1..size.
 
         With the range they span (first, last + 1), found from each region's extreme offsets:
         rounding c + r * o is monotonic in o, so the extremes of the samples are those of the
         extreme offsets, and the clip is needed only when they leave -1..size.
         """
-        centres = np.ascontiguousarray(centres, dtype=float)
+        # float32: half the memory traffic of float64; whole pixels to 2^24 are exact in it,
+        # and a sample 6e-5 px (float32's step at 800 px) from a pixel's edge may round to
+        # either side (there, either pixel is as right)
+        centres = np.ascontiguousarray(centres, dtype=np.float32)
+        radii = radii.astype(np.float32)
         extremes = np.rint(np.multiply.outer(offsets[[offsets.argmin(), offsets.argmax()]],
                                              radii) + centres)
         first, last = float(extremes.min()), float(extremes.max())

@@ -2,10 +2,11 @@
 The fast particle histograms and peak percentile give exactly what the plain formulas give.
 
 The particle filter's disk and ring histograms come from one gather and one bincount over the
-pixels the samples cover; the reference below is the former way: a bin image of a region of
-interest reaching every sample, samples outside it in the 'outside' bin, one bincount per
-kind. Same terms summed in the same order, so the histograms are bit for bit the same (and the
-tracks and poses with them). Seeded random frames and particle clouds, borders included.
+pixels the samples cover (their coordinates in float32); the reference below is the former
+way: a bin image of a region of interest reaching every sample, samples outside it in the
+'outside' bin, one bincount per kind. Same terms summed in the same order, so the histograms
+are bit for bit the same (and the tracks and poses with them). Seeded random frames and
+particle clouds, borders included.
 """
 import numpy as np
 import pytest
@@ -29,6 +30,8 @@ def reference_histograms(histogram, bgr, centres, radii, offsets, kernel):
     else:
         bins = histogram.bin_image(bgr[y0:y1, x0:x1])
     count = centres.shape[0]
+    # the samples' coordinates in float32, as the filter computes them
+    centres, radii, offsets = (np.asarray(a, np.float32) for a in (centres, radii, offsets))
     xs = np.rint(centres[:, None, 0] + radii[:, None] * offsets[None, :, 0]).astype(np.int64) - x0
     ys = np.rint(centres[:, None, 1] + radii[:, None] * offsets[None, :, 1]).astype(np.int64) - y0
     rows, cols = bins.shape
