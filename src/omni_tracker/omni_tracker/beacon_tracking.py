@@ -122,9 +122,7 @@ class BeaconTracker:
         if self.last_good is not None:
             gap = stamp - self.last_good[0]
             if 0 < gap <= self.config.reinit_max_gap:
-                limit = self.filter.config.max_speed
-                velocity = tuple(float(np.clip((new - old) / gap, -limit, limit))
-                                 for new, old in zip((u, v), self.last_good[1:]))
+                velocity = self._implied_velocity(self.last_good[1:], (u, v), gap)
         self.filter.initialise(bgr, u, v, radius, velocity=velocity)
         self.state = TRACKING
         self.last_stamp = stamp
@@ -251,8 +249,9 @@ class BeaconTracker:
         missed it is spread wide or elsewhere), moving as the beacon did since the last frame;
         the reference histogram stays. None: not found.
         """
+        # only a tracking update calls this: the last output is a tracking one
         cfg, previous = self.config, self.last_output
-        if cfg.motion_gate_growth <= 0 or previous is None or not previous.tracking:
+        if cfg.motion_gate_growth <= 0:
             return None
         move = max(float(np.hypot(previous.du, previous.dv)),
                    float(np.hypot(*self.measured_velocity))) * dt
@@ -272,11 +271,15 @@ class BeaconTracker:
             return None
         m, rho = found
         # the velocity the move from the last frame implies, the scale the blob's size
-        limit = self.filter.config.max_speed
-        velocity = tuple(float(np.clip((new - old) / dt, -limit, limit))
-                         for new, old in ((m.u, previous.u), (m.v, previous.v)))
+        velocity = self._implied_velocity((previous.u, previous.v), (m.u, m.v), dt)
         self.filter.restart_at(m.u, m.v, velocity, scale=m.radius / self.filter.base_radius)
         return m, rho, velocity
+
+    def _implied_velocity(self, start, end, dt):
+        """Return the velocity (px/s) of a move from ``start`` to ``end`` in dt s, clipped."""
+        limit = self.filter.config.max_speed
+        return tuple(float(np.clip((new - old) / dt, -limit, limit))
+                     for new, old in zip(end, start))
 
     def _beacon_blob(self, bgr, u, v, gate, radius):
         """Return the beacon-sized, beacon-coloured blob nearest (u, v) in ``gate``, (m, rho)."""
